@@ -1,0 +1,8 @@
+//! fracnet: a 2D finite–discrete element model of hydraulic fracture networks in laminated,
+//! naturally fractured shale.
+//!
+//! Data flows one way: scenario → model (mesh, materials: immutable) → state (displacements,
+//! spring states: mutable) → solvers → analysis. See ARCHITECTURE.md.
+
+pub mod material;
+pub mod mesh;
