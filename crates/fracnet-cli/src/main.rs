@@ -1,1 +1,128 @@
-fn main() {}
+//! The `fracnet` command line.
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+mod bench;
+
+#[derive(Parser)]
+#[command(
+    name = "fracnet",
+    version,
+    about = "2D finite–discrete element simulator of hydraulic fracture networks in laminated, naturally fractured shale",
+    long_about = None
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the verification cases against their analytical solutions.
+    ///
+    /// Prints, per case and quantity: reference, computed, relative error, tolerance and
+    /// pass. Exit status 0 when every check passes, 1 otherwise.
+    ///
+    /// Examples:
+    ///   fracnet verify
+    ///   fracnet verify --case sneddon --json sneddon.json
+    Verify {
+        /// Write the checks as a JSON list to FILE.
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// Run only these cases (repeatable): patch, sneddon, tensile_strength,
+        /// shear_slip, force_fd.
+        #[arg(long = "case", value_name = "NAME")]
+        cases: Vec<String>,
+    },
+    /// Time whole solves of the Sneddon case with each solver (one run each).
+    ///
+    /// Example:
+    ///   fracnet bench --elements-per-half-length 16 32
+    Bench {
+        /// Element counts along the crack half-length (sets the mesh size).
+        #[arg(long = "elements-per-half-length", num_args = 1.., default_values_t = [16usize, 32])]
+        sizes: Vec<usize>,
+        /// Skip dynamic relaxation above this many triangles (it needs hours at 100 k).
+        #[arg(long, default_value_t = 200_000)]
+        dr_max_triangles: usize,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Verify { json, cases } => verify(json, cases),
+        Command::Bench {
+            sizes,
+            dr_max_triangles,
+        } => bench::run(&sizes, dr_max_triangles),
+    }
+}
+
+fn verify(json: Option<PathBuf>, cases: Vec<String>) -> ExitCode {
+    let names: Vec<String> = if cases.is_empty() {
+        fracnet::verify::CASES
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    } else {
+        cases
+    };
+    for n in &names {
+        if !fracnet::verify::CASES.contains(&n.as_str()) {
+            eprintln!(
+                "fracnet verify: unknown case '{n}'; known cases: {}",
+                fracnet::verify::CASES.join(", ")
+            );
+            return ExitCode::from(2);
+        }
+    }
+    let mut all = Vec::new();
+    let mut failed_to_run = false;
+    println!(
+        "{:<17} {:<78} {:>12} {:>12} {:>10} {:>9}  result",
+        "case", "quantity", "reference", "computed", "rel. error", "tolerance"
+    );
+    for name in &names {
+        let t = std::time::Instant::now();
+        match fracnet::verify::run_case(name) {
+            Ok(checks) => {
+                for c in &checks {
+                    println!(
+                        "{:<17} {:<78} {:>12.5e} {:>12.5e} {:>10.3e} {:>9.1e}  {}",
+                        c.case,
+                        c.quantity,
+                        c.reference,
+                        c.computed,
+                        c.relative_error,
+                        c.tolerance,
+                        if c.pass { "pass" } else { "FAIL" }
+                    );
+                }
+                eprintln!("  ({name}: {:.1} s)", t.elapsed().as_secs_f64());
+                all.extend(checks);
+            }
+            Err(e) => {
+                eprintln!("{name}: could not run: {e}");
+                failed_to_run = true;
+            }
+        }
+    }
+    let failed = all.iter().filter(|c| !c.pass).count();
+    println!("{} passed, {} failed", all.len() - failed, failed);
+    if let Some(path) = json {
+        let text = serde_json::to_string_pretty(&all).expect("checks serialise");
+        if let Err(e) = fracnet::output::write_atomic(&path, text.as_bytes()) {
+            eprintln!("fracnet verify: cannot write {}: {e}", path.display());
+            return ExitCode::from(1);
+        }
+    }
+    if failed > 0 || failed_to_run {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}

@@ -5,4 +5,8 @@
 //! spring states: mutable) → solvers → analysis. See ARCHITECTURE.md.
 
 pub mod material;
+pub mod mechanics;
 pub mod mesh;
+pub mod output;
+pub mod reference;
+pub mod verify;

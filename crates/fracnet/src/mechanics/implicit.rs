@@ -1,0 +1,251 @@
+//! Implicit quasi-static solver.
+//!
+//! With every spring's regime frozen (bonded, open, sticking, sliding) the FDEM system is
+//! linear and symmetric positive definite: K Δu = r with K = Σ_e A Bᵀ D B + Σ_s (spring
+//! blocks), r = f_ext − f_int(u). The solver iterates
+//!
+//! 1. r = f_ext − f_int(u) (the same force routine as dynamic relaxation);
+//! 2. regimes at u; if they differ from those of the cached factor, refill K's values on
+//!    the fixed sparsity pattern and refactor (the symbolic analysis with its
+//!    fill-reducing ordering is computed once per model);
+//! 3. u += K⁻¹ r,
+//!
+//! until ‖r‖ ≤ tol · ‖r(u = 0)‖: an active-set (semi-smooth Newton) loop on the contact
+//! and failure states. A bonded system converges in one step; the factor is reused across
+//! load changes while no spring changes regime. Sliding friction enters as a known force
+//! (its dependence on the normal force is left out of K to keep it symmetric), so sliding
+//! contacts converge linearly.
+
+use super::{
+    external_forces, residual, spring_kinematics, spring_law, target_residual, Loads, MechError,
+    MechModel, MechState, Regime, SolveReport, SolverKind,
+};
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
+
+/// The sparsity pattern and its symbolic factorisation, made once per model.
+struct Pattern {
+    /// Equation index of each degree of freedom (`usize::MAX` for fixed ones).
+    eq: Vec<usize>,
+    neq: usize,
+    symbolic: SymbolicSparseColMat<usize>,
+    argsort: Argsort<usize>,
+    llt_symbolic: SymbolicLlt<usize>,
+    /// Number of triplet slots the value loop must fill.
+    slots: usize,
+    /// Identity of the model the pattern belongs to (DOF count and spring count).
+    key: (usize, usize),
+}
+
+/// Sparse-Cholesky solver with a cached factor.
+#[derive(Default)]
+pub struct ImplicitSolver {
+    pattern: Option<Pattern>,
+    factor: Option<(Vec<Regime>, Llt<usize, f64>)>,
+    /// Factorisations over all solves.
+    pub total_factorizations: usize,
+    /// Linear solves over all solves.
+    pub total_solves: usize,
+}
+
+impl ImplicitSolver {
+    fn ensure_pattern(&mut self, model: &MechModel) -> Result<(), MechError> {
+        let key = (model.dof_count(), model.springs.len());
+        if self.pattern.as_ref().is_none_or(|p| p.key != key) {
+            self.factor = None;
+            self.pattern = Some(build_pattern(model)?);
+        }
+        Ok(())
+    }
+
+    /// Regimes of all springs at `state.u`.
+    fn regimes(model: &MechModel, state: &MechState) -> Vec<Regime> {
+        (0..model.springs.len())
+            .map(|s| {
+                let (g, sh) = spring_kinematics(model, state, &state.u, s);
+                spring_law(model, state, s, g, sh).2
+            })
+            .collect()
+    }
+
+    /// Solves for equilibrium; see the module documentation.
+    pub fn solve(
+        &mut self,
+        model: &MechModel,
+        state: &mut MechState,
+        loads: &Loads,
+    ) -> Result<SolveReport, MechError> {
+        let n = model.dof_count();
+        let f_ext = external_forces(model, loads);
+        let mut r = vec![0.0; n];
+        let zero = vec![0.0; n];
+        let reference = residual(model, state, &zero, &f_ext, &mut r);
+        self.ensure_pattern(model)?;
+        let target = target_residual(reference, &f_ext, model.settings.implicit_tolerance);
+        let mut factorizations = 0;
+        let mut rel = f64::INFINITY;
+        for it in 0..=model.settings.implicit_max_iterations {
+            let rn = residual(model, state, &state.u.clone(), &f_ext, &mut r);
+            rel = if reference > 0.0 { rn / reference } else { 0.0 };
+            if !rn.is_finite() {
+                let dof = r.iter().position(|x| !x.is_finite()).unwrap_or(0);
+                return Err(MechError::NonFinite {
+                    dof,
+                    node: dof / 2,
+                    iterations: it,
+                });
+            }
+            if rn <= target {
+                return Ok(SolveReport {
+                    iterations: it,
+                    relative_residual: rel,
+                    factorizations,
+                });
+            }
+            if it == model.settings.implicit_max_iterations {
+                break;
+            }
+            let regimes = Self::regimes(model, state);
+            let stale = self.factor.as_ref().is_none_or(|(reg, _)| *reg != regimes);
+            let pattern = self.pattern.as_ref().unwrap();
+            if stale {
+                let values = stiffness_values(model, &regimes, pattern);
+                let k = SparseColMat::<usize, f64>::new_from_argsort(
+                    pattern.symbolic.clone(),
+                    &pattern.argsort,
+                    &values,
+                )
+                .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
+                let llt = Llt::try_new_with_symbolic(
+                    pattern.llt_symbolic.clone(),
+                    k.as_ref(),
+                    faer::Side::Lower,
+                )
+                .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
+                self.factor = Some((regimes, llt));
+                factorizations += 1;
+                self.total_factorizations += 1;
+            }
+            let (eq, neq) = (&pattern.eq, pattern.neq);
+            let mut rhs = faer::Col::<f64>::zeros(neq);
+            for i in 0..n {
+                if eq[i] != usize::MAX {
+                    rhs[eq[i]] = r[i];
+                }
+            }
+            let (_, llt) = self.factor.as_ref().unwrap();
+            let du = llt.solve(&rhs);
+            self.total_solves += 1;
+            for i in 0..n {
+                if eq[i] != usize::MAX {
+                    state.u[i] += du[eq[i]];
+                }
+            }
+        }
+        Err(MechError::NotConverged {
+            solver: SolverKind::Implicit,
+            iterations: model.settings.implicit_max_iterations,
+            residual: rel,
+        })
+    }
+}
+
+/// Calls `emit(row, col, value)` for every lower-triangle entry of K in a fixed order;
+/// `regimes` gives the spring stiffness (None: unit values for the pattern only).
+fn for_each_entry(
+    model: &MechModel,
+    eq: &[usize],
+    regimes: Option<&[Regime]>,
+    mut emit: impl FnMut(usize, usize, f64),
+) {
+    let mut put = |i: usize, j: usize, v: f64| {
+        let (ri, rj) = (eq[i], eq[j]);
+        if ri == usize::MAX || rj == usize::MAX {
+            return;
+        }
+        if ri >= rj {
+            emit(ri, rj, v);
+        } else {
+            emit(rj, ri, v);
+        }
+    };
+    for t in 0..model.mesh.triangles.len() {
+        let k = model.element_stiffness(t);
+        for r in 0..6 {
+            for c in 0..=r {
+                put(6 * t + r, 6 * t + c, k[r][c]);
+            }
+        }
+    }
+    let eps = model.settings.open_stiffness_fraction;
+    for (s, sp) in model.springs.iter().enumerate() {
+        let (kn, ks) = match regimes.map(|r| r[s]) {
+            None | Some(Regime::Bonded) | Some(Regime::Stick) => (sp.kn, sp.ks),
+            Some(Regime::Open) => (eps * sp.kn, eps * sp.ks),
+            Some(Regime::Slip) => (sp.kn, eps * sp.ks),
+        };
+        let (nv, tv) = (sp.normal, sp.tangent());
+        let m = |i: usize, j: usize| kn * nv[i] * nv[j] + ks * tv[i] * tv[j];
+        let [a, b] = sp.nodes.map(|x| x as usize);
+        let dofs = [2 * a, 2 * a + 1, 2 * b, 2 * b + 1];
+        for r in 0..4 {
+            for c in 0..=r {
+                let sign = if (r < 2) == (c < 2) { 1.0 } else { -1.0 };
+                put(dofs[r], dofs[c], sign * m(r % 2, c % 2));
+            }
+        }
+    }
+}
+
+fn build_pattern(model: &MechModel) -> Result<Pattern, MechError> {
+    let n = model.dof_count();
+    let mut eq = vec![0usize; n];
+    let mut next = 0;
+    for (i, e) in eq.iter_mut().enumerate() {
+        if model.fixed.contains(&i) {
+            *e = usize::MAX;
+        } else {
+            *e = next;
+            next += 1;
+        }
+    }
+    let mut pairs = Vec::new();
+    for_each_entry(model, &eq, None, |r, c, _| {
+        pairs.push(Pair { row: r, col: c })
+    });
+    let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(next, next, &pairs)
+        .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
+    let llt_symbolic = SymbolicLlt::try_new(symbolic.as_ref(), faer::Side::Lower)
+        .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
+    Ok(Pattern {
+        eq,
+        neq: next,
+        symbolic,
+        argsort,
+        llt_symbolic,
+        slots: pairs.len(),
+        key: (model.dof_count(), model.springs.len()),
+    })
+}
+
+fn stiffness_values(model: &MechModel, regimes: &[Regime], pattern: &Pattern) -> Vec<f64> {
+    let mut values = Vec::with_capacity(pattern.slots);
+    for_each_entry(model, &pattern.eq, Some(regimes), |_, _, v| values.push(v));
+    values
+}
+
+/// Assembled stiffness as a dense matrix over all degrees of freedom, fixed ones
+/// included: for checking the tangent on small models only.
+pub fn dense_stiffness_for_check(model: &MechModel, regimes: &[Regime]) -> Vec<Vec<f64>> {
+    let n = model.dof_count();
+    let eq: Vec<usize> = (0..n).collect();
+    let mut k = vec![vec![0.0; n]; n];
+    for_each_entry(model, &eq, Some(regimes), |r, c, v| {
+        k[r][c] += v;
+        if r != c {
+            k[c][r] += v;
+        }
+    });
+    k
+}

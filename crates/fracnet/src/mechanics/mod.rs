@@ -1,0 +1,627 @@
+//! Rock mechanics of the finite–discrete element model.
+//!
+//! Each constant-strain triangle owns its three nodes; neighbouring triangles are tied by
+//! two interface springs per shared edge (one per nodal group). With δ = u_b − u_a the
+//! relative displacement of a nodal group, n the edge normal (a → b) and t = n rotated by
+//! +90°, a spring carries
+//!
+//! ```text
+//!   F_n = k_n g,   g = δ·n + F_n0 / k_n      (normal, tension positive)
+//!   F_s = k_s s,   s = δ·t + F_s0 / k_s      (shear)
+//! ```
+//!
+//! where F_n0, F_s0 are its share of the initial (far-field) traction on the edge, so that
+//! zero displacement is the initial equilibrium (elements pre-stressed with σ0, boundary
+//! loaded with σ0·n). Stiffness follows eq. 2.26–2.27: k_n = E_n A / (2 B0),
+//! k_s = G_n A / (2 B0), A = half the edge length (per unit thickness), B0 = β · edge length.
+//!
+//! A bonded interface fails in tension when its normal traction exceeds T0 (eq. 2.28) or in
+//! shear when |T_s| > S0 + tan φ · max(−T_n, 0) (eq. 2.29, compression positive in the
+//! friction term), the traction taken from the adjacent elements (see [`check_failure`]
+//! for why); it breaks as a whole, both springs.
+//! A broken spring carries no tension (a residual stiffness `open_stiffness_fraction · k`
+//! keeps the system positive definite), resists interpenetration with the same penalty
+//! k_n, and obeys Coulomb friction with the residual angle: |F_s| ≤ tan φ_r (−F_n).
+//!
+//! Two quasi-static solvers find the equilibrium f_int(u) = f_ext behind one interface
+//! ([`Solver`]): dynamic relaxation (the dissertation's method) and an implicit
+//! Newton/active-set solver on a sparse Cholesky factor (the default).
+
+pub mod dynamic_relaxation;
+pub mod implicit;
+pub mod model;
+
+pub use model::{InterfaceStrength, MechModel, Rock, Spring};
+
+use serde::{Deserialize, Serialize};
+
+/// A plane stress tensor, Pa, **tension positive**.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Stress {
+    pub xx: f64,
+    pub yy: f64,
+    pub xy: f64,
+}
+
+impl Stress {
+    /// From far-field stresses given compression positive (the scenario's convention).
+    pub fn from_compressive(sxx: f64, syy: f64, sxy: f64) -> Self {
+        Self {
+            xx: -sxx,
+            yy: -syy,
+            xy: -sxy,
+        }
+    }
+
+    /// Traction σ·n on a plane with unit normal n.
+    pub fn traction(&self, n: [f64; 2]) -> [f64; 2] {
+        [
+            self.xx * n[0] + self.xy * n[1],
+            self.xy * n[0] + self.yy * n[1],
+        ]
+    }
+
+    pub fn add(&self, o: &Stress) -> Stress {
+        Stress {
+            xx: self.xx + o.xx,
+            yy: self.yy + o.yy,
+            xy: self.xy + o.xy,
+        }
+    }
+}
+
+/// Which quasi-static solver to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverKind {
+    /// Sparse Cholesky on the frozen-state stiffness with an active-set loop (default).
+    #[default]
+    Implicit,
+    /// Explicit dynamic relaxation with mass scaling and adaptive damping.
+    DynamicRelaxation,
+}
+
+impl std::fmt::Display for SolverKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            SolverKind::Implicit => "implicit",
+            SolverKind::DynamicRelaxation => "dynamic_relaxation",
+        })
+    }
+}
+
+/// Numerical parameters of the mechanics, each with the reason for its default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MechanicsSettings {
+    /// β = B0 / edge length, the pseudo block size of eq. 2.26–2.27. The dissertation
+    /// uses 1 %; measured here that softens a bonded mesh by about 4 % (each interface
+    /// adds a compliant layer of thickness 2 B0), failing the 1 % patch test, while
+    /// 0.1 % softens it by about 0.5 %. Default 1e-3.
+    pub spring_thickness_fraction: f64,
+    /// Stiffness left in an open broken spring, as a fraction of k_n and k_s: keeps the
+    /// stiffness positive definite when a block is cut free; at 1e-10 its force is below
+    /// 1e-5 of any fluid pressure on the faces. Default 1e-10.
+    pub open_stiffness_fraction: f64,
+    /// Dynamic relaxation stops when ‖r‖ ≤ tol · ‖r(u = 0)‖ (out-of-balance force
+    /// relative to the applied unbalanced load). Default 1e-7: at 1e-6 the Sneddon
+    /// opening still differed from the implicit solution by ~0.1 %.
+    pub dr_tolerance: f64,
+    /// Damping scheme of dynamic relaxation (kinetic or adaptive viscous). Default
+    /// kinetic: about 10× fewer iterations than viscous on the patch test.
+    pub dr_damping: dynamic_relaxation::DrDamping,
+    /// Iteration cap of dynamic relaxation. Default 5 000 000.
+    pub dr_max_iterations: usize,
+    /// Fictitious nodal mass as a multiple of the Gershgorin row sum Σ|K_ij| (unit time
+    /// step). Stability of central differences needs > 0.25; 0.3 leaves 20 % margin.
+    pub dr_mass_factor: f64,
+    /// Implicit solver stops when ‖r‖ ≤ tol · ‖r(u = 0)‖. Default 1e-10 (direct solves
+    /// reach round-off in one step when no interface changes state).
+    pub implicit_tolerance: f64,
+    /// Newton/active-set iterations allowed per implicit solve. Default 100.
+    pub implicit_max_iterations: usize,
+}
+
+impl Default for MechanicsSettings {
+    fn default() -> Self {
+        Self {
+            spring_thickness_fraction: 1e-3,
+            open_stiffness_fraction: 1e-10,
+            dr_tolerance: 1e-7,
+            dr_damping: dynamic_relaxation::DrDamping::Kinetic,
+            dr_max_iterations: 5_000_000,
+            dr_mass_factor: 0.3,
+            implicit_tolerance: 1e-10,
+            implicit_max_iterations: 100,
+        }
+    }
+}
+
+/// How an interface failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureMode {
+    Tensile,
+    Shear,
+    /// Broken before the run (a pre-cut crack or a cohesionless natural fracture).
+    Initial,
+}
+
+/// When and how an interface broke.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Failure {
+    pub mode: FailureMode,
+    /// Simulated time of failure, s.
+    pub time: f64,
+}
+
+/// Mutable state of one spring.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SpringState {
+    /// F_n0 / k_n: the initial traction share expressed as an elongation, m.
+    pub g_offset: f64,
+    /// F_s0 / k_s, m.
+    pub s_offset: f64,
+    /// Accumulated frictional slip of a broken spring, m.
+    pub slip: f64,
+    pub broken: bool,
+}
+
+/// The regime a spring is in at a given displacement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum Regime {
+    Bonded,
+    /// Broken and open: no force beyond the residual stiffness.
+    Open,
+    /// Broken, closed, sticking.
+    Stick,
+    /// Broken, closed, sliding at the friction limit.
+    Slip,
+}
+
+/// The mutable mechanical state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MechState {
+    /// Nodal displacements (u_x, u_y per FDEM node), m.
+    pub u: Vec<f64>,
+    pub springs: Vec<SpringState>,
+    /// Failure of each interface, if it broke.
+    pub failures: Vec<Option<Failure>>,
+}
+
+impl MechState {
+    /// The initial equilibrium state: zero displacement, springs preloaded with the
+    /// initial traction.
+    pub fn initial(model: &MechModel) -> Self {
+        let s0 = model.initial_stress;
+        let springs = model
+            .springs
+            .iter()
+            .map(|sp| {
+                let tr = s0.traction(sp.normal);
+                let t = sp.tangent();
+                let fn0 = (tr[0] * sp.normal[0] + tr[1] * sp.normal[1]) * sp.area;
+                let fs0 = (tr[0] * t[0] + tr[1] * t[1]) * sp.area;
+                SpringState {
+                    g_offset: fn0 / sp.kn,
+                    s_offset: fs0 / sp.ks,
+                    slip: 0.0,
+                    broken: false,
+                }
+            })
+            .collect();
+        Self {
+            u: vec![0.0; model.dof_count()],
+            springs,
+            failures: vec![None; model.mesh.interfaces.len()],
+        }
+    }
+
+    /// Marks interface `k` broken (both its springs).
+    pub fn break_interface(&mut self, k: usize, failure: Failure) {
+        self.springs[2 * k].broken = true;
+        self.springs[2 * k + 1].broken = true;
+        self.failures[k] = Some(failure);
+    }
+
+    /// Normal opening of spring `s` (physical gap between the faces, ≥ 0), m.
+    pub fn opening(&self, model: &MechModel, s: usize) -> f64 {
+        let (g, _) = spring_kinematics(model, self, &self.u, s);
+        g.max(0.0)
+    }
+}
+
+/// Normal and shear elongations (g, s) of spring `s` at displacements `u`, m.
+pub fn spring_kinematics(model: &MechModel, state: &MechState, u: &[f64], s: usize) -> (f64, f64) {
+    let sp = &model.springs[s];
+    let st = &state.springs[s];
+    let [a, b] = sp.nodes.map(|n| n as usize);
+    let d = [u[2 * b] - u[2 * a], u[2 * b + 1] - u[2 * a + 1]];
+    let t = sp.tangent();
+    (
+        d[0] * sp.normal[0] + d[1] * sp.normal[1] + st.g_offset,
+        d[0] * t[0] + d[1] * t[1] + st.s_offset,
+    )
+}
+
+/// The spring law: forces (F_n, F_s) and regime for elongations (g, s).
+pub fn spring_law(
+    model: &MechModel,
+    state: &MechState,
+    s: usize,
+    g: f64,
+    sh: f64,
+) -> (f64, f64, Regime) {
+    let sp = &model.springs[s];
+    let st = &state.springs[s];
+    if !st.broken {
+        return (sp.kn * g, sp.ks * sh, Regime::Bonded);
+    }
+    let eps = model.settings.open_stiffness_fraction;
+    if g >= 0.0 {
+        return (eps * sp.kn * g, eps * sp.ks * (sh - st.slip), Regime::Open);
+    }
+    let fnc = sp.kn * g;
+    let trial = sp.ks * (sh - st.slip);
+    let mu = model.strengths[sp.interface as usize]
+        .residual_friction_angle_deg
+        .to_radians()
+        .tan();
+    let limit = mu * (-fnc);
+    if trial.abs() <= limit {
+        (fnc, trial, Regime::Stick)
+    } else {
+        (fnc, limit.copysign(trial), Regime::Slip)
+    }
+}
+
+/// Stored energy of spring `s` in a conservative regime (bonded, open or sticking), J/m.
+fn spring_energy(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64) -> f64 {
+    let sp = &model.springs[s];
+    let st = &state.springs[s];
+    let eps = model.settings.open_stiffness_fraction;
+    match spring_law(model, state, s, g, sh).2 {
+        Regime::Bonded => 0.5 * sp.kn * g * g + 0.5 * sp.ks * sh * sh,
+        Regime::Open => 0.5 * eps * (sp.kn * g * g + sp.ks * (sh - st.slip).powi(2)),
+        Regime::Stick | Regime::Slip => 0.5 * sp.kn * g * g + 0.5 * sp.ks * (sh - st.slip).powi(2),
+    }
+}
+
+/// Loads beyond the initial far-field stress.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Loads {
+    /// Additional uniform stress applied as traction on the outer boundary, Pa (tension
+    /// positive).
+    pub boundary_stress: Stress,
+    /// Fluid pressure on the faces of interfaces: (interface, [p at P, p at Q]), Pa.
+    /// Pushes triangle b along +n and triangle a along −n.
+    pub face_pressure: Vec<(u32, [f64; 2])>,
+}
+
+/// External nodal forces of the far field plus `loads`, N/m.
+pub fn external_forces(model: &MechModel, loads: &Loads) -> Vec<f64> {
+    let mut f = vec![0.0; model.dof_count()];
+    let sigma = model.initial_stress.add(&loads.boundary_stress);
+    for be in &model.mesh.boundary {
+        let tr = sigma.traction(be.normal);
+        for n in be.nodes {
+            f[2 * n as usize] += 0.5 * be.length * tr[0];
+            f[2 * n as usize + 1] += 0.5 * be.length * tr[1];
+        }
+    }
+    for &(k, [pp, pq]) in &loads.face_pressure {
+        let itf = &model.mesh.interfaces[k as usize];
+        let l = itf.length;
+        // Consistent loads of a linear pressure on a linear edge.
+        let share = [l * (2.0 * pp + pq) / 6.0, l * (pp + 2.0 * pq) / 6.0];
+        for (g, [na, nb]) in itf.nodes.iter().enumerate() {
+            for i in 0..2 {
+                f[2 * *na as usize + i] -= share[g] * itf.normal[i];
+                f[2 * *nb as usize + i] += share[g] * itf.normal[i];
+            }
+        }
+    }
+    f
+}
+
+/// Internal nodal forces f_int(u) = ∂Π_int/∂u (elements and springs), N/m.
+///
+/// Parallel over triangles (each owns its six degrees of freedom) and over springs; the
+/// spring forces are then gathered per node in a fixed order, so the result is the same
+/// bit for bit on any number of threads.
+pub fn internal_forces(model: &MechModel, state: &MechState, u: &[f64], f: &mut [f64]) {
+    let mut spring_force = vec![[0.0f64; 2]; model.springs.len()];
+    internal_forces_with(model, state, u, f, &mut spring_force);
+}
+
+/// [`internal_forces`] with a caller-provided spring force buffer (one entry per spring).
+pub fn internal_forces_with(
+    model: &MechModel,
+    state: &MechState,
+    u: &[f64],
+    f: &mut [f64],
+    spring_force: &mut [[f64; 2]],
+) {
+    use rayon::prelude::*;
+    const CHUNK: usize = 1024;
+    let s0 = model.initial_stress;
+    let single = model.materials.len() == 1;
+    // Below this size the threads' wake-up costs more than the sweep.
+    let parallel = model.mesh.triangles.len() >= PARALLEL_MIN_TRIANGLES;
+    let elements = |(c, fc): (usize, &mut [f64])| {
+        let t0 = c * CHUNK;
+        for (j, fe) in fc.chunks_exact_mut(6).enumerate() {
+            let t = t0 + j;
+            let g = &model.tri_grad[t];
+            let ue = &u[6 * t..6 * t + 6];
+            let e0 = g[0] * ue[0] + g[1] * ue[2] + g[2] * ue[4];
+            let e1 = g[3] * ue[1] + g[4] * ue[3] + g[5] * ue[5];
+            let e2 = g[3] * ue[0]
+                + g[4] * ue[2]
+                + g[5] * ue[4]
+                + g[0] * ue[1]
+                + g[1] * ue[3]
+                + g[2] * ue[5];
+            let d = if single {
+                &model.materials[0]
+            } else {
+                &model.materials[model.tri_material[t] as usize]
+            };
+            let a = model.tri_area[t];
+            let sxx = a * (s0.xx + d[0][0] * e0 + d[0][1] * e1 + d[0][2] * e2);
+            let syy = a * (s0.yy + d[1][0] * e0 + d[1][1] * e1 + d[1][2] * e2);
+            let sxy = a * (s0.xy + d[2][0] * e0 + d[2][1] * e1 + d[2][2] * e2);
+            for i in 0..3 {
+                fe[2 * i] = g[i] * sxx + g[3 + i] * sxy;
+                fe[2 * i + 1] = g[3 + i] * syy + g[i] * sxy;
+            }
+        }
+    };
+    let springs = |(c, sc): (usize, &mut [[f64; 2]])| {
+        for (j, out) in sc.iter_mut().enumerate() {
+            let s = c * CHUNK + j;
+            let sp = &model.springs[s];
+            let st = &state.springs[s];
+            let [a, b] = sp.nodes.map(|n| n as usize);
+            let d = [u[2 * b] - u[2 * a], u[2 * b + 1] - u[2 * a + 1]];
+            let (n, t) = (sp.normal, [-sp.normal[1], sp.normal[0]]);
+            let g = d[0] * n[0] + d[1] * n[1] + st.g_offset;
+            let sh = d[0] * t[0] + d[1] * t[1] + st.s_offset;
+            let (fnn, fs) = if st.broken {
+                let (fnn, fs, _) = spring_law(model, state, s, g, sh);
+                (fnn, fs)
+            } else {
+                (sp.kn * g, sp.ks * sh)
+            };
+            *out = [fnn * n[0] + fs * t[0], fnn * n[1] + fs * t[1]];
+        }
+    };
+    if parallel {
+        f.par_chunks_mut(6 * CHUNK).enumerate().for_each(elements);
+        spring_force
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(springs);
+    } else {
+        f.chunks_mut(6 * CHUNK).enumerate().for_each(elements);
+        spring_force.chunks_mut(CHUNK).enumerate().for_each(springs);
+    }
+    let sf = &*spring_force;
+    let gather = |(c, fc): (usize, &mut [f64])| {
+        for (j, fnode) in fc.chunks_exact_mut(2).enumerate() {
+            let node = c * CHUNK + j;
+            for &(s, sign) in &model.node_springs[node] {
+                if s != model::NO_SPRING {
+                    let force = sf[s as usize];
+                    fnode[0] += sign * force[0];
+                    fnode[1] += sign * force[1];
+                }
+            }
+        }
+    };
+    if parallel {
+        f.par_chunks_mut(2 * CHUNK).enumerate().for_each(gather);
+    } else {
+        f.chunks_mut(2 * CHUNK).enumerate().for_each(gather);
+    }
+}
+
+/// Meshes smaller than this are swept on one thread.
+pub const PARALLEL_MIN_TRIANGLES: usize = 16_384;
+
+/// Residual r = f_ext − f_int(u), zero at the fixed degrees of freedom; returns ‖r‖₂.
+pub fn residual(
+    model: &MechModel,
+    state: &MechState,
+    u: &[f64],
+    f_ext: &[f64],
+    r: &mut [f64],
+) -> f64 {
+    internal_forces(model, state, u, r);
+    for (ri, fe) in r.iter_mut().zip(f_ext) {
+        *ri = fe - *ri;
+    }
+    for &d in &model.fixed {
+        r[d] = 0.0;
+    }
+    r.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
+/// Total potential energy Π(u) = Σ_e A (σ0 : ε + ½ εᵀ D ε) + Σ_springs E_s − f_ext · u, J/m
+/// (valid where every spring is in a conservative regime; used by the force check).
+pub fn potential_energy(model: &MechModel, state: &MechState, u: &[f64], f_ext: &[f64]) -> f64 {
+    let s0 = model.initial_stress;
+    let mut e = 0.0;
+    for t in 0..model.mesh.triangles.len() {
+        let eps = model.element_strain(u, t);
+        let d = &model.materials[model.tri_material[t] as usize];
+        let mut q = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                q += eps[i] * d[i][j] * eps[j];
+            }
+        }
+        e += model.tri_area[t] * (s0.xx * eps[0] + s0.yy * eps[1] + s0.xy * eps[2] + 0.5 * q);
+    }
+    for s in 0..model.springs.len() {
+        let (g, sh) = spring_kinematics(model, state, u, s);
+        e += spring_energy(model, state, s, g, sh);
+    }
+    e - u.iter().zip(f_ext).map(|(a, b)| a * b).sum::<f64>()
+}
+
+/// The out-of-balance force a solve must reach: `tol · ‖r(u = 0)‖`, but never below the
+/// round-off of the far-field forces (1e-12 · ‖f_ext‖), which a pre-stressed
+/// equilibrium with nothing applied already sits at.
+pub fn target_residual(reference: f64, f_ext: &[f64], tol: f64) -> f64 {
+    let fnorm = f_ext.iter().map(|v| v * v).sum::<f64>().sqrt();
+    (tol * reference).max(1e-12 * fnorm)
+}
+
+/// Outcome of one quasi-static solve.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SolveReport {
+    pub iterations: usize,
+    /// Final ‖r‖ / ‖r(u = 0)‖.
+    pub relative_residual: f64,
+    /// Sparse factorisations made (implicit solver).
+    pub factorizations: usize,
+}
+
+/// Why a solve stopped without an equilibrium. The state keeps the last iterate.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MechError {
+    #[error(
+        "{solver} did not converge in {iterations} iterations (relative residual {residual:.3e})"
+    )]
+    NotConverged {
+        solver: SolverKind,
+        iterations: usize,
+        residual: f64,
+    },
+    #[error("the stiffness could not be factorised: {0}")]
+    Factorization(String),
+    #[error("non-finite displacement at degree of freedom {dof} (node {node}) after {iterations} iterations")]
+    NonFinite {
+        dof: usize,
+        node: usize,
+        iterations: usize,
+    },
+}
+
+/// The quasi-static solver chosen in the scenario's `[solver]`.
+pub enum Solver {
+    Implicit(Box<implicit::ImplicitSolver>),
+    DynamicRelaxation(dynamic_relaxation::DynamicRelaxation),
+}
+
+impl Solver {
+    pub fn new(kind: SolverKind) -> Self {
+        match kind {
+            SolverKind::Implicit => Solver::Implicit(Box::default()),
+            SolverKind::DynamicRelaxation => {
+                Solver::DynamicRelaxation(dynamic_relaxation::DynamicRelaxation::default())
+            }
+        }
+    }
+
+    pub fn kind(&self) -> SolverKind {
+        match self {
+            Solver::Implicit(_) => SolverKind::Implicit,
+            Solver::DynamicRelaxation(_) => SolverKind::DynamicRelaxation,
+        }
+    }
+
+    /// Brings `state.u` to equilibrium under the far field and `loads`, springs in their
+    /// current bonded/broken state.
+    pub fn solve(
+        &mut self,
+        model: &MechModel,
+        state: &mut MechState,
+        loads: &Loads,
+    ) -> Result<SolveReport, MechError> {
+        match self {
+            Solver::Implicit(s) => s.solve(model, state, loads),
+            Solver::DynamicRelaxation(s) => s.solve(model, state, loads),
+        }
+    }
+}
+
+/// An interface whose spring force exceeds its strength.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Overstress {
+    pub interface: usize,
+    pub mode: FailureMode,
+    /// Force over threshold (> 1 means failure).
+    pub ratio: f64,
+}
+
+/// Traction on interface `k` from the mean stress of its two triangles,
+/// T = ½ (σ_a + σ_b) · n, as (normal T_n tension positive, shear T_s along t), Pa.
+pub fn interface_traction(model: &MechModel, u: &[f64], k: usize) -> (f64, f64) {
+    let itf = &model.mesh.interfaces[k];
+    let sa = model.element_stress(u, itf.triangles[0] as usize);
+    let sb = model.element_stress(u, itf.triangles[1] as usize);
+    let mean = Stress {
+        xx: 0.5 * (sa.xx + sb.xx),
+        yy: 0.5 * (sa.yy + sb.yy),
+        xy: 0.5 * (sa.xy + sb.xy),
+    };
+    let n = itf.normal;
+    let tr = mean.traction(n);
+    (tr[0] * n[0] + tr[1] * n[1], -tr[0] * n[1] + tr[1] * n[0])
+}
+
+/// Bonded interfaces over their strength at the current displacement, most overstressed
+/// first.
+///
+/// The criterion is eq. 2.28–2.29 written in tractions: tensile when T_n > T0, shear when
+/// |T_s| > S0 + tan φ · max(−T_n, 0). The traction is taken from the mean stress of the two
+/// triangles, not from the two spring forces: around a mesh vertex the nodal springs form
+/// a statically indeterminate ring, and on a random mesh their forces scatter by ±16 %
+/// (10th–90th percentile; extremes −56 %/+55 %) about the continuum traction under a
+/// uniform stress, whatever the penalty, so a spring-force criterion fails a uniformly
+/// loaded specimen at 0.73 T0. The element-stress traction is within 0.4 % (measured on
+/// the `tensile_strength` specimen).
+pub fn check_failure(model: &MechModel, state: &MechState) -> Vec<Overstress> {
+    let mut out = Vec::new();
+    for k in 0..model.mesh.interfaces.len() {
+        if state.failures[k].is_some() {
+            continue;
+        }
+        let st = &model.strengths[k];
+        let (tn, ts) = interface_traction(model, &state.u, k);
+        let tens = tn / st.tensile_strength;
+        let shear =
+            ts.abs() / (st.cohesion + st.friction_angle_deg.to_radians().tan() * (-tn).max(0.0));
+        let worst = [(FailureMode::Tensile, tens), (FailureMode::Shear, shear)]
+            .into_iter()
+            .filter(|(_, r)| *r > 1.0)
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((mode, ratio)) = worst {
+            out.push(Overstress {
+                interface: k,
+                mode,
+                ratio,
+            });
+        }
+    }
+    out.sort_by(|a, b| {
+        b.ratio
+            .total_cmp(&a.ratio)
+            .then(a.interface.cmp(&b.interface))
+    });
+    out
+}
+
+/// Records the frictional slip of sliding springs after an accepted equilibrium.
+pub fn commit_slip(model: &MechModel, state: &mut MechState) {
+    for s in 0..model.springs.len() {
+        let (g, sh) = spring_kinematics(model, state, &state.u, s);
+        let (_, fs, regime) = spring_law(model, state, s, g, sh);
+        if regime == Regime::Slip {
+            state.springs[s].slip = sh - fs / model.springs[s].ks;
+        }
+    }
+}

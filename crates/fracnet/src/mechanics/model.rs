@@ -1,0 +1,301 @@
+//! The immutable mechanical model: constant-strain triangles, lumped masses and the
+//! interface springs, all precomputed from the mesh and the materials.
+//!
+//! Everything is per unit thickness (forces in N/m, spring stiffness in N/m per m).
+//! Sign convention: stresses are tension positive inside the mechanics (σ), the opposite
+//! of the scenario's far-field stresses, which are compression positive.
+
+use super::{MechanicsSettings, Stress};
+use crate::material::{Elasticity, Mat3};
+use crate::mesh::{InterfaceTag, Mesh};
+use serde::{Deserialize, Serialize};
+
+/// Strength of an interface (eq. 2.28–2.29) and its friction once broken.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct InterfaceStrength {
+    /// Tensile strength T0, Pa.
+    pub tensile_strength: f64,
+    /// Cohesion S0, Pa.
+    pub cohesion: f64,
+    /// Internal friction angle of the intact interface, degrees.
+    pub friction_angle_deg: f64,
+    /// Friction angle of the broken, closed interface, degrees.
+    pub residual_friction_angle_deg: f64,
+}
+
+impl InterfaceStrength {
+    /// A strength with the same friction angle before and after failure.
+    pub fn new(tensile_strength: f64, cohesion: f64, friction_angle_deg: f64) -> Self {
+        Self {
+            tensile_strength,
+            cohesion,
+            friction_angle_deg,
+            residual_friction_angle_deg: friction_angle_deg,
+        }
+    }
+}
+
+/// The rock of the model: one matrix material and the strengths of each interface kind.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rock {
+    pub elasticity: Elasticity,
+    /// Density, kg/m³ (enters only the dynamic-relaxation masses' physical scale).
+    pub density: f64,
+    /// Strength of intact rock interfaces.
+    pub matrix: InterfaceStrength,
+    /// Strength of natural fracture `id` (falls back to the last entry, then to matrix).
+    pub natural_fractures: Vec<InterfaceStrength>,
+    /// Strength of bedding plane `id` (falls back like natural fractures).
+    pub bedding_planes: Vec<InterfaceStrength>,
+}
+
+impl Rock {
+    /// Strength of an interface with `tag`.
+    pub fn strength(&self, tag: InterfaceTag) -> InterfaceStrength {
+        let pick = |list: &[InterfaceStrength], id: u32| {
+            list.get(id as usize)
+                .or(list.last())
+                .copied()
+                .unwrap_or(self.matrix)
+        };
+        match tag {
+            InterfaceTag::Matrix => self.matrix,
+            InterfaceTag::NaturalFracture(id) => pick(&self.natural_fractures, id),
+            InterfaceTag::BeddingPlane(id) => pick(&self.bedding_planes, id),
+        }
+    }
+}
+
+/// Constant data of one interface spring (one of the two nodal groups of an edge).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Spring {
+    /// Node of triangle a, node of triangle b.
+    pub nodes: [u32; 2],
+    /// Unit normal from a into b.
+    pub normal: [f64; 2],
+    /// Normal stiffness k_n = E_n A / (2 B0), eq. 2.26, N/m per m.
+    pub kn: f64,
+    /// Shear stiffness k_s = G_n A / (2 B0), eq. 2.27, N/m per m.
+    pub ks: f64,
+    /// Contact area A of this spring: half the edge length (per unit thickness), m.
+    pub area: f64,
+    /// Index of the interface (edge) the spring belongs to.
+    pub interface: u32,
+}
+
+impl Spring {
+    /// Tangent t = n rotated by +90°.
+    pub fn tangent(&self) -> [f64; 2] {
+        [-self.normal[1], self.normal[0]]
+    }
+}
+
+/// A degree of freedom held fixed to remove rigid-body motion.
+pub type Dof = usize;
+
+/// The precomputed model.
+#[derive(Debug, Clone)]
+pub struct MechModel {
+    pub mesh: Mesh,
+    pub rock: Rock,
+    pub settings: MechanicsSettings,
+    /// Initial (far-field) stress of every element, tension positive, Pa.
+    pub initial_stress: Stress,
+    /// Plane-strain stiffness of each material, Pa.
+    pub materials: Vec<Mat3>,
+    /// Material index of each triangle.
+    pub tri_material: Vec<u16>,
+    /// Area of each triangle, m².
+    pub tri_area: Vec<f64>,
+    /// Shape function gradients of each triangle: [dN0/dx, dN1/dx, dN2/dx, dN0/dy, dN1/dy, dN2/dy], 1/m.
+    pub tri_grad: Vec<[f64; 6]>,
+    /// Two springs per interface: springs 2k and 2k+1 sit at vertices P and Q of interface k.
+    pub springs: Vec<Spring>,
+    /// Strength of each interface.
+    pub strengths: Vec<InterfaceStrength>,
+    /// For each FDEM node, the springs touching it with the sign of their force on it
+    /// (+1 for node b, −1 for node a); at most two.
+    pub node_springs: Vec<[(u32, f64); 2]>,
+    /// Degrees of freedom fixed at zero: ux, uy near the lower-left corner and uy near the
+    /// lower-right corner (the loads are self-balanced, so their reactions vanish).
+    pub fixed: [Dof; 3],
+    /// Per-degree-of-freedom Gershgorin bound Σ_j |K_ij| of the bonded stiffness, N/m.
+    pub row_stiffness: Vec<f64>,
+}
+
+/// Sentinel for an absent spring in `node_springs`.
+pub const NO_SPRING: u32 = u32::MAX;
+
+impl MechModel {
+    /// Builds the model of `mesh` with `rock`, an initial stress (tension positive) and
+    /// the numerical settings.
+    pub fn new(
+        mesh: Mesh,
+        rock: Rock,
+        initial_stress: Stress,
+        settings: MechanicsSettings,
+    ) -> Self {
+        let d = rock.elasticity.plane_strain_stiffness();
+        let nt = mesh.triangles.len();
+        let mut tri_area = Vec::with_capacity(nt);
+        let mut tri_grad = Vec::with_capacity(nt);
+        for tri in &mesh.triangles {
+            let [p0, p1, p2] = tri.map(|v| mesh.vertices[v as usize]);
+            let area2 = (p1[0] - p0[0]) * (p2[1] - p0[1]) - (p2[0] - p0[0]) * (p1[1] - p0[1]);
+            // b_i = y_j − y_k, c_i = x_k − x_j (i, j, k cyclic), dN_i/dx = b_i / 2A.
+            let p = [p0, p1, p2];
+            let mut g = [0.0; 6];
+            for i in 0..3 {
+                let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+                g[i] = (p[j][1] - p[k][1]) / area2;
+                g[3 + i] = (p[k][0] - p[j][0]) / area2;
+            }
+            tri_area.push(0.5 * area2);
+            tri_grad.push(g);
+        }
+        let mut springs = Vec::with_capacity(2 * mesh.interfaces.len());
+        let mut strengths = Vec::with_capacity(mesh.interfaces.len());
+        for (k, itf) in mesh.interfaces.iter().enumerate() {
+            let (en, gn) = rock.elasticity.directional_moduli(itf.normal);
+            let area = 0.5 * itf.length;
+            let b0 = settings.spring_thickness_fraction * itf.length;
+            for group in itf.nodes {
+                springs.push(Spring {
+                    nodes: group,
+                    normal: itf.normal,
+                    kn: en * area / (2.0 * b0),
+                    ks: gn * area / (2.0 * b0),
+                    area,
+                    interface: k as u32,
+                });
+            }
+            strengths.push(rock.strength(itf.tag));
+        }
+        let nn = mesh.node_count();
+        let mut node_springs = vec![[(NO_SPRING, 0.0); 2]; nn];
+        for (s, sp) in springs.iter().enumerate() {
+            for (side, sign) in [(0usize, -1.0), (1, 1.0)] {
+                let slot = &mut node_springs[sp.nodes[side] as usize];
+                let free = slot
+                    .iter()
+                    .position(|e| e.0 == NO_SPRING)
+                    .expect("a node touches at most two interfaces");
+                slot[free] = (s as u32, sign);
+            }
+        }
+        let fixed = pick_fixed_dofs(&mesh);
+        let mut model = Self {
+            mesh,
+            rock,
+            settings,
+            initial_stress,
+            materials: vec![d],
+            tri_material: vec![0; nt],
+            tri_area,
+            tri_grad,
+            springs,
+            strengths,
+            node_springs,
+            fixed,
+            row_stiffness: Vec::new(),
+        };
+        model.row_stiffness = model.gershgorin_rows();
+        model
+    }
+
+    /// Number of degrees of freedom (two per FDEM node).
+    pub fn dof_count(&self) -> usize {
+        6 * self.mesh.triangles.len()
+    }
+
+    /// Element stiffness K_e = A Bᵀ D B (6×6, DOF order u0, v0, u1, v1, u2, v2), N/m.
+    pub fn element_stiffness(&self, t: usize) -> [[f64; 6]; 6] {
+        let d = &self.materials[self.tri_material[t] as usize];
+        let g = &self.tri_grad[t];
+        let a = self.tri_area[t];
+        // B (3×6): rows ε_xx, ε_yy, γ_xy.
+        let mut b = [[0.0; 6]; 3];
+        for i in 0..3 {
+            b[0][2 * i] = g[i];
+            b[1][2 * i + 1] = g[3 + i];
+            b[2][2 * i] = g[3 + i];
+            b[2][2 * i + 1] = g[i];
+        }
+        let mut db = [[0.0; 6]; 3];
+        for r in 0..3 {
+            for c in 0..6 {
+                db[r][c] = (0..3).map(|k| d[r][k] * b[k][c]).sum();
+            }
+        }
+        let mut k = [[0.0; 6]; 6];
+        for r in 0..6 {
+            for c in 0..6 {
+                k[r][c] = a * (0..3).map(|m| b[m][r] * db[m][c]).sum::<f64>();
+            }
+        }
+        k
+    }
+
+    fn gershgorin_rows(&self) -> Vec<f64> {
+        let mut rows = vec![0.0; self.dof_count()];
+        for t in 0..self.mesh.triangles.len() {
+            let k = self.element_stiffness(t);
+            for r in 0..6 {
+                rows[6 * t + r] += k[r].iter().map(|v| v.abs()).sum::<f64>();
+            }
+        }
+        for sp in &self.springs {
+            let (n, t) = (sp.normal, sp.tangent());
+            let m = |i: usize, j: usize| sp.kn * n[i] * n[j] + sp.ks * t[i] * t[j];
+            for node in sp.nodes {
+                for i in 0..2 {
+                    rows[2 * node as usize + i] += 2.0 * (m(i, 0).abs() + m(i, 1).abs());
+                }
+            }
+        }
+        rows
+    }
+
+    /// Stress of triangle `t` for nodal displacements `u`: σ = σ0 + D B u, Pa.
+    pub fn element_stress(&self, u: &[f64], t: usize) -> Stress {
+        let eps = self.element_strain(u, t);
+        let d = &self.materials[self.tri_material[t] as usize];
+        let s = |r: usize| d[r][0] * eps[0] + d[r][1] * eps[1] + d[r][2] * eps[2];
+        Stress {
+            xx: self.initial_stress.xx + s(0),
+            yy: self.initial_stress.yy + s(1),
+            xy: self.initial_stress.xy + s(2),
+        }
+    }
+
+    /// Strain [ε_xx, ε_yy, γ_xy] of triangle `t`.
+    pub fn element_strain(&self, u: &[f64], t: usize) -> [f64; 3] {
+        let g = &self.tri_grad[t];
+        let ue = &u[6 * t..6 * t + 6];
+        let mut eps = [0.0; 3];
+        for i in 0..3 {
+            eps[0] += g[i] * ue[2 * i];
+            eps[1] += g[3 + i] * ue[2 * i + 1];
+            eps[2] += g[3 + i] * ue[2 * i] + g[i] * ue[2 * i + 1];
+        }
+        eps
+    }
+}
+
+/// Three degrees of freedom that remove the rigid-body modes: both components at the
+/// node nearest the lower-left corner and the vertical one at the node nearest the
+/// lower-right corner.
+fn pick_fixed_dofs(mesh: &Mesh) -> [Dof; 3] {
+    let nearest_node = |p: [f64; 2]| -> usize {
+        let v = mesh.nearest_vertex(p) as u32;
+        let t = mesh
+            .triangles
+            .iter()
+            .position(|tri| tri.contains(&v))
+            .expect("every vertex belongs to a triangle");
+        3 * t + mesh.triangles[t].iter().position(|&x| x == v).unwrap()
+    };
+    let a = nearest_node([0.0, 0.0]);
+    let b = nearest_node([mesh.width, 0.0]);
+    [2 * a, 2 * a + 1, 2 * b + 1]
+}
