@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod bench;
+mod run;
 
 #[derive(Parser)]
 #[command(
@@ -37,6 +38,36 @@ enum Command {
         #[arg(long = "case", value_name = "NAME")]
         cases: Vec<String>,
     },
+    /// Run a scenario (the built-in default when none is given).
+    ///
+    /// This version builds the mesh and the pre-stressed rock model and solves its initial
+    /// equilibrium with the scenario's solver; the coupled fluid-driven propagation is not
+    /// implemented yet. Writes DIR/summary.json.
+    ///
+    /// Examples:
+    ///   fracnet run
+    ///   fracnet run scenarios/default.toml --out results/base
+    Run {
+        /// Scenario file (TOML, see SCENARIO.md); default: the built-in Table 3 case.
+        scenario: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "fracnet-out")]
+        out: PathBuf,
+        /// Print plain lines only.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a scenario and print it resolved to SI with its mesh statistics.
+    ///
+    /// Exit status 0 when valid, 2 when refused (each problem printed with file, line and
+    /// key).
+    ///
+    /// Example:
+    ///   fracnet check scenarios/default.toml
+    Check {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+    },
     /// Time whole solves of the Sneddon case with each solver (one run each).
     ///
     /// Example:
@@ -55,6 +86,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Verify { json, cases } => verify(json, cases),
+        Command::Run {
+            scenario,
+            out,
+            quiet,
+        } => run::run(scenario.as_deref(), &out, quiet),
+        Command::Check { scenario } => run::check(&scenario),
         Command::Bench {
             sizes,
             dr_max_triangles,

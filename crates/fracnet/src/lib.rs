@@ -9,4 +9,5 @@ pub mod mechanics;
 pub mod mesh;
 pub mod output;
 pub mod reference;
+pub mod scenario;
 pub mod verify;

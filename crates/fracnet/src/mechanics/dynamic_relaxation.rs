@@ -19,8 +19,8 @@
 //!   [`MechError::NotConverged`] with the last iterate kept in the state.
 
 use super::{
-    external_forces, internal_forces_with, residual, target_residual, Loads, MechError, MechModel,
-    MechState, SolveReport, SolverKind,
+    external_forces, internal_forces_with, norm2, residual, target_residual, Loads, MechError,
+    MechModel, MechState, SolveReport, SolverKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -131,6 +131,7 @@ impl DynamicRelaxation {
                     return Ok(SolveReport {
                         iterations: it,
                         relative_residual: rel,
+                        residual_over_load: rn / norm2(&f_ext).max(f64::MIN_POSITIVE),
                         factorizations: 0,
                     });
                 }

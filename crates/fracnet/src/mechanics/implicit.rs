@@ -17,8 +17,8 @@
 //! contacts converge linearly.
 
 use super::{
-    external_forces, residual, spring_kinematics, spring_law, target_residual, Loads, MechError,
-    MechModel, MechState, Regime, SolveReport, SolverKind,
+    external_forces, norm2, residual, spring_kinematics, spring_law, target_residual, Loads,
+    MechError, MechModel, MechState, Regime, SolveReport, SolverKind,
 };
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
@@ -100,6 +100,7 @@ impl ImplicitSolver {
                 return Ok(SolveReport {
                     iterations: it,
                     relative_residual: rel,
+                    residual_over_load: rn / norm2(&f_ext).max(f64::MIN_POSITIVE),
                     factorizations,
                 });
             }

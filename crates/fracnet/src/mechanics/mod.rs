@@ -475,16 +475,22 @@ pub fn potential_energy(model: &MechModel, state: &MechState, u: &[f64], f_ext: 
 /// round-off of the far-field forces (1e-12 · ‖f_ext‖), which a pre-stressed
 /// equilibrium with nothing applied already sits at.
 pub fn target_residual(reference: f64, f_ext: &[f64], tol: f64) -> f64 {
-    let fnorm = f_ext.iter().map(|v| v * v).sum::<f64>().sqrt();
-    (tol * reference).max(1e-12 * fnorm)
+    (tol * reference).max(1e-12 * norm2(f_ext))
+}
+
+/// Euclidean norm.
+pub fn norm2(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
 /// Outcome of one quasi-static solve.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SolveReport {
     pub iterations: usize,
-    /// Final ‖r‖ / ‖r(u = 0)‖.
+    /// Final ‖r‖ / ‖r(u = 0)‖ (1 when nothing was applied beyond the far field).
     pub relative_residual: f64,
+    /// Final ‖r‖ / ‖f_ext‖: the out-of-balance force relative to all external forces.
+    pub residual_over_load: f64,
     /// Sparse factorisations made (implicit solver).
     pub factorizations: usize,
 }

@@ -30,7 +30,7 @@ use spade::{
 pub const SIZE_GROWTH: f64 = 0.25;
 /// Poisson-disk exclusion radius as a fraction of the target edge length; chosen so the
 /// mean Delaunay edge length matches the requested element size (checked by a test).
-pub const RADIUS_FRACTION: f64 = 0.78;
+pub const RADIUS_FRACTION: f64 = 0.72;
 /// Largest mesh accepted, triangles: beyond this the FDEM system (6 degrees of freedom
 /// per triangle, sparse factor) does not fit a 24 GiB machine.
 pub const MAX_TRIANGLES: usize = 2_000_000;

@@ -1,0 +1,134 @@
+//! `fracnet run` and `fracnet check`.
+
+use fracnet::mechanics::{MechModel, MechState, Solver, Stress};
+use fracnet::mesh::Mesh;
+use fracnet::scenario::Scenario;
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Loads a scenario or prints why not (exit status 2).
+fn load(path: Option<&Path>) -> Result<Scenario, ExitCode> {
+    match path {
+        None => Ok(Scenario::default_scenario()),
+        Some(p) => Scenario::from_file(p).map_err(|errors| {
+            for e in &errors {
+                eprintln!("error: {e}");
+            }
+            eprintln!(
+                "{} refused: {} problem(s); nothing was run",
+                p.display(),
+                errors.len()
+            );
+            ExitCode::from(2)
+        }),
+    }
+}
+
+pub fn check(path: &Path) -> ExitCode {
+    let s = match load(Some(path)) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&s).expect("scenario serialises")
+    );
+    match Mesh::build(&s.mesh_spec()) {
+        Ok(mesh) => {
+            let m = &mesh.stats;
+            println!(
+                "mesh: {} triangles, {} interfaces, {} nodes; min angle {:.1}° ({:.1}° away from constraint crossings); edge length mean {:.3} m (min {:.3}, max {:.3})",
+                m.triangles,
+                m.interfaces,
+                m.nodes,
+                m.min_angle_deg,
+                m.min_angle_away_from_crossings_deg,
+                m.mean_edge_length_m,
+                m.min_edge_length_m,
+                m.max_edge_length_m
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {}: mesh: {e}", path.display());
+            ExitCode::from(2)
+        }
+    }
+}
+
+pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
+    let start = Instant::now();
+    let s = match load(path) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    let say = |msg: &str| {
+        if !quiet {
+            eprintln!("{msg}");
+        }
+    };
+    say(&format!("scenario: {} ({})", s.name, s.file));
+    let mesh = match Mesh::build(&s.mesh_spec()) {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("error: {}: mesh: {e}", s.file);
+            return ExitCode::from(2);
+        }
+    };
+    let stats = mesh.stats.clone();
+    say(&format!(
+        "mesh: {} triangles, {} interfaces, min angle {:.1}°",
+        stats.triangles, stats.interfaces, stats.min_angle_deg
+    ));
+    let model = MechModel::new(
+        mesh,
+        s.rock(),
+        Stress::from_compressive(s.sxx, s.syy, s.sxy),
+        s.mechanics,
+    );
+    let mut state = MechState::initial(&model);
+    let mut solver = Solver::new(s.solver);
+    let t = Instant::now();
+    let report = solver.solve(&model, &mut state, &Default::default());
+    let solve_s = t.elapsed().as_secs_f64();
+    let (ok, report_json) = match &report {
+        Ok(r) => (true, serde_json::to_value(r).expect("report serialises")),
+        Err(e) => (false, serde_json::Value::String(e.to_string())),
+    };
+    let summary = serde_json::json!({
+        "scenario": s.name,
+        "scenario_file": s.file,
+        "fracnet_version": env!("CARGO_PKG_VERSION"),
+        "elements": stats.triangles,
+        "interfaces": stats.interfaces,
+        "nodes": stats.nodes,
+        "steps": 0,
+        "wall_time_s": start.elapsed().as_secs_f64(),
+        "mesh": stats,
+        "mechanics": {
+            "solver": s.solver.to_string(),
+            "initial_equilibrium": report_json,
+            "solve_s": solve_s,
+        },
+        "stage": "initial equilibrium only: coupled propagation is not implemented in this version",
+    });
+    let path = out.join("summary.json");
+    if let Err(e) = fracnet::output::write_atomic(
+        &path,
+        serde_json::to_string_pretty(&summary)
+            .expect("json")
+            .as_bytes(),
+    ) {
+        eprintln!("error: cannot write {}: {e}", path.display());
+        return ExitCode::from(1);
+    }
+    say(&format!("wrote {}", path.display()));
+    eprintln!("note: this version stops after the initial equilibrium (fluid-driven propagation is not implemented yet)");
+    if ok {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("error: initial equilibrium failed: {}", report.unwrap_err());
+        ExitCode::from(1)
+    }
+}

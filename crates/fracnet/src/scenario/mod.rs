@@ -1,0 +1,1535 @@
+//! Scenario files (TOML, the contract of SCENARIO.md): parsing, units, validation and
+//! resolution to SI.
+//!
+//! A file is refused before any work starts when it misses a required key, has an unknown
+//! key, a value of the wrong type, unit or dimension, or a value out of its physical range;
+//! every [`ScenarioError`] names the file, line, key, what is wrong and what would be right.
+
+pub mod units;
+
+use crate::material::Elasticity;
+use crate::mechanics::{InterfaceStrength, MechanicsSettings, SolverKind};
+use crate::mesh::{ConstraintSegment, InterfaceTag, MeshSpec, RefineZone};
+use serde::{Deserialize, Serialize};
+use units::{Dimension, Quantity};
+
+/// The built-in default scenario (dissertation Table 3, three clusters).
+pub const DEFAULT_SCENARIO: &str = include_str!("../../../../scenarios/default.toml");
+
+/// One problem in a scenario file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}:{}: {key}: {message}", line.map(|l| l.to_string()).unwrap_or_else(|| "?".into()))]
+pub struct ScenarioError {
+    pub file: String,
+    /// 1-based line, when it could be located.
+    pub line: Option<usize>,
+    /// Dotted key path, e.g. `rock.poisson_ratio` or `wells[0].clusters[1].at`.
+    pub key: String,
+    /// What is wrong and what would be right.
+    pub message: String,
+}
+
+// ---------------------------------------------------------------- raw (as written)
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    simulation: RawSimulation,
+    domain: RawDomain,
+    stress: RawStress,
+    rock: RawRock,
+    fluid: RawFluid,
+    #[serde(default)]
+    natural_fractures: Vec<RawNaturalFracture>,
+    natural_fracture_properties: Option<RawInterfaceProperties>,
+    #[serde(default)]
+    dfn_sets: Vec<toml::Value>,
+    bedding_planes: Option<RawBeddingPlanes>,
+    #[serde(default)]
+    wells: Vec<RawWell>,
+    #[serde(default)]
+    schedule: Vec<RawStep>,
+    #[serde(default)]
+    solver: RawSolver,
+    #[serde(default)]
+    output: RawOutput,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawSimulation {
+    name: String,
+    #[serde(default = "default_seed")]
+    seed: u64,
+    output_interval: Option<Quantity>,
+    end_time: Option<Quantity>,
+}
+
+fn default_seed() -> u64 {
+    42
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawDomain {
+    width: Quantity,
+    height: Quantity,
+    element_size: Quantity,
+    thickness: Quantity,
+    #[serde(default)]
+    refine: Vec<RawRefine>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawRefine {
+    center: [f64; 2],
+    radius: Quantity,
+    element_size: Quantity,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawStress {
+    sxx: Quantity,
+    syy: Quantity,
+    sxy: Option<Quantity>,
+    pore_pressure: Quantity,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawRock {
+    youngs_modulus: Option<Quantity>,
+    poisson_ratio: Option<f64>,
+    elasticity: Option<toml::Value>,
+    #[serde(default = "default_density")]
+    density: f64,
+    tensile_strength: Quantity,
+    cohesion: Quantity,
+    friction_angle: f64,
+    residual_friction_angle: Option<f64>,
+    permeability: Quantity,
+    porosity: f64,
+    compressibility: Option<Quantity>,
+    fracture_toughness: Option<Quantity>,
+}
+
+fn default_density() -> f64 {
+    2600.0
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawFluid {
+    viscosity: Quantity,
+    reservoir_viscosity: Option<Quantity>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawInterfaceProperties {
+    tensile_strength: Option<Quantity>,
+    cohesion: Option<Quantity>,
+    friction_angle: Option<f64>,
+    residual_friction_angle: Option<f64>,
+    dilation_angle: Option<f64>,
+    permeability: Option<Quantity>,
+    porosity: Option<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawNaturalFracture {
+    from: [f64; 2],
+    to: [f64; 2],
+    #[serde(flatten)]
+    properties: RawInterfaceProperties,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawBeddingPlanes {
+    spacing: Quantity,
+    dip: f64,
+    #[serde(default)]
+    offset: f64,
+    #[serde(flatten)]
+    properties: RawInterfaceProperties,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawWell {
+    name: String,
+    path: Vec<[f64; 2]>,
+    clusters: Vec<RawCluster>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawCluster {
+    name: String,
+    at: [f64; 2],
+    perforations: Option<RawPerforations>,
+    initial_fracture: Option<RawFlaw>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawPerforations {
+    count: u32,
+    diameter: Quantity,
+    #[serde(default = "default_cd")]
+    discharge_coefficient: f64,
+}
+
+fn default_cd() -> f64 {
+    0.8
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawFlaw {
+    half_length: Quantity,
+    angle: f64,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawStep {
+    clusters: Vec<String>,
+    rate: Quantity,
+    duration: Option<Quantity>,
+    volume: Option<Quantity>,
+    shut_in: Option<Quantity>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawSolver {
+    mechanics: Option<SolverKind>,
+    picard_relaxation: Option<f64>,
+    picard_tolerance: Option<f64>,
+    max_time_step: Option<Quantity>,
+    threads: Option<usize>,
+    spring_thickness_fraction: Option<f64>,
+    dr_tolerance: Option<f64>,
+    dr_max_iterations: Option<usize>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawOutput {
+    maps: Option<Vec<String>>,
+    vtk: Option<bool>,
+    effective_width: Option<Quantity>,
+}
+
+// ---------------------------------------------------------------- resolved (SI)
+
+/// Strength, friction and flow properties of an interface family, SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct InterfaceProperties {
+    pub strength: InterfaceStrength,
+    /// Dilation angle on shear slip, degrees.
+    pub dilation_angle_deg: f64,
+    /// Permeability of the intact interface, m².
+    pub permeability: f64,
+    pub porosity: f64,
+}
+
+/// A perforation cluster.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Cluster {
+    pub name: String,
+    pub well: usize,
+    /// Position, m.
+    pub at: [f64; 2],
+    /// Initial flaw: half-length (m) and angle from +x (degrees).
+    pub flaw_half_length: f64,
+    pub flaw_angle_deg: f64,
+    /// Limited-entry perforations: (count, diameter m, discharge coefficient).
+    pub perforations: Option<(u32, f64, f64)>,
+}
+
+/// A well.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Well {
+    pub name: String,
+    pub path: Vec<[f64; 2]>,
+}
+
+/// A pumping step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Step {
+    /// Cluster indices pumped together.
+    pub clusters: Vec<usize>,
+    /// Total rate, m³/s.
+    pub rate: f64,
+    /// Pumping time, s.
+    pub duration: f64,
+    /// Pause after the step, s.
+    pub shut_in: f64,
+}
+
+/// A validated scenario in SI units with every default filled in.
+#[derive(Debug, Clone, Serialize)]
+pub struct Scenario {
+    pub file: String,
+    pub name: String,
+    pub seed: u64,
+    pub output_interval: f64,
+    pub end_time: f64,
+    pub width: f64,
+    pub height: f64,
+    pub element_size: f64,
+    pub thickness: f64,
+    pub refine: Vec<RefineZone>,
+    /// Far-field total stresses, compression positive, Pa.
+    pub sxx: f64,
+    pub syy: f64,
+    pub sxy: f64,
+    pub pore_pressure: f64,
+    pub elasticity: Elasticity,
+    pub density: f64,
+    pub matrix: InterfaceProperties,
+    pub compressibility: f64,
+    pub fracture_toughness: Option<f64>,
+    pub viscosity: f64,
+    pub reservoir_viscosity: f64,
+    /// Natural fracture segments (m) with their properties.
+    pub natural_fractures: Vec<([f64; 2], [f64; 2], InterfaceProperties)>,
+    /// Bedding plane segments clipped to the domain, with the set's properties.
+    pub bedding_planes: Vec<([f64; 2], [f64; 2])>,
+    pub bedding_properties: Option<InterfaceProperties>,
+    pub wells: Vec<Well>,
+    pub clusters: Vec<Cluster>,
+    pub schedule: Vec<Step>,
+    pub solver: SolverKind,
+    pub mechanics: MechanicsSettings,
+    pub picard_relaxation: f64,
+    pub picard_tolerance: f64,
+    pub max_time_step: f64,
+    pub threads: usize,
+    pub maps: Vec<String>,
+    pub vtk: bool,
+    /// Propped-width threshold, m.
+    pub effective_width: f64,
+}
+
+/// Map names `[output] maps` accepts.
+pub const MAP_NAMES: [&str; 5] = [
+    "pressure",
+    "width",
+    "failure_mode",
+    "stress_xx",
+    "stress_yy",
+];
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn from_file(path: &std::path::Path) -> Result<Scenario, Vec<ScenarioError>> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            vec![ScenarioError {
+                file: file.clone(),
+                line: None,
+                key: "(file)".into(),
+                message: format!("cannot read the scenario: {e}"),
+            }]
+        })?;
+        Scenario::from_str(&text, &file)
+    }
+
+    /// Parses and validates scenario text; `file` names it in messages.
+    pub fn from_str(text: &str, file: &str) -> Result<Scenario, Vec<ScenarioError>> {
+        let raw: RawScenario = toml::from_str(text).map_err(|e| vec![toml_error(e, text, file)])?;
+        let mut r = Resolver {
+            text,
+            file,
+            errors: Vec::new(),
+        };
+        let s = r.resolve(raw);
+        if r.errors.is_empty() {
+            Ok(s)
+        } else {
+            Err(r.errors)
+        }
+    }
+
+    /// The built-in default scenario.
+    pub fn default_scenario() -> Scenario {
+        Scenario::from_str(DEFAULT_SCENARIO, "(built-in default)")
+            .expect("the built-in scenario is valid")
+    }
+
+    /// Every weakness inserted into the mesh as a constraint.
+    pub fn constraints(&self) -> Vec<ConstraintSegment> {
+        let mut out: Vec<ConstraintSegment> = self
+            .natural_fractures
+            .iter()
+            .enumerate()
+            .map(|(i, (a, b, _))| ConstraintSegment {
+                from: *a,
+                to: *b,
+                tag: InterfaceTag::NaturalFracture(i as u32),
+            })
+            .collect();
+        out.extend(
+            self.bedding_planes
+                .iter()
+                .enumerate()
+                .map(|(i, (a, b))| ConstraintSegment {
+                    from: *a,
+                    to: *b,
+                    tag: InterfaceTag::BeddingPlane(i as u32),
+                }),
+        );
+        out
+    }
+
+    /// The mesh specification: domain, constraints, cluster points, seed.
+    pub fn mesh_spec(&self) -> MeshSpec {
+        MeshSpec {
+            width: self.width,
+            height: self.height,
+            element_size: self.element_size,
+            refine: self.refine.clone(),
+            constraints: self.constraints(),
+            points: self.clusters.iter().map(|c| c.at).collect(),
+            seed: self.seed,
+            min_angle_deg: 25.0,
+        }
+    }
+
+    /// The rock of the mechanical model.
+    pub fn rock(&self) -> crate::mechanics::Rock {
+        crate::mechanics::Rock {
+            elasticity: self.elasticity.clone(),
+            density: self.density,
+            matrix: self.matrix.strength,
+            natural_fractures: self
+                .natural_fractures
+                .iter()
+                .map(|(_, _, p)| p.strength)
+                .collect(),
+            bedding_planes: self.bedding_properties.iter().map(|p| p.strength).collect(),
+        }
+    }
+}
+
+/// Line number (1-based) of byte offset `pos` in `text`.
+fn line_of(text: &str, pos: usize) -> usize {
+    text[..pos.min(text.len())].matches('\n').count() + 1
+}
+
+fn toml_error(e: toml::de::Error, text: &str, file: &str) -> ScenarioError {
+    let line = e.span().map(|s| line_of(text, s.start));
+    let key = e
+        .span()
+        .map(|s| text[s.clone()].trim().trim_matches('"').to_string())
+        .filter(|k| !k.is_empty() && k.len() < 60 && !k.contains('\n'))
+        .unwrap_or_else(|| "(syntax)".into());
+    let message = e.message().trim().replace('\n', " ");
+    let hint = if message.contains("unknown field") {
+        " (check the spelling against SCENARIO.md)"
+    } else if message.contains("missing field") {
+        " (add it: see SCENARIO.md for its meaning and unit)"
+    } else {
+        ""
+    };
+    ScenarioError {
+        file: file.into(),
+        line,
+        key,
+        message: format!("{message}{hint}"),
+    }
+}
+
+struct Resolver<'a> {
+    text: &'a str,
+    file: &'a str,
+    errors: Vec<ScenarioError>,
+}
+
+impl Resolver<'_> {
+    /// Finds the line of `key` (last path segment) inside table `table` (the `index`-th
+    /// occurrence for arrays of tables).
+    fn locate(&self, table: &str, index: usize, key: &str) -> Option<usize> {
+        let mut seen = 0usize;
+        let mut inside = table.is_empty();
+        let mut table_line = None;
+        for (i, line) in self.text.lines().enumerate() {
+            let t = line.trim();
+            if t.starts_with('[') {
+                let name = t.trim_matches(|c| c == '[' || c == ']').trim();
+                let name = name.split(']').next().unwrap_or("").trim();
+                if name == table {
+                    if seen == index {
+                        inside = true;
+                        table_line = Some(i + 1);
+                    } else {
+                        inside = false;
+                    }
+                    seen += 1;
+                } else {
+                    inside = false;
+                }
+                continue;
+            }
+            if inside {
+                let k = t.split('=').next().unwrap_or("").trim();
+                if k == key || t.contains(&format!("{key} =")) || t.contains(&format!("{key}=")) {
+                    return Some(i + 1);
+                }
+            }
+        }
+        table_line
+    }
+
+    fn err(&mut self, table: &str, index: usize, key: &str, path: String, message: String) {
+        let line = self.locate(table, index, key);
+        self.errors.push(ScenarioError {
+            file: self.file.into(),
+            line,
+            key: path,
+            message,
+        });
+    }
+
+    /// A quantity in SI, checked against a range; records an error and returns NaN.
+    fn q(
+        &mut self,
+        table: &str,
+        index: usize,
+        key: &str,
+        path: &str,
+        q: &Quantity,
+        dim: Dimension,
+        range: Range,
+    ) -> f64 {
+        match q.si(dim) {
+            Ok(v) => {
+                if let Some(msg) = range.check(v) {
+                    self.err(
+                        table,
+                        index,
+                        key,
+                        path.into(),
+                        format!("{v} {} is out of range: {msg}", dim.si()),
+                    );
+                    f64::NAN
+                } else {
+                    v
+                }
+            }
+            Err(e) => {
+                self.err(
+                    table,
+                    index,
+                    key,
+                    path.into(),
+                    format!("{e} (expected {}, SI unit {})", dim.examples(), dim.si()),
+                );
+                f64::NAN
+            }
+        }
+    }
+
+    fn num(
+        &mut self,
+        table: &str,
+        index: usize,
+        key: &str,
+        path: &str,
+        v: f64,
+        range: Range,
+    ) -> f64 {
+        if !v.is_finite() {
+            self.err(
+                table,
+                index,
+                key,
+                path.into(),
+                "the value is not a finite number".into(),
+            );
+            return f64::NAN;
+        }
+        if let Some(msg) = range.check(v) {
+            self.err(
+                table,
+                index,
+                key,
+                path.into(),
+                format!("{v} is out of range: {msg}"),
+            );
+            return f64::NAN;
+        }
+        v
+    }
+
+    fn point(
+        &mut self,
+        table: &str,
+        index: usize,
+        key: &str,
+        path: &str,
+        p: [f64; 2],
+        w: f64,
+        h: f64,
+    ) -> [f64; 2] {
+        if !p.iter().all(|c| c.is_finite()) {
+            self.err(
+                table,
+                index,
+                key,
+                path.into(),
+                "coordinates must be finite numbers".into(),
+            );
+        } else if !(p[0] >= 0.0 && p[0] <= w && p[1] >= 0.0 && p[1] <= h) {
+            self.err(
+                table,
+                index,
+                key,
+                path.into(),
+                format!(
+                    "point [{}, {}] lies outside the domain [0, {w}] × [0, {h}] m",
+                    p[0], p[1]
+                ),
+            );
+        }
+        p
+    }
+
+    fn interface(
+        &mut self,
+        table: &str,
+        index: usize,
+        prefix: &str,
+        raw: &RawInterfaceProperties,
+        base: &InterfaceProperties,
+    ) -> InterfaceProperties {
+        let pressure = |r: &mut Self, key: &str, q: &Option<Quantity>, d: f64| match q {
+            Some(q) => r.q(
+                table,
+                index,
+                key,
+                &format!("{prefix}.{key}"),
+                q,
+                Dimension::Pressure,
+                Range::NonNegative,
+            ),
+            None => d,
+        };
+        let tensile = pressure(
+            self,
+            "tensile_strength",
+            &raw.tensile_strength,
+            base.strength.tensile_strength,
+        );
+        let cohesion = pressure(self, "cohesion", &raw.cohesion, base.strength.cohesion);
+        let friction = match raw.friction_angle {
+            Some(v) => self.num(
+                table,
+                index,
+                "friction_angle",
+                &format!("{prefix}.friction_angle"),
+                v,
+                Range::Angle,
+            ),
+            None => base.strength.friction_angle_deg,
+        };
+        let residual = match raw.residual_friction_angle {
+            Some(v) => self.num(
+                table,
+                index,
+                "residual_friction_angle",
+                &format!("{prefix}.residual_friction_angle"),
+                v,
+                Range::Angle,
+            ),
+            None => friction,
+        };
+        let dilation = match raw.dilation_angle {
+            Some(v) => self.num(
+                table,
+                index,
+                "dilation_angle",
+                &format!("{prefix}.dilation_angle"),
+                v,
+                Range::Angle,
+            ),
+            None => base.dilation_angle_deg,
+        };
+        let permeability = match &raw.permeability {
+            Some(q) => self.q(
+                table,
+                index,
+                "permeability",
+                &format!("{prefix}.permeability"),
+                q,
+                Dimension::Permeability,
+                Range::NonNegative,
+            ),
+            None => base.permeability,
+        };
+        let porosity = match raw.porosity {
+            Some(v) => self.num(
+                table,
+                index,
+                "porosity",
+                &format!("{prefix}.porosity"),
+                v,
+                Range::Fraction,
+            ),
+            None => base.porosity,
+        };
+        InterfaceProperties {
+            strength: InterfaceStrength {
+                tensile_strength: tensile,
+                cohesion,
+                friction_angle_deg: friction,
+                residual_friction_angle_deg: residual,
+            },
+            dilation_angle_deg: dilation,
+            permeability,
+            porosity,
+        }
+    }
+
+    fn resolve(&mut self, raw: RawScenario) -> Scenario {
+        use Dimension as D;
+        use Range as R;
+        let sim = &raw.simulation;
+        let output_interval = match &sim.output_interval {
+            Some(q) => self.q(
+                "simulation",
+                0,
+                "output_interval",
+                "simulation.output_interval",
+                q,
+                D::Time,
+                R::Positive,
+            ),
+            None => 5.0,
+        };
+        let dom = &raw.domain;
+        let width = self.q(
+            "domain",
+            0,
+            "width",
+            "domain.width",
+            &dom.width,
+            D::Length,
+            R::Positive,
+        );
+        let height = self.q(
+            "domain",
+            0,
+            "height",
+            "domain.height",
+            &dom.height,
+            D::Length,
+            R::Positive,
+        );
+        let element_size = self.q(
+            "domain",
+            0,
+            "element_size",
+            "domain.element_size",
+            &dom.element_size,
+            D::Length,
+            R::Positive,
+        );
+        let thickness = self.q(
+            "domain",
+            0,
+            "thickness",
+            "domain.thickness",
+            &dom.thickness,
+            D::Length,
+            R::Positive,
+        );
+        if element_size.is_finite()
+            && width.is_finite()
+            && height.is_finite()
+            && element_size > 0.5 * width.min(height)
+        {
+            self.err(
+                "domain",
+                0,
+                "element_size",
+                "domain.element_size".into(),
+                format!(
+                    "{element_size} m is larger than half the smaller side of the domain ({} m)",
+                    0.5 * width.min(height)
+                ),
+            );
+        }
+        let mut refine = Vec::new();
+        for (i, z) in dom.refine.iter().enumerate() {
+            let p = format!("domain.refine[{i}]");
+            let radius = self.q(
+                "domain",
+                0,
+                "refine",
+                &format!("{p}.radius"),
+                &z.radius,
+                D::Length,
+                R::Positive,
+            );
+            let size = self.q(
+                "domain",
+                0,
+                "refine",
+                &format!("{p}.element_size"),
+                &z.element_size,
+                D::Length,
+                R::Positive,
+            );
+            let center = self.point(
+                "domain",
+                0,
+                "refine",
+                &format!("{p}.center"),
+                z.center,
+                width,
+                height,
+            );
+            refine.push(RefineZone {
+                center,
+                radius,
+                element_size: size,
+            });
+        }
+        let st = &raw.stress;
+        let sxx = self.q(
+            "stress",
+            0,
+            "sxx",
+            "stress.sxx",
+            &st.sxx,
+            D::Pressure,
+            R::Any,
+        );
+        let syy = self.q(
+            "stress",
+            0,
+            "syy",
+            "stress.syy",
+            &st.syy,
+            D::Pressure,
+            R::Any,
+        );
+        let sxy = match &st.sxy {
+            Some(q) => self.q("stress", 0, "sxy", "stress.sxy", q, D::Pressure, R::Any),
+            None => 0.0,
+        };
+        let pore_pressure = self.q(
+            "stress",
+            0,
+            "pore_pressure",
+            "stress.pore_pressure",
+            &st.pore_pressure,
+            D::Pressure,
+            R::NonNegative,
+        );
+        let rock = &raw.rock;
+        let elasticity = match (&rock.elasticity, &rock.youngs_modulus, rock.poisson_ratio) {
+            (Some(v), None, None) => match v.clone().try_into::<Elasticity>() {
+                Ok(e) => e,
+                Err(e) => {
+                    self.err("rock", 0, "elasticity", "rock.elasticity".into(), format!("{} (kinds: isotropic, transversely_isotropic, orthotropic; moduli in Pa as numbers)", e.message()));
+                    Elasticity::isotropic(1.0, 0.0)
+                }
+            },
+            (None, Some(e), Some(nu)) => {
+                let e = self.q(
+                    "rock",
+                    0,
+                    "youngs_modulus",
+                    "rock.youngs_modulus",
+                    e,
+                    D::Pressure,
+                    R::Positive,
+                );
+                let nu = self.num(
+                    "rock",
+                    0,
+                    "poisson_ratio",
+                    "rock.poisson_ratio",
+                    nu,
+                    R::Poisson,
+                );
+                Elasticity::isotropic(e, nu)
+            }
+            _ => {
+                self.err(
+                    "rock",
+                    0,
+                    "youngs_modulus",
+                    "rock.youngs_modulus".into(),
+                    "give either youngs_modulus and poisson_ratio (isotropic) or elasticity = { kind = ... }, not both and not neither".into(),
+                );
+                Elasticity::isotropic(1.0, 0.0)
+            }
+        };
+        if let Err(e) = elasticity.validate() {
+            if self.errors.is_empty() {
+                self.err(
+                    "rock",
+                    0,
+                    "elasticity",
+                    "rock.elasticity".into(),
+                    e.to_string(),
+                );
+            }
+        }
+        let density = self.num(
+            "rock",
+            0,
+            "density",
+            "rock.density",
+            rock.density,
+            R::Positive,
+        );
+        let base = InterfaceProperties {
+            strength: InterfaceStrength::new(0.0, 0.0, 30.0),
+            dilation_angle_deg: 0.0,
+            permeability: 0.0,
+            porosity: 0.0,
+        };
+        let matrix_raw = RawInterfaceProperties {
+            tensile_strength: Some(rock.tensile_strength.clone()),
+            cohesion: Some(rock.cohesion.clone()),
+            friction_angle: Some(rock.friction_angle),
+            residual_friction_angle: rock.residual_friction_angle,
+            dilation_angle: None,
+            permeability: Some(rock.permeability.clone()),
+            porosity: Some(rock.porosity),
+        };
+        let matrix = self.interface("rock", 0, "rock", &matrix_raw, &base);
+        let compressibility = match &rock.compressibility {
+            Some(q) => self.q(
+                "rock",
+                0,
+                "compressibility",
+                "rock.compressibility",
+                q,
+                D::Compressibility,
+                R::NonNegative,
+            ),
+            None => 1e-9,
+        };
+        let fracture_toughness = rock.fracture_toughness.as_ref().map(|q| {
+            self.q(
+                "rock",
+                0,
+                "fracture_toughness",
+                "rock.fracture_toughness",
+                q,
+                D::Toughness,
+                R::Positive,
+            )
+        });
+        let fl = &raw.fluid;
+        let viscosity = self.q(
+            "fluid",
+            0,
+            "viscosity",
+            "fluid.viscosity",
+            &fl.viscosity,
+            D::Viscosity,
+            R::Positive,
+        );
+        let reservoir_viscosity = match &fl.reservoir_viscosity {
+            Some(q) => self.q(
+                "fluid",
+                0,
+                "reservoir_viscosity",
+                "fluid.reservoir_viscosity",
+                q,
+                D::Viscosity,
+                R::Positive,
+            ),
+            None => 2e-5,
+        };
+        let nf_default = match &raw.natural_fracture_properties {
+            Some(p) => self.interface(
+                "natural_fracture_properties",
+                0,
+                "natural_fracture_properties",
+                p,
+                &matrix,
+            ),
+            None => matrix,
+        };
+        let mut natural_fractures = Vec::new();
+        for (i, nf) in raw.natural_fractures.iter().enumerate() {
+            let p = format!("natural_fractures[{i}]");
+            let a = self.point(
+                "natural_fractures",
+                i,
+                "from",
+                &format!("{p}.from"),
+                nf.from,
+                width,
+                height,
+            );
+            let b = self.point(
+                "natural_fractures",
+                i,
+                "to",
+                &format!("{p}.to"),
+                nf.to,
+                width,
+                height,
+            );
+            let props = self.interface("natural_fractures", i, &p, &nf.properties, &nf_default);
+            natural_fractures.push((a, b, props));
+        }
+        if !raw.dfn_sets.is_empty() {
+            self.err(
+                "dfn_sets",
+                0,
+                "count",
+                "dfn_sets".into(),
+                "generated natural-fracture sets are not available in this version; list the fractures as [[natural_fractures]] segments".into(),
+            );
+        }
+        let (bedding_planes, bedding_properties) = match &raw.bedding_planes {
+            Some(bp) => {
+                let spacing = self.q(
+                    "bedding_planes",
+                    0,
+                    "spacing",
+                    "bedding_planes.spacing",
+                    &bp.spacing,
+                    D::Length,
+                    R::Positive,
+                );
+                let dip = self.num(
+                    "bedding_planes",
+                    0,
+                    "dip",
+                    "bedding_planes.dip",
+                    bp.dip,
+                    R::Dip,
+                );
+                let props = self.interface(
+                    "bedding_planes",
+                    0,
+                    "bedding_planes",
+                    &bp.properties,
+                    &matrix,
+                );
+                let segs = if spacing.is_finite()
+                    && dip.is_finite()
+                    && width.is_finite()
+                    && height.is_finite()
+                {
+                    bedding_segments(width, height, spacing, dip, bp.offset)
+                } else {
+                    Vec::new()
+                };
+                (segs, Some(props))
+            }
+            None => (Vec::new(), None),
+        };
+        let mut wells = Vec::new();
+        let mut clusters: Vec<Cluster> = Vec::new();
+        for (w, well) in raw.wells.iter().enumerate() {
+            let p = format!("wells[{w}]");
+            if well.path.len() < 2 {
+                self.err(
+                    "wells",
+                    w,
+                    "path",
+                    format!("{p}.path"),
+                    "a well path needs at least two points".into(),
+                );
+            }
+            for (k, pt) in well.path.iter().enumerate() {
+                self.point(
+                    "wells",
+                    w,
+                    "path",
+                    &format!("{p}.path[{k}]"),
+                    *pt,
+                    width,
+                    height,
+                );
+            }
+            if wells.iter().any(|x: &Well| x.name == well.name) {
+                self.err(
+                    "wells",
+                    w,
+                    "name",
+                    format!("{p}.name"),
+                    format!("well name '{}' is used twice", well.name),
+                );
+            }
+            for (c, cl) in well.clusters.iter().enumerate() {
+                let cp = format!("{p}.clusters[{c}]");
+                let at = self.point(
+                    "wells",
+                    w,
+                    "clusters",
+                    &format!("{cp}.at"),
+                    cl.at,
+                    width,
+                    height,
+                );
+                let off = well
+                    .path
+                    .windows(2)
+                    .map(|s| crate::mesh::geometry::point_segment_distance(at, s[0], s[1]))
+                    .fold(f64::INFINITY, f64::min);
+                if well.path.len() >= 2 && off > 1e-6 * width.max(height) {
+                    self.err(
+                        "wells",
+                        w,
+                        "clusters",
+                        format!("{cp}.at"),
+                        format!("cluster '{}' at [{}, {}] is {off:.3} m off the path of well '{}': put it on the well", cl.name, at[0], at[1], well.name),
+                    );
+                }
+                if clusters.iter().any(|x| x.name == cl.name) {
+                    self.err(
+                        "wells",
+                        w,
+                        "clusters",
+                        format!("{cp}.name"),
+                        format!("cluster name '{}' is used twice", cl.name),
+                    );
+                }
+                let (half, angle) = match &cl.initial_fracture {
+                    Some(f) => {
+                        let h = self.q(
+                            "wells",
+                            w,
+                            "clusters",
+                            &format!("{cp}.initial_fracture.half_length"),
+                            &f.half_length,
+                            D::Length,
+                            R::Positive,
+                        );
+                        (
+                            h,
+                            self.num(
+                                "wells",
+                                w,
+                                "clusters",
+                                &format!("{cp}.initial_fracture.angle"),
+                                f.angle,
+                                R::Dip,
+                            ),
+                        )
+                    }
+                    None => {
+                        // Along the largest far-field compression (normal to the smallest):
+                        // ½ atan2(2 s_xy, s_xx − s_yy) is the direction of the largest.
+                        let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+                        (2.0 * element_size, theta.to_degrees())
+                    }
+                };
+                let perforations = cl.perforations.as_ref().map(|pf| {
+                    let d = self.q(
+                        "wells",
+                        w,
+                        "clusters",
+                        &format!("{cp}.perforations.diameter"),
+                        &pf.diameter,
+                        D::Length,
+                        R::Positive,
+                    );
+                    let cd = self.num(
+                        "wells",
+                        w,
+                        "clusters",
+                        &format!("{cp}.perforations.discharge_coefficient"),
+                        pf.discharge_coefficient,
+                        R::UnitInterval,
+                    );
+                    (pf.count, d, cd)
+                });
+                clusters.push(Cluster {
+                    name: cl.name.clone(),
+                    well: w,
+                    at,
+                    flaw_half_length: half,
+                    flaw_angle_deg: angle,
+                    perforations,
+                });
+            }
+            wells.push(Well {
+                name: well.name.clone(),
+                path: well.path.clone(),
+            });
+        }
+        let mut schedule = Vec::new();
+        for (i, step) in raw.schedule.iter().enumerate() {
+            let p = format!("schedule[{i}]");
+            let mut idx = Vec::new();
+            for name in &step.clusters {
+                match clusters.iter().position(|c| &c.name == name) {
+                    Some(k) => idx.push(k),
+                    None => {
+                        let known: Vec<&str> = clusters.iter().map(|c| c.name.as_str()).collect();
+                        self.err(
+                            "schedule",
+                            i,
+                            "clusters",
+                            format!("{p}.clusters"),
+                            format!("unknown cluster '{name}' (known: {})", known.join(", ")),
+                        );
+                    }
+                }
+            }
+            if step.clusters.is_empty() {
+                self.err(
+                    "schedule",
+                    i,
+                    "clusters",
+                    format!("{p}.clusters"),
+                    "a step must pump at least one cluster".into(),
+                );
+            }
+            let rate = self.q(
+                "schedule",
+                i,
+                "rate",
+                &format!("{p}.rate"),
+                &step.rate,
+                D::Rate,
+                R::Positive,
+            );
+            let duration = match (&step.duration, &step.volume) {
+                (Some(d), None) => self.q(
+                    "schedule",
+                    i,
+                    "duration",
+                    &format!("{p}.duration"),
+                    d,
+                    D::Time,
+                    R::Positive,
+                ),
+                (None, Some(v)) => {
+                    self.q(
+                        "schedule",
+                        i,
+                        "volume",
+                        &format!("{p}.volume"),
+                        v,
+                        D::Volume,
+                        R::Positive,
+                    ) / rate
+                }
+                _ => {
+                    self.err(
+                        "schedule",
+                        i,
+                        "rate",
+                        format!("{p}.duration"),
+                        "give exactly one of duration or volume".into(),
+                    );
+                    f64::NAN
+                }
+            };
+            let shut_in = match &step.shut_in {
+                Some(q) => self.q(
+                    "schedule",
+                    i,
+                    "shut_in",
+                    &format!("{p}.shut_in"),
+                    q,
+                    D::Time,
+                    R::NonNegative,
+                ),
+                None => 0.0,
+            };
+            schedule.push(Step {
+                clusters: idx,
+                rate,
+                duration,
+                shut_in,
+            });
+        }
+        let pumped: f64 = schedule.iter().map(|s| s.duration + s.shut_in).sum();
+        let end_time = match &sim.end_time {
+            Some(q) => self.q(
+                "simulation",
+                0,
+                "end_time",
+                "simulation.end_time",
+                q,
+                D::Time,
+                R::Positive,
+            ),
+            None => pumped,
+        };
+        let sv = &raw.solver;
+        let mut mechanics = MechanicsSettings::default();
+        if let Some(b) = sv.spring_thickness_fraction {
+            mechanics.spring_thickness_fraction = self.num(
+                "solver",
+                0,
+                "spring_thickness_fraction",
+                "solver.spring_thickness_fraction",
+                b,
+                R::OpenUnit,
+            );
+        }
+        if let Some(t) = sv.dr_tolerance {
+            mechanics.dr_tolerance = self.num(
+                "solver",
+                0,
+                "dr_tolerance",
+                "solver.dr_tolerance",
+                t,
+                R::OpenUnit,
+            );
+        }
+        if let Some(n) = sv.dr_max_iterations {
+            mechanics.dr_max_iterations = n;
+        }
+        let picard_relaxation = match sv.picard_relaxation {
+            Some(v) => self.num(
+                "solver",
+                0,
+                "picard_relaxation",
+                "solver.picard_relaxation",
+                v,
+                R::Relaxation,
+            ),
+            None => 0.3,
+        };
+        let picard_tolerance = match sv.picard_tolerance {
+            Some(v) => self.num(
+                "solver",
+                0,
+                "picard_tolerance",
+                "solver.picard_tolerance",
+                v,
+                R::OpenUnit,
+            ),
+            None => 1e-4,
+        };
+        let max_time_step = match &sv.max_time_step {
+            Some(q) => self.q(
+                "solver",
+                0,
+                "max_time_step",
+                "solver.max_time_step",
+                q,
+                D::Time,
+                R::Positive,
+            ),
+            None => 1.0,
+        };
+        let out = &raw.output;
+        let maps = out
+            .maps
+            .clone()
+            .unwrap_or_else(|| MAP_NAMES.iter().map(|s| s.to_string()).collect());
+        for m in &maps {
+            if !MAP_NAMES.contains(&m.as_str()) {
+                self.err(
+                    "output",
+                    0,
+                    "maps",
+                    "output.maps".into(),
+                    format!("unknown map '{m}' (known: {})", MAP_NAMES.join(", ")),
+                );
+            }
+        }
+        let effective_width = match &out.effective_width {
+            Some(q) => self.q(
+                "output",
+                0,
+                "effective_width",
+                "output.effective_width",
+                q,
+                D::Length,
+                R::NonNegative,
+            ),
+            None => 318e-6,
+        };
+        Scenario {
+            file: self.file.into(),
+            name: sim.name.clone(),
+            seed: sim.seed,
+            output_interval,
+            end_time,
+            width,
+            height,
+            element_size,
+            thickness,
+            refine,
+            sxx,
+            syy,
+            sxy,
+            pore_pressure,
+            elasticity,
+            density,
+            matrix,
+            compressibility,
+            fracture_toughness,
+            viscosity,
+            reservoir_viscosity,
+            natural_fractures,
+            bedding_planes,
+            bedding_properties,
+            wells,
+            clusters,
+            schedule,
+            solver: sv.mechanics.unwrap_or_default(),
+            mechanics,
+            picard_relaxation,
+            picard_tolerance,
+            max_time_step,
+            threads: sv.threads.unwrap_or(0),
+            maps,
+            vtk: out.vtk.unwrap_or(true),
+            effective_width,
+        }
+    }
+}
+
+/// Parallel bedding planes across the domain: lines at `dip` degrees from +x, `spacing`
+/// apart (measured normal to the planes), the first crossing x = 0 at y = `offset`;
+/// clipped to the domain.
+pub fn bedding_segments(
+    width: f64,
+    height: f64,
+    spacing: f64,
+    dip: f64,
+    offset: f64,
+) -> Vec<([f64; 2], [f64; 2])> {
+    let (s, c) = dip.to_radians().sin_cos();
+    let n = [-s, c]; // unit normal of the planes
+                     // Planes: n·p = d, with d = n·(0, offset) + k spacing.
+    let d0 = n[1] * offset;
+    let corners = [[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]];
+    let ds: Vec<f64> = corners.iter().map(|p| n[0] * p[0] + n[1] * p[1]).collect();
+    let (lo, hi) = ds
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &d| {
+            (a.min(d), b.max(d))
+        });
+    let k0 = ((lo - d0) / spacing).ceil() as i64;
+    let k1 = ((hi - d0) / spacing).floor() as i64;
+    let mut out = Vec::new();
+    for k in k0..=k1 {
+        let d = d0 + k as f64 * spacing;
+        // Intersect the line with the rectangle's edges.
+        let mut pts: Vec<[f64; 2]> = Vec::new();
+        for e in 0..4 {
+            let (a, b) = (corners[e], corners[(e + 1) % 4]);
+            let (da, db) = (ds[e] - d, ds[(e + 1) % 4] - d);
+            if da * db <= 0.0 && (da - db).abs() > 0.0 {
+                let t = da / (da - db);
+                let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                if !pts
+                    .iter()
+                    .any(|q| (q[0] - p[0]).hypot(q[1] - p[1]) < 1e-9 * width.max(height))
+                {
+                    pts.push(p);
+                }
+            }
+        }
+        if pts.len() == 2
+            && (pts[0][0] - pts[1][0]).hypot(pts[0][1] - pts[1][1]) > 1e-6 * width.max(height)
+        {
+            // Planes through a corner only touch the domain: skip those.
+            out.push((pts[0], pts[1]));
+        }
+    }
+    out
+}
+
+/// Admissible ranges.
+#[derive(Debug, Clone, Copy)]
+enum Range {
+    Any,
+    Positive,
+    NonNegative,
+    Poisson,
+    Fraction,
+    UnitInterval,
+    OpenUnit,
+    Angle,
+    Dip,
+    Relaxation,
+}
+
+impl Range {
+    fn check(self, v: f64) -> Option<&'static str> {
+        let ok = match self {
+            Range::Any => true,
+            Range::Positive => v > 0.0,
+            Range::NonNegative => v >= 0.0,
+            Range::Poisson => v > -1.0 && v < 0.5,
+            Range::Fraction => (0.0..1.0).contains(&v),
+            Range::UnitInterval => v > 0.0 && v <= 1.0,
+            Range::OpenUnit => v > 0.0 && v < 1.0,
+            Range::Angle => (0.0..90.0).contains(&v),
+            Range::Dip => (-180.0..=180.0).contains(&v),
+            Range::Relaxation => v > 0.0 && v <= 0.5,
+        };
+        if ok {
+            None
+        } else {
+            Some(match self {
+                Range::Any => "",
+                Range::Positive => "must be > 0",
+                Range::NonNegative => "must be ≥ 0",
+                Range::Poisson => "Poisson's ratio must lie in (−1, 0.5)",
+                Range::Fraction => "must lie in [0, 1)",
+                Range::UnitInterval => "must lie in (0, 1]",
+                Range::OpenUnit => "must lie in (0, 1)",
+                Range::Angle => "an angle in degrees in [0, 90)",
+                Range::Dip => "an angle in degrees in [−180, 180]",
+                Range::Relaxation => "the relaxation ε must lie in (0, 0.5]",
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_scenario_resolves_to_si() {
+        let s = Scenario::default_scenario();
+        assert_eq!(s.clusters.len(), 3);
+        assert!((s.sxx - 43.44e6).abs() < 1e-3);
+        assert!((s.viscosity - 3e-3).abs() < 1e-15);
+        assert!((s.matrix.permeability - 1e-18).abs() < 1e-30);
+        assert_eq!(s.schedule[0].clusters, vec![0, 1, 2]);
+        assert!((s.end_time - 60.0).abs() < 1e-12);
+        assert_eq!(s.solver, SolverKind::Implicit);
+        // Default flaw normal to σ_min = σ_xx: vertical.
+        assert!((s.clusters[0].flaw_angle_deg - 90.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bedding_planes_cover_the_domain() {
+        let segs = bedding_segments(100.0, 50.0, 10.0, 0.0, 5.0);
+        assert_eq!(segs.len(), 5);
+        assert!(segs
+            .iter()
+            .all(|(a, b)| (a[1] - b[1]).abs() < 1e-12 && (a[0] - b[0]).abs() == 100.0));
+        let dipped = bedding_segments(100.0, 100.0, 10.0, 30.0, 0.0);
+        assert!(dipped.len() > 5);
+        for (a, b) in dipped {
+            let ang = (b[1] - a[1])
+                .atan2(b[0] - a[0])
+                .to_degrees()
+                .rem_euclid(180.0);
+            assert!((ang - 30.0).abs() < 1e-9, "{ang}");
+        }
+    }
+}
