@@ -115,6 +115,7 @@ fn rock(elasticity: Elasticity, matrix: InterfaceStrength, weak: InterfaceStreng
         matrix,
         natural_fractures: vec![weak],
         bedding_planes: vec![weak],
+        fracture_energy: None,
     }
 }
 
@@ -666,7 +667,7 @@ pub fn force_fd() -> Result<Vec<Check>, VerifyError> {
             crate::mechanics::spring_law(&model, &state, s, g, sh).2
         })
         .collect();
-    let k = crate::mechanics::implicit::dense_stiffness_for_check(&model, &regimes);
+    let k = crate::mechanics::implicit::dense_stiffness_for_check(&model, &state, &regimes);
     let v: Vec<f64> = (0..n)
         .map(|_| 1e-4 * scale * (rng.random::<f64>() - 0.5))
         .collect();

@@ -52,3 +52,72 @@ fn shear_slip() {
 fn force_fd() {
     check_case("force_fd");
 }
+
+/// With cohesive zones ahead of the tips of a pressurised crack (linear softening), the
+/// implicit solver's secant iterations and dynamic relaxation must reach the same
+/// state after the same solve/commit rounds: max |u_DR − u_implicit| ≤ 1e-4 · max |u|
+/// (the DR force tolerance of 1e-7 gives about 1e-5), with some springs softened past onset.
+#[test]
+fn cohesive_zones_agree_between_solvers() {
+    use fracnet::mechanics::*;
+    use fracnet::verify::sneddon_model;
+    let (mut model, mut state, mut loads, _) = sneddon_model(8, SolverKind::Implicit).unwrap();
+    // Net pressure 3 MPa over the 5 MPa closure stress; a weak matrix so that the tips
+    // reach their strength; G_c large enough (K_Ic ≈ 10 MPa·m^0.5) for a stable zone.
+    for fp in &mut loads.face_pressure {
+        fp.1 = [8e6, 8e6];
+    }
+    model.strengths.iter_mut().for_each(|s| {
+        if s.tensile_strength > 1e9 {
+            *s = InterfaceStrength::new(0.6e6, 5e6, 30.0);
+        }
+    });
+    let gc = 2000.0;
+    Solver::new(SolverKind::Implicit)
+        .solve(&model, &mut state, &loads)
+        .unwrap();
+    let over = check_failure(&model, &state);
+    assert!(!over.is_empty(), "the tips should reach their strength");
+    for o in &over {
+        apply_failure(&model, &mut state, o, Some(gc), 0.0);
+    }
+    // A little more pressure pushes the zones onto their softening branch.
+    for fp in &mut loads.face_pressure {
+        fp.1 = [8.3e6, 8.3e6];
+    }
+    let mut results = Vec::new();
+    for kind in [SolverKind::Implicit, SolverKind::DynamicRelaxation] {
+        let mut st = state.clone();
+        // Two solve/commit rounds of the sequentially linear scheme: each round is the
+        // same linear problem for both solvers.
+        let mut solver = Solver::new(kind);
+        for _ in 0..2 {
+            solver.solve(&model, &mut st, &loads).unwrap();
+            commit(&model, &mut st, 0.0);
+        }
+        results.push(st);
+    }
+    let softening = (0..model.springs.len())
+        .filter(|&s| {
+            let (g, sh) = spring_kinematics(&model, &results[0], &results[0].u, s);
+            let _ = spring_law(&model, &results[0], s, g, sh);
+            results[0].springs[s]
+                .cohesive
+                .is_some_and(|c| c.max_opening > c.onset_opening * (1.0 + 1e-6))
+                && g > 0.0
+        })
+        .count();
+    assert!(softening > 0, "some springs must be softening");
+    let umax = results[0].u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let diff = results[0]
+        .u
+        .iter()
+        .zip(&results[1].u)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    println!(
+        "cohesive: {} zones, {softening} springs softening, max |Δu| / max |u| = {:.3e}",
+        over.len(),
+        diff / umax
+    );
+    assert!(diff <= 1e-4 * umax, "solvers differ: {:.3e}", diff / umax);
+}

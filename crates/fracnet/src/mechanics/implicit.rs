@@ -42,7 +42,7 @@ struct Pattern {
 #[derive(Default)]
 pub struct ImplicitSolver {
     pattern: Option<Pattern>,
-    factor: Option<(Vec<Regime>, Llt<usize, f64>)>,
+    factor: Option<(Vec<Regime>, u64, Llt<usize, f64>)>,
     /// Factorisations over all solves.
     pub total_factorizations: usize,
     /// Linear solves over all solves.
@@ -108,10 +108,13 @@ impl ImplicitSolver {
                 break;
             }
             let regimes = Self::regimes(model, state);
-            let stale = self.factor.as_ref().is_none_or(|(reg, _)| *reg != regimes);
+            let stale = self
+                .factor
+                .as_ref()
+                .is_none_or(|(reg, epoch, _)| *reg != regimes || *epoch != state.stiffness_epoch);
             let pattern = self.pattern.as_ref().unwrap();
             if stale {
-                let values = stiffness_values(model, &regimes, pattern);
+                let values = stiffness_values(model, state, &regimes, pattern);
                 let k = SparseColMat::<usize, f64>::new_from_argsort(
                     pattern.symbolic.clone(),
                     &pattern.argsort,
@@ -124,7 +127,7 @@ impl ImplicitSolver {
                     faer::Side::Lower,
                 )
                 .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
-                self.factor = Some((regimes, llt));
+                self.factor = Some((regimes, state.stiffness_epoch, llt));
                 factorizations += 1;
                 self.total_factorizations += 1;
             }
@@ -135,7 +138,7 @@ impl ImplicitSolver {
                     rhs[eq[i]] = r[i];
                 }
             }
-            let (_, llt) = self.factor.as_ref().unwrap();
+            let (_, _, llt) = self.factor.as_ref().unwrap();
             let du = llt.solve(&rhs);
             self.total_solves += 1;
             for i in 0..n {
@@ -157,7 +160,7 @@ impl ImplicitSolver {
 fn for_each_entry(
     model: &MechModel,
     eq: &[usize],
-    regimes: Option<&[Regime]>,
+    springs: Option<(&MechState, &[Regime])>,
     mut emit: impl FnMut(usize, usize, f64),
 ) {
     let mut put = |i: usize, j: usize, v: f64| {
@@ -181,10 +184,18 @@ fn for_each_entry(
     }
     let eps = model.settings.open_stiffness_fraction;
     for (s, sp) in model.springs.iter().enumerate() {
-        let (kn, ks) = match regimes.map(|r| r[s]) {
-            None | Some(Regime::Bonded) | Some(Regime::Stick) => (sp.kn, sp.ks),
-            Some(Regime::Open) => (eps * sp.kn, eps * sp.ks),
-            Some(Regime::Slip) => (sp.kn, eps * sp.ks),
+        let (kn, ks) = match springs.map(|(st, r)| (st, r[s])) {
+            None | Some((_, Regime::Bonded)) | Some((_, Regime::Stick)) => (sp.kn, sp.ks),
+            Some((_, Regime::Open)) => (eps * sp.kn, eps * sp.ks),
+            Some((_, Regime::Slip)) => (sp.kn, eps * sp.ks),
+            Some((st, Regime::Cohesive | Regime::Softening)) => {
+                // The zone is linear within a solve: secant stiffness in tension, the
+                // contact penalty in compression.
+                let (g, _) = spring_kinematics(model, st, &st.u, s);
+                let cz = st.springs[s].cohesive.expect("cohesive regime has a zone");
+                let ratio = cz.normal(sp.kn, g).1.max(eps);
+                (if g > 0.0 { ratio * sp.kn } else { sp.kn }, ratio * sp.ks)
+            }
         };
         let (nv, tv) = (sp.normal, sp.tangent());
         let m = |i: usize, j: usize| kn * nv[i] * nv[j] + ks * tv[i] * tv[j];
@@ -230,19 +241,30 @@ fn build_pattern(model: &MechModel) -> Result<Pattern, MechError> {
     })
 }
 
-fn stiffness_values(model: &MechModel, regimes: &[Regime], pattern: &Pattern) -> Vec<f64> {
+fn stiffness_values(
+    model: &MechModel,
+    state: &MechState,
+    regimes: &[Regime],
+    pattern: &Pattern,
+) -> Vec<f64> {
     let mut values = Vec::with_capacity(pattern.slots);
-    for_each_entry(model, &pattern.eq, Some(regimes), |_, _, v| values.push(v));
+    for_each_entry(model, &pattern.eq, Some((state, regimes)), |_, _, v| {
+        values.push(v)
+    });
     values
 }
 
 /// Assembled stiffness as a dense matrix over all degrees of freedom, fixed ones
 /// included: for checking the tangent on small models only.
-pub fn dense_stiffness_for_check(model: &MechModel, regimes: &[Regime]) -> Vec<Vec<f64>> {
+pub fn dense_stiffness_for_check(
+    model: &MechModel,
+    state: &MechState,
+    regimes: &[Regime],
+) -> Vec<Vec<f64>> {
     let n = model.dof_count();
     let eq: Vec<usize> = (0..n).collect();
     let mut k = vec![vec![0.0; n]; n];
-    for_each_entry(model, &eq, Some(regimes), |r, c, v| {
+    for_each_entry(model, &eq, Some((state, regimes)), |r, c, v| {
         k[r][c] += v;
         if r != c {
             k[c][r] += v;

@@ -165,6 +165,62 @@ pub struct SpringState {
     /// Accumulated frictional slip of a broken spring, m.
     pub slip: f64,
     pub broken: bool,
+    /// Cohesive zone, once the interface reached its strength under the fracture-energy
+    /// law (linear softening); `None` for bonded or broken springs.
+    pub cohesive: Option<CohesiveZone>,
+}
+
+/// Linear-softening cohesive zone of one spring (mesh-objective fracture energy).
+///
+/// After onset at opening g_on with force F0 = k_n g_on, the normal force falls linearly to
+/// zero at g_c = 2 G_c A / F0, so the work of separation is G_c A per spring whatever the
+/// element size. Damage is irreversible: below the largest opening reached, g_max, the
+/// spring unloads along the secant F(g_max) / g_max; the shear stiffness is scaled by the
+/// same secant ratio; in compression the full contact penalty acts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CohesiveZone {
+    /// Force at onset F0, N/m.
+    pub onset_force: f64,
+    /// Elongation at onset g_on, m.
+    pub onset_opening: f64,
+    /// Elongation where the force vanishes, g_c, m.
+    pub critical_opening: f64,
+    /// Largest elongation reached in committed states, m.
+    pub max_opening: f64,
+}
+
+impl CohesiveZone {
+    /// Force on the softening branch at elongation g (≥ g_on), N/m.
+    pub fn softening_force(&self, g: f64) -> f64 {
+        self.onset_force
+            * ((self.critical_opening - g) / (self.critical_opening - self.onset_opening))
+                .clamp(0.0, 1.0)
+    }
+
+    /// Normal force, the ratio of the secant to the initial stiffness (for shear) and the
+    /// regime at elongation g. Within a solve the zone is linear: it acts with the secant
+    /// stiffness of its committed largest opening g_max, so both solvers see a linear,
+    /// positive spring; beyond g_max the regime is `Softening`, and [`commit`] then raises
+    /// g_max. Repeating solve and commit ([`equilibrate_cohesive`]) converges to the
+    /// equilibrium on the softening curve (a sequentially linear scheme: load control
+    /// cannot follow a softening branch inside one Newton solve).
+    pub fn normal(&self, kn: f64, g: f64) -> (f64, f64, Regime) {
+        let gm = self.max_opening;
+        let ratio = self.softening_force(gm) / (kn * gm);
+        if g <= 0.0 {
+            (kn * g, ratio, Regime::Cohesive)
+        } else {
+            (
+                kn * ratio * g,
+                ratio,
+                if g <= gm {
+                    Regime::Cohesive
+                } else {
+                    Regime::Softening
+                },
+            )
+        }
+    }
 }
 
 /// The regime a spring is in at a given displacement.
@@ -178,6 +234,10 @@ pub enum Regime {
     Stick,
     /// Broken, closed, sliding at the friction limit.
     Slip,
+    /// Cohesive zone below its largest opening (secant unloading or contact).
+    Cohesive,
+    /// Cohesive zone opening beyond its largest opening: on the softening branch.
+    Softening,
 }
 
 /// The mutable mechanical state.
@@ -188,6 +248,9 @@ pub struct MechState {
     pub springs: Vec<SpringState>,
     /// Failure of each interface, if it broke.
     pub failures: Vec<Option<Failure>>,
+    /// Bumped whenever a change of spring state alters the stiffness (a solver's cached
+    /// factor is stale when its epoch differs).
+    pub stiffness_epoch: u64,
 }
 
 impl MechState {
@@ -208,6 +271,7 @@ impl MechState {
                     s_offset: fs0 / sp.ks,
                     slip: 0.0,
                     broken: false,
+                    cohesive: None,
                 }
             })
             .collect();
@@ -215,14 +279,60 @@ impl MechState {
             u: vec![0.0; model.dof_count()],
             springs,
             failures: vec![None; model.mesh.interfaces.len()],
+            stiffness_epoch: 0,
         }
     }
 
     /// Marks interface `k` broken (both its springs).
     pub fn break_interface(&mut self, k: usize, failure: Failure) {
-        self.springs[2 * k].broken = true;
-        self.springs[2 * k + 1].broken = true;
+        for s in [2 * k, 2 * k + 1] {
+            self.springs[s].broken = true;
+            self.springs[s].cohesive = None;
+        }
         self.failures[k] = Some(failure);
+        self.stiffness_epoch += 1;
+    }
+
+    /// Opens a cohesive zone on interface `k` with fracture energy `gc` (J/m²) at the
+    /// current displacement. Springs not in tension, or whose critical opening would not
+    /// exceed their onset opening, cannot soften: then the interface breaks at once.
+    pub fn start_softening(&mut self, model: &MechModel, k: usize, gc: f64, time: f64) {
+        let mut zones = [None, None];
+        for (j, s) in [2 * k, 2 * k + 1].into_iter().enumerate() {
+            let (g, _) = spring_kinematics(model, self, &self.u, s);
+            let sp = &model.springs[s];
+            let f0 = sp.kn * g;
+            let gcrit = 2.0 * gc * sp.area / f0;
+            if f0 > 0.0 && gcrit > g {
+                zones[j] = Some(CohesiveZone {
+                    onset_force: f0,
+                    onset_opening: g,
+                    critical_opening: gcrit,
+                    max_opening: g,
+                });
+            }
+        }
+        if zones.iter().all(|z| z.is_none()) {
+            self.break_interface(
+                k,
+                Failure {
+                    mode: FailureMode::Tensile,
+                    time,
+                },
+            );
+            return;
+        }
+        for (j, s) in [2 * k, 2 * k + 1].into_iter().enumerate() {
+            // A spring that cannot soften on its own gets a zone that starts exhausted.
+            self.springs[s].cohesive = Some(zones[j].unwrap_or_else(|| {
+                let other = zones[1 - j].expect("one zone exists");
+                CohesiveZone {
+                    max_opening: other.critical_opening,
+                    ..other
+                }
+            }));
+        }
+        self.stiffness_epoch += 1;
     }
 
     /// Normal opening of spring `s` (physical gap between the faces, ≥ 0), m.
@@ -256,6 +366,10 @@ pub fn spring_law(
     let sp = &model.springs[s];
     let st = &state.springs[s];
     if !st.broken {
+        if let Some(cz) = &st.cohesive {
+            let (fnn, ratio, regime) = cz.normal(sp.kn, g);
+            return (fnn, ratio * sp.ks * sh, regime);
+        }
         return (sp.kn * g, sp.ks * sh, Regime::Bonded);
     }
     let eps = model.settings.open_stiffness_fraction;
@@ -285,6 +399,11 @@ fn spring_energy(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64
         Regime::Bonded => 0.5 * sp.kn * g * g + 0.5 * sp.ks * sh * sh,
         Regime::Open => 0.5 * eps * (sp.kn * g * g + sp.ks * (sh - st.slip).powi(2)),
         Regime::Stick | Regime::Slip => 0.5 * sp.kn * g * g + 0.5 * sp.ks * (sh - st.slip).powi(2),
+        Regime::Cohesive | Regime::Softening => {
+            let cz = st.cohesive.expect("cohesive regime has a zone");
+            let ratio = cz.softening_force(cz.max_opening) / (sp.kn * cz.max_opening);
+            0.5 * sp.kn * g * g * if g > 0.0 { ratio } else { 1.0 } + 0.5 * ratio * sp.ks * sh * sh
+        }
     }
 }
 
@@ -388,7 +507,7 @@ pub fn internal_forces_with(
             let (n, t) = (sp.normal, [-sp.normal[1], sp.normal[0]]);
             let g = d[0] * n[0] + d[1] * n[1] + st.g_offset;
             let sh = d[0] * t[0] + d[1] * t[1] + st.s_offset;
-            let (fnn, fs) = if st.broken {
+            let (fnn, fs) = if st.broken || st.cohesive.is_some() {
                 let (fnn, fs, _) = spring_law(model, state, s, g, sh);
                 (fnn, fs)
             } else {
@@ -593,7 +712,7 @@ pub fn interface_traction(model: &MechModel, u: &[f64], k: usize) -> (f64, f64) 
 pub fn check_failure(model: &MechModel, state: &MechState) -> Vec<Overstress> {
     let mut out = Vec::new();
     for k in 0..model.mesh.interfaces.len() {
-        if state.failures[k].is_some() {
+        if state.failures[k].is_some() || state.springs[2 * k].cohesive.is_some() {
             continue;
         }
         let st = &model.strengths[k];
@@ -621,13 +740,163 @@ pub fn check_failure(model: &MechModel, state: &MechState) -> Vec<Overstress> {
     out
 }
 
-/// Records the frictional slip of sliding springs after an accepted equilibrium.
-pub fn commit_slip(model: &MechModel, state: &mut MechState) {
+/// Commits an accepted equilibrium at `time`: records the frictional slip of sliding
+/// springs and the largest opening of cohesive zones; interfaces whose two cohesive
+/// springs are fully softened break (tensile). Returns the interfaces that broke.
+pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize> {
+    let mut changed = false;
     for s in 0..model.springs.len() {
         let (g, sh) = spring_kinematics(model, state, &state.u, s);
         let (_, fs, regime) = spring_law(model, state, s, g, sh);
-        if regime == Regime::Slip {
-            state.springs[s].slip = sh - fs / model.springs[s].ks;
+        match regime {
+            Regime::Slip => state.springs[s].slip = sh - fs / model.springs[s].ks,
+            Regime::Softening => {
+                if let Some(cz) = state.springs[s].cohesive.as_mut() {
+                    cz.max_opening = g.min(cz.critical_opening);
+                    changed = true;
+                }
+            }
+            _ => {}
         }
+    }
+    let mut broke = Vec::new();
+    for k in 0..model.mesh.interfaces.len() {
+        let done = |s: usize| {
+            state.springs[s]
+                .cohesive
+                .is_some_and(|cz| cz.max_opening >= cz.critical_opening)
+        };
+        if done(2 * k) && done(2 * k + 1) {
+            state.break_interface(
+                k,
+                Failure {
+                    mode: FailureMode::Tensile,
+                    time,
+                },
+            );
+            broke.push(k);
+        }
+    }
+    if changed {
+        state.stiffness_epoch += 1;
+    }
+    broke
+}
+
+/// Repeats solve and [`commit`] until no cohesive zone opens further (largest growth of
+/// g_max below `tol` relative to g_c), up to `max_rounds`; returns the rounds used.
+pub fn equilibrate_cohesive(
+    solver: &mut Solver,
+    model: &MechModel,
+    state: &mut MechState,
+    loads: &Loads,
+    time: f64,
+    tol: f64,
+    max_rounds: usize,
+) -> Result<usize, MechError> {
+    for round in 1..=max_rounds {
+        solver.solve(model, state, loads)?;
+        let before: Vec<f64> = state
+            .springs
+            .iter()
+            .map(|s| s.cohesive.map_or(0.0, |c| c.max_opening))
+            .collect();
+        commit(model, state, time);
+        let growth = state
+            .springs
+            .iter()
+            .zip(&before)
+            .filter_map(|(s, b)| s.cohesive.map(|c| (c.max_opening - b) / c.critical_opening))
+            .fold(0.0, f64::max);
+        if growth <= tol {
+            return Ok(round);
+        }
+    }
+    Err(MechError::NotConverged {
+        solver: solver.kind(),
+        iterations: max_rounds,
+        residual: f64::NAN,
+    })
+}
+
+/// Applies a failure found by [`check_failure`]: with a fracture energy `gc` (J/m²) a
+/// tensile onset opens a cohesive zone; otherwise the interface breaks.
+pub fn apply_failure(
+    model: &MechModel,
+    state: &mut MechState,
+    over: &Overstress,
+    gc: Option<f64>,
+    time: f64,
+) {
+    match (over.mode, gc) {
+        (FailureMode::Tensile, Some(gc)) => state.start_softening(model, over.interface, gc, time),
+        (mode, _) => state.break_interface(over.interface, Failure { mode, time }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn zone(kn: f64, g_on: f64, gc: f64, area: f64) -> CohesiveZone {
+        let f0 = kn * g_on;
+        CohesiveZone {
+            onset_force: f0,
+            onset_opening: g_on,
+            critical_opening: 2.0 * gc * area / f0,
+            max_opening: g_on,
+        }
+    }
+
+    #[test]
+    fn cohesive_work_of_separation_is_the_fracture_energy() {
+        // k_n, onset opening, G_c (J/m²), spring area (m): the work of a monotonic
+        // separation to beyond g_c must be G_c · A (trapezoid rule, 1e-6).
+        let (kn, g_on, gc, area) = (2.5e13, 4e-8, 50.0, 0.25);
+        let mut cz = zone(kn, g_on, gc, area);
+        let n = 200_000;
+        let g_end = 1.2 * cz.critical_opening;
+        let mut work = 0.0;
+        let mut prev = 0.0;
+        for i in 1..=n {
+            let g = g_end * i as f64 / n as f64;
+            if g > cz.max_opening {
+                cz.max_opening = g.min(cz.critical_opening);
+            }
+            let f = if g <= g_on {
+                kn * g
+            } else if g >= cz.critical_opening {
+                0.0
+            } else {
+                cz.normal(kn, g).0
+            };
+            work += 0.5 * (prev + f) * g_end / n as f64;
+            prev = f;
+        }
+        assert!(
+            (work - gc * area).abs() <= 1e-6 * gc * area,
+            "work {work} vs {}",
+            gc * area
+        );
+        cz.max_opening = cz.critical_opening;
+        assert_eq!(cz.normal(kn, 1.1 * cz.critical_opening).0, 0.0);
+    }
+
+    #[test]
+    fn cohesive_damage_is_irreversible() {
+        let (kn, g_on) = (1e12, 1e-6);
+        let mut cz = zone(kn, g_on, 10.0, 0.5);
+        let g1 = 0.5 * (g_on + cz.critical_opening);
+        assert_eq!(cz.normal(kn, g1).2, Regime::Softening);
+        cz.max_opening = g1;
+        let f1 = cz.softening_force(g1);
+        assert!(f1 < cz.onset_force && f1 > 0.0);
+        assert!((cz.normal(kn, g1).0 - f1).abs() <= 1e-12 * f1);
+        // Unloading follows the secant through the origin.
+        let (f, _, r) = cz.normal(kn, 0.5 * g1);
+        assert_eq!(r, Regime::Cohesive);
+        assert!((f - 0.5 * f1).abs() <= 1e-12 * f1);
+        // Compression gets the full contact penalty.
+        assert_eq!(cz.normal(kn, -1e-9).0, -kn * 1e-9);
     }
 }

@@ -47,6 +47,9 @@ pub struct Rock {
     pub natural_fractures: Vec<InterfaceStrength>,
     /// Strength of bedding plane `id` (falls back like natural fractures).
     pub bedding_planes: Vec<InterfaceStrength>,
+    /// Fracture energy G_c of the linear-softening cohesive law, J/m²; `None` keeps the
+    /// pure strength criterion (the default).
+    pub fracture_energy: Option<f64>,
 }
 
 impl Rock {

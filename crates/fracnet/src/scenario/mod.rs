@@ -415,7 +415,22 @@ impl Scenario {
                 .map(|(_, _, p)| p.strength)
                 .collect(),
             bedding_planes: self.bedding_properties.iter().map(|p| p.strength).collect(),
+            fracture_energy: self.fracture_energy(),
         }
+    }
+
+    /// Fracture energy G_c = K_Ic² (1 − ν²) / E (J/m²) when a fracture toughness is given;
+    /// for anisotropic rock E and ν are those along the bedding (E_h, ν_h) or x.
+    pub fn fracture_energy(&self) -> Option<f64> {
+        let (e, nu) = match self.elasticity {
+            Elasticity::Isotropic {
+                youngs_modulus,
+                poisson_ratio,
+            } => (youngs_modulus, poisson_ratio),
+            Elasticity::TransverselyIsotropic { e_h, nu_h, .. } => (e_h, nu_h),
+            Elasticity::Orthotropic { e_x, nu_xy, .. } => (e_x, nu_xy),
+        };
+        self.fracture_toughness.map(|k| k * k * (1.0 - nu * nu) / e)
     }
 }
 

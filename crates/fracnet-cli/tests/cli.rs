@@ -1,0 +1,303 @@
+//! The `fracnet` command line end to end: verify's JSON, bad scenarios refused with
+//! file, line and key and exit status 2, and `run` writing its summary.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn fracnet() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_fracnet"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fracnet-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+const DEFAULT: &str = include_str!("../../../scenarios/default.toml");
+
+#[test]
+fn verify_writes_json_with_the_contract_fields() {
+    let dir = scratch("verify");
+    let json = dir.join("v.json");
+    let out = fracnet()
+        .args(["verify", "--case", "force_fd", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let list = v.as_array().unwrap();
+    assert!(!list.is_empty());
+    for item in list {
+        let mut keys: Vec<&str> = item
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        keys.sort();
+        assert_eq!(
+            keys,
+            [
+                "case",
+                "computed",
+                "pass",
+                "quantity",
+                "reference",
+                "relative_error",
+                "tolerance"
+            ]
+        );
+    }
+    let bad = fracnet()
+        .args(["verify", "--case", "nonsense"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+}
+
+/// Applies `from → to` to the default scenario and checks `fracnet check` refuses it with
+/// exit status 2 and a message naming `key` (and `line` when given) and containing `what`.
+fn refused(tag: &str, from: &str, to: &str, key: &str, what: &str) {
+    assert!(
+        DEFAULT.contains(from),
+        "{tag}: the default scenario has no '{from}'"
+    );
+    let text = DEFAULT.replacen(from, to, 1);
+    let dir = scratch("bad");
+    let path = dir.join(format!("{tag}.toml"));
+    std::fs::write(&path, &text).unwrap();
+    let out = fracnet().arg("check").arg(&path).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{tag}: expected exit 2, stderr: {err}"
+    );
+    assert!(!err.contains("panicked"), "{tag}: panicked: {err}");
+    let file = path.display().to_string();
+    let line = err
+        .lines()
+        .find(|l| l.contains(key))
+        .unwrap_or_else(|| panic!("{tag}: no line names '{key}':\n{err}"));
+    assert!(
+        line.contains(&file),
+        "{tag}: message does not name the file: {line}"
+    );
+    assert!(line.contains(what), "{tag}: message lacks '{what}': {line}");
+    // file:LINE: must be a real line number.
+    let after = &line[line.find(&file).unwrap() + file.len() + 1..];
+    let num: String = after.chars().take_while(|c| c.is_ascii_digit()).collect();
+    assert!(!num.is_empty(), "{tag}: no line number in: {line}");
+    let n: usize = num.parse().unwrap();
+    assert!(
+        n >= 1 && n <= text.lines().count(),
+        "{tag}: line {n} out of the file"
+    );
+}
+
+#[test]
+fn bad_scenarios_are_refused_with_file_line_key() {
+    refused(
+        "unknown_key",
+        "poisson_ratio = 0.2",
+        "poisson_ratio = 0.2\npoison_ratio = 0.3",
+        "poison_ratio",
+        "unknown field",
+    );
+    refused(
+        "missing_key",
+        "viscosity = \"3 cP\"\n",
+        "",
+        "viscosity",
+        "missing field",
+    );
+    refused(
+        "wrong_type",
+        "seed = 42",
+        "seed = \"forty-two\"",
+        "seed",
+        "invalid type",
+    );
+    refused(
+        "unknown_unit",
+        "\"50.33 GPa\"",
+        "\"50.33 GPascal\"",
+        "rock.youngs_modulus",
+        "unknown unit",
+    );
+    refused(
+        "wrong_dimension",
+        "\"3 cP\"",
+        "\"3 MPa\"",
+        "fluid.viscosity",
+        "measures a pressure",
+    );
+    refused(
+        "poisson_high",
+        "poisson_ratio = 0.2",
+        "poisson_ratio = 0.5",
+        "rock.poisson_ratio",
+        "(−1, 0.5)",
+    );
+    refused(
+        "poisson_low",
+        "poisson_ratio = 0.2",
+        "poisson_ratio = -1.5",
+        "rock.poisson_ratio",
+        "(−1, 0.5)",
+    );
+    refused(
+        "negative_modulus",
+        "\"50.33 GPa\"",
+        "\"-50.33 GPa\"",
+        "rock.youngs_modulus",
+        "must be > 0",
+    );
+    refused(
+        "negative_strength",
+        "tensile_strength = \"4 MPa\"",
+        "tensile_strength = \"-4 MPa\"",
+        "rock.tensile_strength",
+        "must be ≥ 0",
+    );
+    refused(
+        "negative_cohesion",
+        "cohesion = \"0.273 MPa\"",
+        "cohesion = -1.0",
+        "rock.cohesion",
+        "must be ≥ 0",
+    );
+    refused(
+        "cluster_outside",
+        "at = [44.0, 40.0]",
+        "at = [144.0, 40.0]",
+        "wells[0].clusters[0].at",
+        "outside the domain",
+    );
+    refused(
+        "cluster_off_well",
+        "at = [44.0, 40.0]",
+        "at = [44.0, 41.0]",
+        "wells[0].clusters[0].at",
+        "off the path",
+    );
+    refused(
+        "unknown_cluster",
+        "clusters = [\"C1\", \"C2\", \"C3\"]",
+        "clusters = [\"C1\", \"C9\"]",
+        "schedule[0].clusters",
+        "unknown cluster 'C9'",
+    );
+    refused(
+        "nan_value",
+        "width = 100.0",
+        "width = nan",
+        "domain.width",
+        "not a finite number",
+    );
+    refused(
+        "inf_value",
+        "height = 80.0",
+        "height = inf",
+        "domain.height",
+        "not a finite number",
+    );
+    refused(
+        "zero_element",
+        "element_size = 1.0",
+        "element_size = 0.0",
+        "domain.element_size",
+        "must be > 0",
+    );
+    refused(
+        "huge_element",
+        "element_size = 1.0",
+        "element_size = 60.0",
+        "domain.element_size",
+        "larger than half",
+    );
+    refused(
+        "bad_solver",
+        "mechanics = \"implicit\"",
+        "mechanics = \"magic\"",
+        "magic",
+        "unknown variant",
+    );
+    refused(
+        "duration_and_volume",
+        "duration = \"60 s\"",
+        "duration = \"60 s\"\nvolume = \"14 m3\"",
+        "schedule[0].duration",
+        "exactly one of duration or volume",
+    );
+    refused(
+        "bad_map",
+        "\"stress_yy\"]",
+        "\"stress_zz\"]",
+        "output.maps",
+        "unknown map 'stress_zz'",
+    );
+    refused(
+        "porosity",
+        "porosity = 0.05",
+        "porosity = 1.5",
+        "rock.porosity",
+        "[0, 1)",
+    );
+    refused(
+        "friction",
+        "friction_angle = 20.44",
+        "friction_angle = 95.0",
+        "rock.friction_angle",
+        "[0, 90)",
+    );
+    refused(
+        "relaxation",
+        "mechanics = \"implicit\"",
+        "mechanics = \"implicit\"\npicard_relaxation = 0.9",
+        "solver.picard_relaxation",
+        "(0, 0.5]",
+    );
+    refused("syntax", "[fluid]", "[fluid", "(syntax)", "");
+    refused(
+        "duplicate_cluster",
+        "{ name = \"C2\", at = [50.0, 40.0] }",
+        "{ name = \"C1\", at = [50.0, 40.0] }",
+        "wells[0].clusters[1].name",
+        "used twice",
+    );
+}
+
+#[test]
+fn run_writes_a_summary_of_the_default_case() {
+    let dir = scratch("run");
+    let out = fracnet()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(Path::new(&dir).join("summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(s["fracnet_version"], env!("CARGO_PKG_VERSION"));
+    assert!(s["elements"].as_u64().unwrap() > 10_000);
+    assert!(
+        s["mechanics"]["initial_equilibrium"]["residual_over_load"]
+            .as_f64()
+            .unwrap()
+            < 1e-10
+    );
+}
