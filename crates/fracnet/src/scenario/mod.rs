@@ -441,12 +441,47 @@ fn line_of(text: &str, pos: usize) -> usize {
 
 fn toml_error(e: toml::de::Error, text: &str, file: &str) -> ScenarioError {
     let line = e.span().map(|s| line_of(text, s.start));
-    let key = e
-        .span()
-        .map(|s| text[s.clone()].trim().trim_matches('"').to_string())
-        .filter(|k| !k.is_empty() && k.len() < 60 && !k.contains('\n'))
-        .unwrap_or_else(|| "(syntax)".into());
     let message = e.message().trim().replace('\n', " ");
+    // The enclosing table: the nearest header at or above the error's line.
+    let lines: Vec<&str> = text.lines().collect();
+    let table = line
+        .and_then(|l| {
+            lines[..l.min(lines.len())]
+                .iter()
+                .rev()
+                .find(|t| t.trim_start().starts_with('['))
+                .map(|t| {
+                    t.trim()
+                        .trim_matches(|c| c == '[' || c == ']')
+                        .trim()
+                        .to_string()
+                })
+        })
+        .unwrap_or_default();
+    let join = |k: &str| {
+        if table.is_empty() {
+            k.to_string()
+        } else {
+            format!("{table}.{k}")
+        }
+    };
+    let backticked = |m: &str, pat: &str| -> Option<String> {
+        let i = m.find(pat)? + pat.len();
+        let rest = &m[i..];
+        Some(rest[..rest.find('`')?].to_string())
+    };
+    let key = if let Some(k) = backticked(&message, "missing field `") {
+        join(&k)
+    } else if let Some(k) = backticked(&message, "unknown field `") {
+        join(&k)
+    } else if let Some(t) = line
+        .and_then(|l| lines.get(l - 1))
+        .filter(|t| t.contains('='))
+    {
+        join(t.split('=').next().unwrap_or("").trim())
+    } else {
+        "(syntax)".into()
+    };
     let hint = if message.contains("unknown field") {
         " (check the spelling against SCENARIO.md)"
     } else if message.contains("missing field") {
