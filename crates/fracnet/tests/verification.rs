@@ -103,6 +103,7 @@ fn cohesive_zones_agree_between_solvers() {
             let _ = spring_law(&model, &results[0], s, g, sh);
             results[0].springs[s]
                 .cohesive
+                .as_deref()
                 .is_some_and(|c| c.max_opening > c.onset_opening * (1.0 + 1e-6))
                 && g > 0.0
         })

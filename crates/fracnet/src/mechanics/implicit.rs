@@ -192,7 +192,10 @@ fn for_each_entry(
                 // The zone is linear within a solve: secant stiffness in tension, the
                 // contact penalty in compression.
                 let (g, _) = spring_kinematics(model, st, &st.u, s);
-                let cz = st.springs[s].cohesive.expect("cohesive regime has a zone");
+                let cz = st.springs[s]
+                    .cohesive
+                    .as_deref()
+                    .expect("cohesive regime has a zone");
                 let ratio = cz.normal(sp.kn, g).1.max(eps);
                 (if g > 0.0 { ratio * sp.kn } else { sp.kn }, ratio * sp.ks)
             }

@@ -156,7 +156,7 @@ pub struct Failure {
 }
 
 /// Mutable state of one spring.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SpringState {
     /// F_n0 / k_n: the initial traction share expressed as an elongation, m.
     pub g_offset: f64,
@@ -166,8 +166,9 @@ pub struct SpringState {
     pub slip: f64,
     pub broken: bool,
     /// Cohesive zone, once the interface reached its strength under the fracture-energy
-    /// law (linear softening); `None` for bonded or broken springs.
-    pub cohesive: Option<CohesiveZone>,
+    /// law (linear softening); `None` for bonded or broken springs. Boxed to keep the
+    /// state of the common springs at 32 bytes for the force sweep.
+    pub cohesive: Option<Box<CohesiveZone>>,
 }
 
 /// Linear-softening cohesive zone of one spring (mesh-objective fracture energy).
@@ -324,13 +325,13 @@ impl MechState {
         }
         for (j, s) in [2 * k, 2 * k + 1].into_iter().enumerate() {
             // A spring that cannot soften on its own gets a zone that starts exhausted.
-            self.springs[s].cohesive = Some(zones[j].unwrap_or_else(|| {
+            self.springs[s].cohesive = Some(Box::new(zones[j].unwrap_or_else(|| {
                 let other = zones[1 - j].expect("one zone exists");
                 CohesiveZone {
                     max_opening: other.critical_opening,
                     ..other
                 }
-            }));
+            })));
         }
         self.stiffness_epoch += 1;
     }
@@ -400,7 +401,7 @@ fn spring_energy(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64
         Regime::Open => 0.5 * eps * (sp.kn * g * g + sp.ks * (sh - st.slip).powi(2)),
         Regime::Stick | Regime::Slip => 0.5 * sp.kn * g * g + 0.5 * sp.ks * (sh - st.slip).powi(2),
         Regime::Cohesive | Regime::Softening => {
-            let cz = st.cohesive.expect("cohesive regime has a zone");
+            let cz = st.cohesive.as_deref().expect("cohesive regime has a zone");
             let ratio = cz.softening_force(cz.max_opening) / (sp.kn * cz.max_opening);
             0.5 * sp.kn * g * g * if g > 0.0 { ratio } else { 1.0 } + 0.5 * ratio * sp.ks * sh * sh
         }
@@ -764,6 +765,7 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
         let done = |s: usize| {
             state.springs[s]
                 .cohesive
+                .as_deref()
                 .is_some_and(|cz| cz.max_opening >= cz.critical_opening)
         };
         if done(2 * k) && done(2 * k + 1) {
@@ -799,14 +801,18 @@ pub fn equilibrate_cohesive(
         let before: Vec<f64> = state
             .springs
             .iter()
-            .map(|s| s.cohesive.map_or(0.0, |c| c.max_opening))
+            .map(|s| s.cohesive.as_deref().map_or(0.0, |c| c.max_opening))
             .collect();
         commit(model, state, time);
         let growth = state
             .springs
             .iter()
             .zip(&before)
-            .filter_map(|(s, b)| s.cohesive.map(|c| (c.max_opening - b) / c.critical_opening))
+            .filter_map(|(s, b)| {
+                s.cohesive
+                    .as_deref()
+                    .map(|c| (c.max_opening - b) / c.critical_opening)
+            })
             .fold(0.0, f64::max);
         if growth <= tol {
             return Ok(round);
