@@ -4,6 +4,7 @@
 //! Data flows one way: scenario → model (mesh, materials: immutable) → state (displacements,
 //! spring states: mutable) → solvers → analysis. See ARCHITECTURE.md.
 
+pub mod coupling;
 pub mod flow;
 pub mod material;
 pub mod mechanics;

@@ -187,7 +187,10 @@ fn for_each_entry(
         let (kn, ks) = match springs.map(|(st, r)| (st, r[s])) {
             None | Some((_, Regime::Bonded)) | Some((_, Regime::Stick)) => (sp.kn, sp.ks),
             Some((_, Regime::Open)) => (eps * sp.kn, eps * sp.ks),
-            Some((_, Regime::Slip)) => (sp.kn, eps * sp.ks),
+            // Sliding: the friction force is known from the normal force; keeping the
+            // stick stiffness in K makes the iteration contract (it under-steps the slip)
+            // where a zero shear stiffness lets blocks bounded by sliding faces run away.
+            Some((_, Regime::Slip)) => (sp.kn, sp.ks),
             Some((st, Regime::Cohesive | Regime::Softening)) => {
                 // The zone is linear within a solve: secant stiffness in tension, the
                 // contact penalty in compression.

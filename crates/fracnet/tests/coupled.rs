@@ -1,0 +1,90 @@
+//! Coupled fluid-driven propagation, smoke size (the verified KGD cases come with the
+//! coupled-propagation issue). A pre-cut 2 m flaw in a 80 m × 80 m map view is pumped at
+//! 1e-3 m²/s (per unit height) of 0.1 Pa·s fluid for 4 s:
+//! - every Picard loop converges (Anderson-accelerated, tolerance 1e-6 on pressure);
+//! - the volume balance |injected + joined − stored − leaked| / injected stays ≤ 1e-5
+//!   (each step leaves the Picard tolerance, ~1e-6, in it);
+//! - the pressure at the injection point rises above the closure stress and the fracture
+//!   grows (more elements at the end).
+
+use fracnet::coupling::{CouplingSettings, HydraulicInput, Simulation};
+use fracnet::material::Elasticity;
+use fracnet::mechanics::*;
+use fracnet::mesh::*;
+
+#[test]
+fn pumped_flaw_grows_with_volume_balance() {
+    let mut spec = MeshSpec::rectangle(80.0, 80.0, 6.0, 7);
+    spec.refine.push(RefineZone {
+        center: [40.0, 40.0],
+        radius: 8.0,
+        element_size: 0.5,
+    });
+    spec.constraints.push(ConstraintSegment {
+        from: [40.0, 39.0],
+        to: [40.0, 41.0],
+        tag: InterfaceTag::NaturalFracture(0),
+    });
+    spec.points.push([40.0, 40.0]);
+    let mesh = Mesh::build(&spec).unwrap();
+    let src = mesh.nearest_vertex([40.0, 40.0]) as u32;
+    let rock = Rock {
+        elasticity: Elasticity::isotropic(20e9, 0.2),
+        density: 2600.0,
+        matrix: InterfaceStrength::new(0.5e6, 5e6, 30.0),
+        natural_fractures: vec![InterfaceStrength::new(0.0, 0.0, 30.0)],
+        bedding_planes: vec![],
+        fracture_energy: None,
+    };
+    let model = MechModel::new(
+        mesh,
+        rock,
+        Stress::from_compressive(10e6, 12e6, 0.0),
+        MechanicsSettings::default(),
+    );
+    let mut state = MechState::initial(&model);
+    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
+        if itf.tag != InterfaceTag::Matrix {
+            state.break_interface(
+                k,
+                Failure {
+                    mode: FailureMode::Initial,
+                    time: 0.0,
+                },
+            );
+        }
+    }
+    let input = HydraulicInput {
+        sources: vec![(src, 1e-3)],
+        viscosity: 0.1,
+        pore_pressure: 0.0,
+        leakoff: None,
+        min_width: 1e-6,
+        fracture_energy: None,
+    };
+    let mut sim = Simulation::new(
+        model,
+        state,
+        Solver::new(SolverKind::Implicit),
+        input,
+        CouplingSettings::default(),
+    );
+    let initial = sim.network.elements.len();
+    for i in 0..8 {
+        let rep = sim.step(0.5).unwrap_or_else(|e| panic!("step {i}: {e}"));
+        let bal = sim.balance_error();
+        println!(
+            "step {i}: t {:.1} s, Picard {}, elements {}, p_inj {:.3e} Pa, balance {bal:.2e}",
+            sim.time, rep.picard_iterations, rep.elements, sim.pressure[&src]
+        );
+        assert!(bal <= 1e-5, "volume balance {bal:.3e} at step {i}");
+    }
+    assert!(
+        sim.pressure[&src] > 10e6,
+        "injection pressure must exceed the closure stress"
+    );
+    assert!(
+        sim.network.elements.len() > initial,
+        "the fracture must grow"
+    );
+}
