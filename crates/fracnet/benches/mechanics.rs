@@ -1,7 +1,7 @@
 //! Kernel benchmarks of the mechanics at about 10 k and 100 k triangles (the Sneddon
 //! model refined to a/h = 32 and a/h = 110):
-//! - one dynamic-relaxation force sweep (reported per triangle by dividing the time by
-//!   the triangle count printed at start);
+//! - one dynamic-relaxation force sweep, and 50 whole iterations (force sweep and leapfrog
+//!   update), reported per triangle by dividing by the triangle count printed at start;
 //! - the implicit solver's numeric factorisation + solve (a fresh solver each time, so the
 //!   symbolic analysis is included) and a re-solve with the factor reused.
 //!
@@ -32,6 +32,20 @@ fn bench(c: &mut Criterion) {
             .collect();
         g.bench_function("dr_force_sweep", |b| {
             b.iter(|| internal_forces_with(&model, &state, &u, &mut f, &mut sf))
+        });
+        // 50 whole dynamic-relaxation iterations (force sweep + leapfrog update): the
+        // solve stops at its iteration cap; divide the time by 50 × triangles.
+        let mut capped = model.clone();
+        capped.settings.dr_max_iterations = 50;
+        g.bench_function("dr_50_iterations", |b| {
+            b.iter_batched(
+                || state.clone(),
+                |mut st| {
+                    let mut s = Solver::new(SolverKind::DynamicRelaxation);
+                    let _ = s.solve(&capped, &mut st, &loads);
+                },
+                BatchSize::LargeInput,
+            )
         });
         g.bench_function("implicit_symbolic_factor_solve", |b| {
             b.iter_batched(
