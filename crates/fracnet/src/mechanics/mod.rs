@@ -95,9 +95,9 @@ impl std::fmt::Display for SolverKind {
 #[serde(default, deny_unknown_fields)]
 pub struct MechanicsSettings {
     /// β = B0 / edge length, the pseudo block size of eq. 2.26–2.27. The dissertation
-    /// uses 1 %; measured here that softens a bonded mesh by about 4 % (each interface
+    /// uses 1 %; measured here that softens a bonded mesh by 4.9 % (each interface
     /// adds a compliant layer of thickness 2 B0), failing the 1 % patch test, while
-    /// 0.1 % softens it by about 0.5 %. Default 1e-3.
+    /// 0.3 % by 1.5 % and 0.1 % by 0.51 % (20 m patch, 820 triangles). Default 1e-3.
     pub spring_thickness_fraction: f64,
     /// Stiffness left in an open broken spring, as a fraction of k_n and k_s: keeps the
     /// stiffness positive definite when a block is cut free; at 1e-10 its force is below
