@@ -660,7 +660,8 @@ pub fn force_fd() -> Result<Vec<Check>, VerifyError> {
         1e-6,
         worst,
     )];
-    // Tangent: K v = f_int(u + v) − f_int(u) for a step that keeps every regime.
+    // Tangent: K v = (f_int(u + v) − f_int(u − v)) / 2 for a step that keeps every regime
+    // (central, so exact for the quadratic force of the contact smoothing band too).
     let regimes: Vec<_> = (0..model.springs.len())
         .map(|s| {
             let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
@@ -671,19 +672,22 @@ pub fn force_fd() -> Result<Vec<Check>, VerifyError> {
     let v: Vec<f64> = (0..n)
         .map(|_| 1e-4 * scale * (rng.random::<f64>() - 0.5))
         .collect();
-    let moved: Vec<f64> = state.u.iter().zip(&v).map(|(u, d)| u + d).collect();
+    let plus: Vec<f64> = state.u.iter().zip(&v).map(|(u, d)| u + d).collect();
+    let minus: Vec<f64> = state.u.iter().zip(&v).map(|(u, d)| u - d).collect();
     let mut f2 = vec![0.0; n];
-    internal_forces(&model, &state, &moved, &mut f2);
+    let mut f1 = vec![0.0; n];
+    internal_forces(&model, &state, &plus, &mut f2);
+    internal_forces(&model, &state, &minus, &mut f1);
     let mut err: f64 = 0.0;
     let mut mag: f64 = 0.0;
     for i in 0..n {
         let kv: f64 = k[i].iter().zip(&v).map(|(a, b)| a * b).sum();
-        err = err.max((kv - (f2[i] - f[i])).abs());
+        err = err.max((kv - 0.5 * (f2[i] - f1[i])).abs());
         mag = mag.max(kv.abs());
     }
     out.push(Check::at_most(
         case,
-        "max |K v − (f_int(u + v) − f_int(u))| / max |K v| (implicit tangent)".into(),
+        "max |K v − (f_int(u + v) − f_int(u − v))/2| / max |K v| (implicit tangent)".into(),
         1e-6,
         err / mag,
     ));

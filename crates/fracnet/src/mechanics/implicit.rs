@@ -108,6 +108,9 @@ impl ImplicitSolver {
                 break;
             }
             let regimes = Self::regimes(model, state);
+            // Springs inside the contact band keep the stiffness of the last factor
+            // (modified Newton): refactoring for them at every iteration costs far more
+            // than the few extra iterations.
             let stale = self
                 .factor
                 .as_ref()
@@ -141,10 +144,27 @@ impl ImplicitSolver {
             let (_, _, llt) = self.factor.as_ref().unwrap();
             let du = llt.solve(&rhs);
             self.total_solves += 1;
-            for i in 0..n {
-                if eq[i] != usize::MAX {
-                    state.u[i] += du[eq[i]];
+            // Backtracking line search on ‖r‖: a full step is taken when it reduces the
+            // residual; otherwise the step is halved (up to 6 times). Piecewise-linear
+            // contact laws can make full Newton steps cycle between two regime sets.
+            let base = state.u.clone();
+            let mut alpha = 1.0;
+            for attempt in 0..7 {
+                for i in 0..n {
+                    state.u[i] = if eq[i] != usize::MAX {
+                        base[i] + alpha * du[eq[i]]
+                    } else {
+                        base[i]
+                    };
                 }
+                if attempt == 6 {
+                    break;
+                }
+                let trial = residual(model, state, &state.u.clone(), &f_ext, &mut r);
+                if trial < (1.0 - 1e-4 * alpha) * rn || trial <= target {
+                    break;
+                }
+                alpha *= 0.5;
             }
         }
         Err(MechError::NotConverged {
@@ -154,6 +174,9 @@ impl ImplicitSolver {
         })
     }
 }
+
+/// Shear stiffness kept in K for sliding springs, as a fraction of k_s.
+const SLIP_STIFFNESS_FRACTION: f64 = 1e-3;
 
 /// Calls `emit(row, col, value)` for every lower-triangle entry of K in a fixed order;
 /// `regimes` gives the spring stiffness (None: unit values for the pattern only).
@@ -184,13 +207,20 @@ fn for_each_entry(
     }
     let eps = model.settings.open_stiffness_fraction;
     for (s, sp) in model.springs.iter().enumerate() {
+        let contact_kn = |st: &MechState| {
+            let (g, _) = spring_kinematics(model, st, &st.u, s);
+            super::contact_stiffness(sp.kn, g, super::contact_band(model, sp)).max(eps * sp.kn)
+        };
         let (kn, ks) = match springs.map(|(st, r)| (st, r[s])) {
-            None | Some((_, Regime::Bonded)) | Some((_, Regime::Stick)) => (sp.kn, sp.ks),
+            None | Some((_, Regime::Bonded)) => (sp.kn, sp.ks),
+            Some((st, Regime::Stick)) => (contact_kn(st), sp.ks),
             Some((_, Regime::Open)) => (eps * sp.kn, eps * sp.ks),
-            // Sliding: the friction force is known from the normal force; keeping the
-            // stick stiffness in K makes the iteration contract (it under-steps the slip)
-            // where a zero shear stiffness lets blocks bounded by sliding faces run away.
-            Some((_, Regime::Slip)) => (sp.kn, sp.ks),
+            // Sliding: the friction force is known from the normal force, so the true
+            // shear tangent is zero. K keeps 1e-3 k_s: with zero, blocks bounded by
+            // sliding faces have no stiffness and run away; with the full k_s (500× the
+            // elements' stiffness) the iteration contracts by only ~0.2 % per step; at
+            // 1e-3 k_s the contraction factor is about k/(k + K_elements) ≈ 1/3.
+            Some((st, Regime::Slip)) => (contact_kn(st), SLIP_STIFFNESS_FRACTION * sp.ks),
             Some((st, Regime::Cohesive | Regime::Softening)) => {
                 // The zone is linear within a solve: secant stiffness in tension, the
                 // contact penalty in compression.

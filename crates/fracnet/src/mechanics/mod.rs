@@ -103,6 +103,10 @@ pub struct MechanicsSettings {
     /// stiffness positive definite when a block is cut free; at 1e-10 its force is below
     /// 1e-5 of any fluid pressure on the faces. Default 1e-10.
     pub open_stiffness_fraction: f64,
+    /// Width of the contact smoothing band of broken springs as a fraction of the edge
+    /// length (see [`contact_force`]). At 1e-6 the band's largest force is k_n δ / 2, about
+    /// 5 kPa of traction for E = 20 GPa: negligible against fluid and rock stresses.
+    pub contact_smoothing: f64,
     /// Dynamic relaxation stops when ‖r‖ ≤ tol · ‖r(u = 0)‖ (out-of-balance force
     /// relative to the applied unbalanced load). Default 1e-7: at 1e-6 the Sneddon
     /// opening still differed from the implicit solution by ~0.1 %.
@@ -127,6 +131,7 @@ impl Default for MechanicsSettings {
         Self {
             spring_thickness_fraction: 1e-3,
             open_stiffness_fraction: 1e-10,
+            contact_smoothing: 1e-6,
             dr_tolerance: 1e-7,
             dr_damping: dynamic_relaxation::DrDamping::Kinetic,
             dr_max_iterations: 5_000_000,
@@ -377,7 +382,7 @@ pub fn spring_law(
     if g >= 0.0 {
         return (eps * sp.kn * g, eps * sp.ks * (sh - st.slip), Regime::Open);
     }
-    let fnc = sp.kn * g;
+    let fnc = contact_force(sp.kn, g, contact_band(model, sp));
     let trial = sp.ks * (sh - st.slip);
     let mu = model.strengths[sp.interface as usize]
         .residual_friction_angle_deg
@@ -391,6 +396,40 @@ pub fn spring_law(
     }
 }
 
+/// Width δ of the band over which a closing broken spring's contact stiffness rises from
+/// zero to k_n, m: `contact_smoothing` × edge length.
+pub fn contact_band(model: &MechModel, sp: &Spring) -> f64 {
+    model.settings.contact_smoothing * 2.0 * sp.area
+}
+
+/// Contact force of a closed broken spring (g < 0), C¹ in g: −k_n g² / (2δ) for
+/// −δ ≤ g < 0, then k_n (g + δ/2). A plain kink at g = 0 makes Newton iterations cycle
+/// between open and closed for crack-tip springs that sit at g ≈ 0.
+pub fn contact_force(kn: f64, g: f64, band: f64) -> f64 {
+    if g >= -band {
+        -kn * g * g / (2.0 * band)
+    } else {
+        kn * (g + 0.5 * band)
+    }
+}
+
+/// Tangent stiffness of [`contact_force`] at g < 0.
+pub fn contact_stiffness(kn: f64, g: f64, band: f64) -> f64 {
+    if g >= -band {
+        -kn * g / band
+    } else {
+        kn
+    }
+}
+
+fn contact_energy(kn: f64, g: f64, band: f64) -> f64 {
+    if g >= -band {
+        -kn * g * g * g / (6.0 * band)
+    } else {
+        kn * (0.5 * g * g + 0.5 * band * g + band * band / 6.0)
+    }
+}
+
 /// Stored energy of spring `s` in a conservative regime (bonded, open or sticking), J/m.
 fn spring_energy(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64) -> f64 {
     let sp = &model.springs[s];
@@ -399,7 +438,9 @@ fn spring_energy(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64
     match spring_law(model, state, s, g, sh).2 {
         Regime::Bonded => 0.5 * sp.kn * g * g + 0.5 * sp.ks * sh * sh,
         Regime::Open => 0.5 * eps * (sp.kn * g * g + sp.ks * (sh - st.slip).powi(2)),
-        Regime::Stick | Regime::Slip => 0.5 * sp.kn * g * g + 0.5 * sp.ks * (sh - st.slip).powi(2),
+        Regime::Stick | Regime::Slip => {
+            contact_energy(sp.kn, g, contact_band(model, sp)) + 0.5 * sp.ks * (sh - st.slip).powi(2)
+        }
         Regime::Cohesive | Regime::Softening => {
             let cz = st.cohesive.as_deref().expect("cohesive regime has a zone");
             let ratio = cz.softening_force(cz.max_opening) / (sp.kn * cz.max_opening);
