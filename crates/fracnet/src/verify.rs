@@ -12,8 +12,8 @@
 use crate::material::Elasticity;
 use crate::mechanics::{
     check_failure, external_forces, internal_forces, potential_energy, residual, spring_kinematics,
-    Failure, FailureMode, InterfaceStrength, Loads, MechError, MechModel, MechState,
-    MechanicsSettings, Rock, Solver, SolverKind, Stress,
+    FailureMode, InterfaceStrength, Loads, MechError, MechModel, MechState, MechanicsSettings,
+    Rock, Solver, SolverKind, Stress,
 };
 use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshError, MeshSpec, RefineZone};
 use crate::reference;
@@ -323,17 +323,8 @@ pub fn sneddon_model(
     let mut state = MechState::initial(&model);
     let mut loads = Loads::default();
     let p = 6e6;
-    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
-        if itf.tag == InterfaceTag::NaturalFracture(0) {
-            state.break_interface(
-                k,
-                Failure {
-                    mode: FailureMode::Initial,
-                    time: 0.0,
-                },
-            );
-            loads.face_pressure.push((k as u32, [p, p]));
-        }
+    for k in state.precut(&model, |tag| tag == InterfaceTag::NaturalFracture(0)) {
+        loads.face_pressure.push((k as u32, [p, p]));
     }
     let _ = kind;
     Ok((model, state, loads, p - 5e6))
@@ -604,17 +595,7 @@ pub fn force_fd() -> Result<Vec<Check>, VerifyError> {
         MechanicsSettings::default(),
     );
     let mut state = MechState::initial(&model);
-    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
-        if itf.tag != InterfaceTag::Matrix {
-            state.break_interface(
-                k,
-                Failure {
-                    mode: FailureMode::Initial,
-                    time: 0.0,
-                },
-            );
-        }
-    }
+    state.precut(&model, |tag| tag != InterfaceTag::Matrix);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
     let n = model.dof_count();
     // Displacements of the order of the spring elongations, so that broken springs are

@@ -43,17 +43,7 @@ fn pumped_flaw_grows_with_volume_balance() {
         MechanicsSettings::default(),
     );
     let mut state = MechState::initial(&model);
-    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
-        if itf.tag != InterfaceTag::Matrix {
-            state.break_interface(
-                k,
-                Failure {
-                    mode: FailureMode::Initial,
-                    time: 0.0,
-                },
-            );
-        }
-    }
+    state.precut(&model, |tag| tag != InterfaceTag::Matrix);
     let input = HydraulicInput {
         sources: vec![(src, 1e-3)],
         viscosity: 0.1,

@@ -299,6 +299,28 @@ impl MechState {
         self.stiffness_epoch += 1;
     }
 
+    /// Breaks, as pre-existing (mode `Initial` at t = 0), every interface whose tag
+    /// satisfies `pick`: pre-cut cracks and cohesionless natural fractures. Returns them.
+    pub fn precut(
+        &mut self,
+        model: &MechModel,
+        pick: impl Fn(crate::mesh::InterfaceTag) -> bool,
+    ) -> Vec<usize> {
+        let picked: Vec<usize> = (0..model.mesh.interfaces.len())
+            .filter(|&k| pick(model.mesh.interfaces[k].tag))
+            .collect();
+        for &k in &picked {
+            self.break_interface(
+                k,
+                Failure {
+                    mode: FailureMode::Initial,
+                    time: 0.0,
+                },
+            );
+        }
+        picked
+    }
+
     /// Opens a cohesive zone on interface `k` with fracture energy `gc` (J/m²) at the
     /// current displacement. Springs not in tension, or whose critical opening would not
     /// exceed their onset opening, cannot soften: then the interface breaks at once.
