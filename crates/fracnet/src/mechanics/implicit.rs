@@ -81,6 +81,7 @@ impl ImplicitSolver {
         let mut r = vec![0.0; n];
         let zero = vec![0.0; n];
         let reference = residual(model, state, &zero, &f_ext, &mut r);
+        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
         self.ensure_pattern(model)?;
         let target = target_residual(reference, &f_ext, model.settings.implicit_tolerance);
         let mut factorizations = 0;
@@ -174,6 +175,13 @@ impl ImplicitSolver {
         })
     }
 }
+
+/// Tasks the sparse factorisation splits its work into, whatever the number of threads:
+/// with faer's default (one task per thread of the pool) the round-off, and so every
+/// displacement's last bits, changed between one and two threads (measured: 136 366 of
+/// 136 536 values differed on the a/48 Sneddon mesh); with a fixed split the result is the
+/// same bit for bit (`tests/reproducible.rs`).
+const FACTOR_TASKS: usize = 2;
 
 /// Shear stiffness kept in K for sliding springs, as a fraction of k_s.
 const SLIP_STIFFNESS_FRACTION: f64 = 1e-3;
