@@ -113,6 +113,14 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
         },
         "stage": "initial equilibrium only: coupled propagation is not implemented in this version",
     });
+    if s.vtk {
+        let dir = out.join("vtk");
+        if let Err(e) = fracnet::output::vtk::write_frame(&dir, 0, &[0.0], &model, &state) {
+            eprintln!("error: cannot write {}: {e}", dir.display());
+            return ExitCode::from(1);
+        }
+        say(&format!("wrote {}", dir.join("fracnet.pvd").display()));
+    }
     let path = out.join("summary.json");
     if let Err(e) = fracnet::output::write_atomic(
         &path,

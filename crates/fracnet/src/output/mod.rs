@@ -41,3 +41,5 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+pub mod vtk;
