@@ -128,16 +128,7 @@ fn verify(json: Option<PathBuf>, cases: Vec<String>) -> ExitCode {
         match fracnet::verify::run_case(name) {
             Ok(checks) => {
                 for c in &checks {
-                    println!(
-                        "{:<17} {:<78} {:>12.5e} {:>12.5e} {:>10.3e} {:>9.1e}  {}",
-                        c.case,
-                        c.quantity,
-                        c.reference,
-                        c.computed,
-                        c.relative_error,
-                        c.tolerance,
-                        if c.pass { "pass" } else { "FAIL" }
-                    );
+                    println!("{c}");
                 }
                 eprintln!("  ({name}: {:.1} s)", t.elapsed().as_secs_f64());
                 all.extend(checks);

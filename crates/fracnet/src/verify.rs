@@ -68,6 +68,24 @@ impl Check {
     }
 }
 
+/// One row of the `fracnet verify` table: case, quantity, reference, computed, relative
+/// error, tolerance, pass/FAIL.
+impl std::fmt::Display for Check {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:<17} {:<78} {:>12.5e} {:>12.5e} {:>10.3e} {:>9.1e}  {}",
+            self.case,
+            self.quantity,
+            self.reference,
+            self.computed,
+            self.relative_error,
+            self.tolerance,
+            if self.pass { "pass" } else { "FAIL" }
+        )
+    }
+}
+
 /// Why a verification case could not run at all.
 #[derive(Debug, thiserror::Error)]
 pub enum VerifyError {

@@ -9,16 +9,7 @@ fn check_case(name: &str) {
         run_case(name).unwrap_or_else(|e| panic!("case {name} could not run: {e}"));
     assert!(!checks.is_empty(), "case {name} produced no checks");
     for c in &checks {
-        println!(
-            "{:<18} {:<80} ref {:>12.5e} got {:>12.5e} err {:>10.3e} tol {:>8.1e} {}",
-            c.case,
-            c.quantity,
-            c.reference,
-            c.computed,
-            c.relative_error,
-            c.tolerance,
-            if c.pass { "pass" } else { "FAIL" }
-        );
+        println!("{c}");
     }
     let failed: Vec<&Check> = checks.iter().filter(|c| !c.pass).collect();
     assert!(
