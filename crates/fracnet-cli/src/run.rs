@@ -69,6 +69,15 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
         }
     };
     say(&format!("scenario: {} ({})", s.name, s.file));
+    // `[solver] threads`: 0 uses every core. Results do not depend on it (the sweeps and
+    // the factorisation split their work in a fixed way).
+    if rayon::ThreadPoolBuilder::new()
+        .num_threads(s.threads)
+        .build_global()
+        .is_err()
+    {
+        eprintln!("warning: the thread pool was already set up; [solver] threads ignored");
+    }
     let mesh = match Mesh::build(&s.mesh_spec()) {
         Ok(m) => m,
         Err(e) => {
