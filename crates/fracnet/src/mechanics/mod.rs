@@ -207,9 +207,9 @@ impl CohesiveZone {
     /// regime at elongation g. Within a solve the zone is linear: it acts with the secant
     /// stiffness of its committed largest opening g_max, so both solvers see a linear,
     /// positive spring; beyond g_max the regime is `Softening`, and [`commit`] then raises
-    /// g_max. Repeating solve and commit ([`equilibrate_cohesive`]) converges to the
-    /// equilibrium on the softening curve (a sequentially linear scheme: load control
-    /// cannot follow a softening branch inside one Newton solve).
+    /// g_max. Repeating solve and commit converges to the equilibrium on the softening
+    /// curve (a sequentially linear scheme: load control cannot follow a softening branch
+    /// inside one Newton solve); the coupled stepper commits after every step.
     pub fn normal(&self, kn: f64, g: f64) -> (f64, f64, Regime) {
         let gm = self.max_opening;
         let ratio = self.softening_force(gm) / (kn * gm);
@@ -361,12 +361,6 @@ impl MechState {
             })));
         }
         self.stiffness_epoch += 1;
-    }
-
-    /// Normal opening of spring `s` (physical gap between the faces, ≥ 0), m.
-    pub fn opening(&self, model: &MechModel, s: usize) -> f64 {
-        let (g, _) = spring_kinematics(model, self, &self.u, s);
-        g.max(0.0)
     }
 }
 
@@ -846,46 +840,6 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
         state.stiffness_epoch += 1;
     }
     broke
-}
-
-/// Repeats solve and [`commit`] until no cohesive zone opens further (largest growth of
-/// g_max below `tol` relative to g_c), up to `max_rounds`; returns the rounds used.
-pub fn equilibrate_cohesive(
-    solver: &mut Solver,
-    model: &MechModel,
-    state: &mut MechState,
-    loads: &Loads,
-    time: f64,
-    tol: f64,
-    max_rounds: usize,
-) -> Result<usize, MechError> {
-    for round in 1..=max_rounds {
-        solver.solve(model, state, loads)?;
-        let before: Vec<f64> = state
-            .springs
-            .iter()
-            .map(|s| s.cohesive.as_deref().map_or(0.0, |c| c.max_opening))
-            .collect();
-        commit(model, state, time);
-        let growth = state
-            .springs
-            .iter()
-            .zip(&before)
-            .filter_map(|(s, b)| {
-                s.cohesive
-                    .as_deref()
-                    .map(|c| (c.max_opening - b) / c.critical_opening)
-            })
-            .fold(0.0, f64::max);
-        if growth <= tol {
-            return Ok(round);
-        }
-    }
-    Err(MechError::NotConverged {
-        solver: solver.kind(),
-        iterations: max_rounds,
-        residual: f64::NAN,
-    })
 }
 
 /// Applies a failure found by [`check_failure`]: with a fracture energy `gc` (J/m²) a

@@ -6,7 +6,7 @@
 //! mesh would steer them along its grid lines.
 
 use super::geometry::Point;
-use rand::{Rng, RngExt, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rstar::RTree;
 
@@ -60,14 +60,6 @@ pub fn poisson_disk(
         }
     }
     points
-}
-
-/// A reproducible stream for callers that need one more seeded choice.
-pub fn rng_from(seed: u64, stream: u64) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(stream);
-    let _ = rng.next_u64();
-    rng
 }
 
 #[cfg(test)]
