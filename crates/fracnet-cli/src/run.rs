@@ -48,6 +48,20 @@ pub fn check(path: &Path) -> ExitCode {
                 m.min_edge_length_m,
                 m.max_edge_length_m
             );
+            if let Some(k0) = s.elasticity.anisotropy_factor() {
+                println!("anisotropy factor K0 (eq. 6.1): {k0:.3}");
+            }
+            // Smallest far-field compression (principal), Pa.
+            let centre = 0.5 * (s.sxx + s.syy);
+            let radius = (0.25 * (s.sxx - s.syy).powi(2) + s.sxy * s.sxy).sqrt();
+            let sigma_min = centre - radius;
+            let k_eff = 2.0
+                * (sigma_min.max(0.0) + s.matrix.strength.tensile_strength)
+                * s.element_size.sqrt();
+            println!(
+                "apparent toughness of the strength criterion ≈ {:.2} MPa·m^0.5 (2 (σ_min + T0) √h, measured on the Sneddon crack; see README)",
+                k_eff / 1e6
+            );
             ExitCode::SUCCESS
         }
         Err(e) => {
