@@ -538,37 +538,23 @@ impl Resolver<'_> {
         table_line
     }
 
-    fn err(&mut self, table: &str, index: usize, key: &str, path: String, message: String) {
+    fn err(&mut self, path: &str, message: String) {
+        let (table, index, key) = split_path(path);
         let line = self.locate(table, index, key);
         self.errors.push(ScenarioError {
             file: self.file.into(),
             line,
-            key: path,
+            key: path.into(),
             message,
         });
     }
 
     /// A quantity in SI, checked against a range; records an error and returns NaN.
-    fn q(
-        &mut self,
-        table: &str,
-        index: usize,
-        key: &str,
-        path: &str,
-        q: &Quantity,
-        dim: Dimension,
-        range: Range,
-    ) -> f64 {
+    fn q(&mut self, path: &str, q: &Quantity, dim: Dimension, range: Range) -> f64 {
         match q.si(dim) {
             Ok(v) => {
                 if let Some(msg) = range.check(v) {
-                    self.err(
-                        table,
-                        index,
-                        key,
-                        path.into(),
-                        format!("{v} {} is out of range: {msg}", dim.si()),
-                    );
+                    self.err(path, format!("{v} {} is out of range: {msg}", dim.si()));
                     f64::NAN
                 } else {
                     v
@@ -576,10 +562,7 @@ impl Resolver<'_> {
             }
             Err(e) => {
                 self.err(
-                    table,
-                    index,
-                    key,
-                    path.into(),
+                    path,
                     format!("{e} (expected {}, SI unit {})", dim.examples(), dim.si()),
                 );
                 f64::NAN
@@ -587,62 +570,24 @@ impl Resolver<'_> {
         }
     }
 
-    fn num(
-        &mut self,
-        table: &str,
-        index: usize,
-        key: &str,
-        path: &str,
-        v: f64,
-        range: Range,
-    ) -> f64 {
+    fn num(&mut self, path: &str, v: f64, range: Range) -> f64 {
         if !v.is_finite() {
-            self.err(
-                table,
-                index,
-                key,
-                path.into(),
-                "the value is not a finite number".into(),
-            );
+            self.err(path, "the value is not a finite number".into());
             return f64::NAN;
         }
         if let Some(msg) = range.check(v) {
-            self.err(
-                table,
-                index,
-                key,
-                path.into(),
-                format!("{v} is out of range: {msg}"),
-            );
+            self.err(path, format!("{v} is out of range: {msg}"));
             return f64::NAN;
         }
         v
     }
 
-    fn point(
-        &mut self,
-        table: &str,
-        index: usize,
-        key: &str,
-        path: &str,
-        p: [f64; 2],
-        w: f64,
-        h: f64,
-    ) -> [f64; 2] {
+    fn point(&mut self, path: &str, p: [f64; 2], w: f64, h: f64) -> [f64; 2] {
         if !p.iter().all(|c| c.is_finite()) {
-            self.err(
-                table,
-                index,
-                key,
-                path.into(),
-                "coordinates must be finite numbers".into(),
-            );
+            self.err(path, "coordinates must be finite numbers".into());
         } else if !(p[0] >= 0.0 && p[0] <= w && p[1] >= 0.0 && p[1] <= h) {
             self.err(
-                table,
-                index,
-                key,
-                path.into(),
+                path,
                 format!(
                     "point [{}, {}] lies outside the domain [0, {w}] × [0, {h}] m",
                     p[0], p[1]
@@ -652,24 +597,17 @@ impl Resolver<'_> {
         p
     }
 
+    /// Interface properties under `prefix` (e.g. `rock`, `natural_fractures[2]`), each
+    /// missing key taken from `base`.
     fn interface(
         &mut self,
-        table: &str,
-        index: usize,
         prefix: &str,
         raw: &RawInterfaceProperties,
         base: &InterfaceProperties,
     ) -> InterfaceProperties {
-        let pressure = |r: &mut Self, key: &str, q: &Option<Quantity>, d: f64| match q {
-            Some(q) => r.q(
-                table,
-                index,
-                key,
-                &format!("{prefix}.{key}"),
-                q,
-                Dimension::Pressure,
-                Range::NonNegative,
-            ),
+        let key = |k: &str| format!("{prefix}.{k}");
+        let pressure = |r: &mut Self, k: &str, q: &Option<Quantity>, d: f64| match q {
+            Some(q) => r.q(&key(k), q, Dimension::Pressure, Range::NonNegative),
             None => d,
         };
         let tensile = pressure(
@@ -679,45 +617,31 @@ impl Resolver<'_> {
             base.strength.tensile_strength,
         );
         let cohesion = pressure(self, "cohesion", &raw.cohesion, base.strength.cohesion);
-        let friction = match raw.friction_angle {
-            Some(v) => self.num(
-                table,
-                index,
-                "friction_angle",
-                &format!("{prefix}.friction_angle"),
-                v,
-                Range::Angle,
-            ),
-            None => base.strength.friction_angle_deg,
+        let angle = |r: &mut Self, k: &str, v: Option<f64>, d: f64| match v {
+            Some(v) => r.num(&key(k), v, Range::Angle),
+            None => d,
         };
-        let residual = match raw.residual_friction_angle {
-            Some(v) => self.num(
-                table,
-                index,
-                "residual_friction_angle",
-                &format!("{prefix}.residual_friction_angle"),
-                v,
-                Range::Angle,
-            ),
-            None => friction,
-        };
-        let dilation = match raw.dilation_angle {
-            Some(v) => self.num(
-                table,
-                index,
-                "dilation_angle",
-                &format!("{prefix}.dilation_angle"),
-                v,
-                Range::Angle,
-            ),
-            None => base.dilation_angle_deg,
-        };
+        let friction = angle(
+            self,
+            "friction_angle",
+            raw.friction_angle,
+            base.strength.friction_angle_deg,
+        );
+        let residual = angle(
+            self,
+            "residual_friction_angle",
+            raw.residual_friction_angle,
+            friction,
+        );
+        let dilation = angle(
+            self,
+            "dilation_angle",
+            raw.dilation_angle,
+            base.dilation_angle_deg,
+        );
         let permeability = match &raw.permeability {
             Some(q) => self.q(
-                table,
-                index,
-                "permeability",
-                &format!("{prefix}.permeability"),
+                &key("permeability"),
                 q,
                 Dimension::Permeability,
                 Range::NonNegative,
@@ -725,14 +649,7 @@ impl Resolver<'_> {
             None => base.permeability,
         };
         let porosity = match raw.porosity {
-            Some(v) => self.num(
-                table,
-                index,
-                "porosity",
-                &format!("{prefix}.porosity"),
-                v,
-                Range::Fraction,
-            ),
+            Some(v) => self.num(&key("porosity"), v, Range::Fraction),
             None => base.porosity,
         };
         InterfaceProperties {
@@ -753,64 +670,26 @@ impl Resolver<'_> {
         use Range as R;
         let sim = &raw.simulation;
         let output_interval = match &sim.output_interval {
-            Some(q) => self.q(
-                "simulation",
-                0,
-                "output_interval",
-                "simulation.output_interval",
-                q,
-                D::Time,
-                R::Positive,
-            ),
+            Some(q) => self.q("simulation.output_interval", q, D::Time, R::Positive),
             None => 5.0,
         };
         let dom = &raw.domain;
-        let width = self.q(
-            "domain",
-            0,
-            "width",
-            "domain.width",
-            &dom.width,
-            D::Length,
-            R::Positive,
-        );
-        let height = self.q(
-            "domain",
-            0,
-            "height",
-            "domain.height",
-            &dom.height,
-            D::Length,
-            R::Positive,
-        );
+        let width = self.q("domain.width", &dom.width, D::Length, R::Positive);
+        let height = self.q("domain.height", &dom.height, D::Length, R::Positive);
         let element_size = self.q(
-            "domain",
-            0,
-            "element_size",
             "domain.element_size",
             &dom.element_size,
             D::Length,
             R::Positive,
         );
-        let thickness = self.q(
-            "domain",
-            0,
-            "thickness",
-            "domain.thickness",
-            &dom.thickness,
-            D::Length,
-            R::Positive,
-        );
+        let thickness = self.q("domain.thickness", &dom.thickness, D::Length, R::Positive);
         if element_size.is_finite()
             && width.is_finite()
             && height.is_finite()
             && element_size > 0.5 * width.min(height)
         {
             self.err(
-                "domain",
-                0,
-                "element_size",
-                "domain.element_size".into(),
+                "domain.element_size",
                 format!(
                     "{element_size} m is larger than half the smaller side of the domain ({} m)",
                     0.5 * width.min(height)
@@ -820,33 +699,14 @@ impl Resolver<'_> {
         let mut refine = Vec::new();
         for (i, z) in dom.refine.iter().enumerate() {
             let p = format!("domain.refine[{i}]");
-            let radius = self.q(
-                "domain",
-                0,
-                "refine",
-                &format!("{p}.radius"),
-                &z.radius,
-                D::Length,
-                R::Positive,
-            );
+            let radius = self.q(&format!("{p}.radius"), &z.radius, D::Length, R::Positive);
             let size = self.q(
-                "domain",
-                0,
-                "refine",
                 &format!("{p}.element_size"),
                 &z.element_size,
                 D::Length,
                 R::Positive,
             );
-            let center = self.point(
-                "domain",
-                0,
-                "refine",
-                &format!("{p}.center"),
-                z.center,
-                width,
-                height,
-            );
+            let center = self.point(&format!("{p}.center"), z.center, width, height);
             refine.push(RefineZone {
                 center,
                 radius,
@@ -854,32 +714,13 @@ impl Resolver<'_> {
             });
         }
         let st = &raw.stress;
-        let sxx = self.q(
-            "stress",
-            0,
-            "sxx",
-            "stress.sxx",
-            &st.sxx,
-            D::Pressure,
-            R::Any,
-        );
-        let syy = self.q(
-            "stress",
-            0,
-            "syy",
-            "stress.syy",
-            &st.syy,
-            D::Pressure,
-            R::Any,
-        );
+        let sxx = self.q("stress.sxx", &st.sxx, D::Pressure, R::Any);
+        let syy = self.q("stress.syy", &st.syy, D::Pressure, R::Any);
         let sxy = match &st.sxy {
-            Some(q) => self.q("stress", 0, "sxy", "stress.sxy", q, D::Pressure, R::Any),
+            Some(q) => self.q("stress.sxy", q, D::Pressure, R::Any),
             None => 0.0,
         };
         let pore_pressure = self.q(
-            "stress",
-            0,
-            "pore_pressure",
             "stress.pore_pressure",
             &st.pore_pressure,
             D::Pressure,
@@ -890,36 +731,17 @@ impl Resolver<'_> {
             (Some(v), None, None) => match v.clone().try_into::<Elasticity>() {
                 Ok(e) => e,
                 Err(e) => {
-                    self.err("rock", 0, "elasticity", "rock.elasticity".into(), format!("{} (kinds: isotropic, transversely_isotropic, orthotropic; moduli in Pa as numbers)", e.message()));
+                    self.err("rock.elasticity", format!("{} (kinds: isotropic, transversely_isotropic, orthotropic; moduli in Pa as numbers)", e.message()));
                     Elasticity::isotropic(1.0, 0.0)
                 }
             },
             (None, Some(e), Some(nu)) => {
-                let e = self.q(
-                    "rock",
-                    0,
-                    "youngs_modulus",
-                    "rock.youngs_modulus",
-                    e,
-                    D::Pressure,
-                    R::Positive,
-                );
-                let nu = self.num(
-                    "rock",
-                    0,
-                    "poisson_ratio",
-                    "rock.poisson_ratio",
-                    nu,
-                    R::Poisson,
-                );
+                let e = self.q("rock.youngs_modulus", e, D::Pressure, R::Positive);
+                let nu = self.num("rock.poisson_ratio", nu, R::Poisson);
                 Elasticity::isotropic(e, nu)
             }
             _ => {
-                self.err(
-                    "rock",
-                    0,
-                    "youngs_modulus",
-                    "rock.youngs_modulus".into(),
+                self.err("rock.youngs_modulus",
                     "give either youngs_modulus and poisson_ratio (isotropic) or elasticity = { kind = ... }, not both and not neither".into(),
                 );
                 Elasticity::isotropic(1.0, 0.0)
@@ -927,23 +749,10 @@ impl Resolver<'_> {
         };
         if let Err(e) = elasticity.validate() {
             if self.errors.is_empty() {
-                self.err(
-                    "rock",
-                    0,
-                    "elasticity",
-                    "rock.elasticity".into(),
-                    e.to_string(),
-                );
+                self.err("rock.elasticity", e.to_string());
             }
         }
-        let density = self.num(
-            "rock",
-            0,
-            "density",
-            "rock.density",
-            rock.density,
-            R::Positive,
-        );
+        let density = self.num("rock.density", rock.density, R::Positive);
         let base = InterfaceProperties {
             strength: InterfaceStrength::new(0.0, 0.0, 30.0),
             dilation_angle_deg: 0.0,
@@ -959,12 +768,9 @@ impl Resolver<'_> {
             permeability: Some(rock.permeability.clone()),
             porosity: Some(rock.porosity),
         };
-        let matrix = self.interface("rock", 0, "rock", &matrix_raw, &base);
+        let matrix = self.interface("rock", &matrix_raw, &base);
         let compressibility = match &rock.compressibility {
             Some(q) => self.q(
-                "rock",
-                0,
-                "compressibility",
                 "rock.compressibility",
                 q,
                 D::Compressibility,
@@ -972,108 +778,43 @@ impl Resolver<'_> {
             ),
             None => 1e-9,
         };
-        let fracture_toughness = rock.fracture_toughness.as_ref().map(|q| {
-            self.q(
-                "rock",
-                0,
-                "fracture_toughness",
-                "rock.fracture_toughness",
-                q,
-                D::Toughness,
-                R::Positive,
-            )
-        });
+        let fracture_toughness = rock
+            .fracture_toughness
+            .as_ref()
+            .map(|q| self.q("rock.fracture_toughness", q, D::Toughness, R::Positive));
         let fl = &raw.fluid;
-        let viscosity = self.q(
-            "fluid",
-            0,
-            "viscosity",
-            "fluid.viscosity",
-            &fl.viscosity,
-            D::Viscosity,
-            R::Positive,
-        );
+        let viscosity = self.q("fluid.viscosity", &fl.viscosity, D::Viscosity, R::Positive);
         let reservoir_viscosity = match &fl.reservoir_viscosity {
-            Some(q) => self.q(
-                "fluid",
-                0,
-                "reservoir_viscosity",
-                "fluid.reservoir_viscosity",
-                q,
-                D::Viscosity,
-                R::Positive,
-            ),
+            Some(q) => self.q("fluid.reservoir_viscosity", q, D::Viscosity, R::Positive),
             None => 2e-5,
         };
         let nf_default = match &raw.natural_fracture_properties {
-            Some(p) => self.interface(
-                "natural_fracture_properties",
-                0,
-                "natural_fracture_properties",
-                p,
-                &matrix,
-            ),
+            Some(p) => self.interface("natural_fracture_properties", p, &matrix),
             None => matrix,
         };
         let mut natural_fractures = Vec::new();
         for (i, nf) in raw.natural_fractures.iter().enumerate() {
             let p = format!("natural_fractures[{i}]");
-            let a = self.point(
-                "natural_fractures",
-                i,
-                "from",
-                &format!("{p}.from"),
-                nf.from,
-                width,
-                height,
-            );
-            let b = self.point(
-                "natural_fractures",
-                i,
-                "to",
-                &format!("{p}.to"),
-                nf.to,
-                width,
-                height,
-            );
-            let props = self.interface("natural_fractures", i, &p, &nf.properties, &nf_default);
+            let a = self.point(&format!("{p}.from"), nf.from, width, height);
+            let b = self.point(&format!("{p}.to"), nf.to, width, height);
+            let props = self.interface(&p, &nf.properties, &nf_default);
             natural_fractures.push((a, b, props));
         }
         if !raw.dfn_sets.is_empty() {
-            self.err(
-                "dfn_sets",
-                0,
-                "count",
-                "dfn_sets".into(),
+            self.err("dfn_sets",
                 "generated natural-fracture sets are not available in this version; list the fractures as [[natural_fractures]] segments".into(),
             );
         }
         let (bedding_planes, bedding_properties) = match &raw.bedding_planes {
             Some(bp) => {
                 let spacing = self.q(
-                    "bedding_planes",
-                    0,
-                    "spacing",
                     "bedding_planes.spacing",
                     &bp.spacing,
                     D::Length,
                     R::Positive,
                 );
-                let dip = self.num(
-                    "bedding_planes",
-                    0,
-                    "dip",
-                    "bedding_planes.dip",
-                    bp.dip,
-                    R::Dip,
-                );
-                let props = self.interface(
-                    "bedding_planes",
-                    0,
-                    "bedding_planes",
-                    &bp.properties,
-                    &matrix,
-                );
+                let dip = self.num("bedding_planes.dip", bp.dip, R::Dip);
+                let props = self.interface("bedding_planes", &bp.properties, &matrix);
                 let segs = if spacing.is_finite()
                     && dip.is_finite()
                     && width.is_finite()
@@ -1093,73 +834,41 @@ impl Resolver<'_> {
             let p = format!("wells[{w}]");
             if well.path.len() < 2 {
                 self.err(
-                    "wells",
-                    w,
-                    "path",
-                    format!("{p}.path"),
+                    &format!("{p}.path"),
                     "a well path needs at least two points".into(),
                 );
             }
             for (k, pt) in well.path.iter().enumerate() {
-                self.point(
-                    "wells",
-                    w,
-                    "path",
-                    &format!("{p}.path[{k}]"),
-                    *pt,
-                    width,
-                    height,
-                );
+                self.point(&format!("{p}.path[{k}]"), *pt, width, height);
             }
             if wells.iter().any(|x: &Well| x.name == well.name) {
                 self.err(
-                    "wells",
-                    w,
-                    "name",
-                    format!("{p}.name"),
+                    &format!("{p}.name"),
                     format!("well name '{}' is used twice", well.name),
                 );
             }
             for (c, cl) in well.clusters.iter().enumerate() {
                 let cp = format!("{p}.clusters[{c}]");
-                let at = self.point(
-                    "wells",
-                    w,
-                    "clusters",
-                    &format!("{cp}.at"),
-                    cl.at,
-                    width,
-                    height,
-                );
+                let at = self.point(&format!("{cp}.at"), cl.at, width, height);
                 let off = well
                     .path
                     .windows(2)
                     .map(|s| crate::mesh::geometry::point_segment_distance(at, s[0], s[1]))
                     .fold(f64::INFINITY, f64::min);
                 if well.path.len() >= 2 && off > 1e-6 * width.max(height) {
-                    self.err(
-                        "wells",
-                        w,
-                        "clusters",
-                        format!("{cp}.at"),
+                    self.err(&format!("{cp}.at"),
                         format!("cluster '{}' at [{}, {}] is {off:.3} m off the path of well '{}': put it on the well", cl.name, at[0], at[1], well.name),
                     );
                 }
                 if clusters.iter().any(|x| x.name == cl.name) {
                     self.err(
-                        "wells",
-                        w,
-                        "clusters",
-                        format!("{cp}.name"),
+                        &format!("{cp}.name"),
                         format!("cluster name '{}' is used twice", cl.name),
                     );
                 }
                 let (half, angle) = match &cl.initial_fracture {
                     Some(f) => {
                         let h = self.q(
-                            "wells",
-                            w,
-                            "clusters",
                             &format!("{cp}.initial_fracture.half_length"),
                             &f.half_length,
                             D::Length,
@@ -1167,14 +876,7 @@ impl Resolver<'_> {
                         );
                         (
                             h,
-                            self.num(
-                                "wells",
-                                w,
-                                "clusters",
-                                &format!("{cp}.initial_fracture.angle"),
-                                f.angle,
-                                R::Dip,
-                            ),
+                            self.num(&format!("{cp}.initial_fracture.angle"), f.angle, R::Dip),
                         )
                     }
                     None => {
@@ -1186,18 +888,12 @@ impl Resolver<'_> {
                 };
                 let perforations = cl.perforations.as_ref().map(|pf| {
                     let d = self.q(
-                        "wells",
-                        w,
-                        "clusters",
                         &format!("{cp}.perforations.diameter"),
                         &pf.diameter,
                         D::Length,
                         R::Positive,
                     );
                     let cd = self.num(
-                        "wells",
-                        w,
-                        "clusters",
                         &format!("{cp}.perforations.discharge_coefficient"),
                         pf.discharge_coefficient,
                         R::UnitInterval,
@@ -1228,10 +924,7 @@ impl Resolver<'_> {
                     None => {
                         let known: Vec<&str> = clusters.iter().map(|c| c.name.as_str()).collect();
                         self.err(
-                            "schedule",
-                            i,
-                            "clusters",
-                            format!("{p}.clusters"),
+                            &format!("{p}.clusters"),
                             format!("unknown cluster '{name}' (known: {})", known.join(", ")),
                         );
                     }
@@ -1239,64 +932,24 @@ impl Resolver<'_> {
             }
             if step.clusters.is_empty() {
                 self.err(
-                    "schedule",
-                    i,
-                    "clusters",
-                    format!("{p}.clusters"),
+                    &format!("{p}.clusters"),
                     "a step must pump at least one cluster".into(),
                 );
             }
-            let rate = self.q(
-                "schedule",
-                i,
-                "rate",
-                &format!("{p}.rate"),
-                &step.rate,
-                D::Rate,
-                R::Positive,
-            );
+            let rate = self.q(&format!("{p}.rate"), &step.rate, D::Rate, R::Positive);
             let duration = match (&step.duration, &step.volume) {
-                (Some(d), None) => self.q(
-                    "schedule",
-                    i,
-                    "duration",
-                    &format!("{p}.duration"),
-                    d,
-                    D::Time,
-                    R::Positive,
-                ),
-                (None, Some(v)) => {
-                    self.q(
-                        "schedule",
-                        i,
-                        "volume",
-                        &format!("{p}.volume"),
-                        v,
-                        D::Volume,
-                        R::Positive,
-                    ) / rate
-                }
+                (Some(d), None) => self.q(&format!("{p}.duration"), d, D::Time, R::Positive),
+                (None, Some(v)) => self.q(&format!("{p}.volume"), v, D::Volume, R::Positive) / rate,
                 _ => {
                     self.err(
-                        "schedule",
-                        i,
-                        "rate",
-                        format!("{p}.duration"),
+                        &format!("{p}.duration"),
                         "give exactly one of duration or volume".into(),
                     );
                     f64::NAN
                 }
             };
             let shut_in = match &step.shut_in {
-                Some(q) => self.q(
-                    "schedule",
-                    i,
-                    "shut_in",
-                    &format!("{p}.shut_in"),
-                    q,
-                    D::Time,
-                    R::NonNegative,
-                ),
+                Some(q) => self.q(&format!("{p}.shut_in"), q, D::Time, R::NonNegative),
                 None => 0.0,
             };
             schedule.push(Step {
@@ -1308,74 +961,31 @@ impl Resolver<'_> {
         }
         let pumped: f64 = schedule.iter().map(|s| s.duration + s.shut_in).sum();
         let end_time = match &sim.end_time {
-            Some(q) => self.q(
-                "simulation",
-                0,
-                "end_time",
-                "simulation.end_time",
-                q,
-                D::Time,
-                R::Positive,
-            ),
+            Some(q) => self.q("simulation.end_time", q, D::Time, R::Positive),
             None => pumped,
         };
         let sv = &raw.solver;
         let mut mechanics = MechanicsSettings::default();
         if let Some(b) = sv.spring_thickness_fraction {
-            mechanics.spring_thickness_fraction = self.num(
-                "solver",
-                0,
-                "spring_thickness_fraction",
-                "solver.spring_thickness_fraction",
-                b,
-                R::OpenUnit,
-            );
+            mechanics.spring_thickness_fraction =
+                self.num("solver.spring_thickness_fraction", b, R::OpenUnit);
         }
         if let Some(t) = sv.dr_tolerance {
-            mechanics.dr_tolerance = self.num(
-                "solver",
-                0,
-                "dr_tolerance",
-                "solver.dr_tolerance",
-                t,
-                R::OpenUnit,
-            );
+            mechanics.dr_tolerance = self.num("solver.dr_tolerance", t, R::OpenUnit);
         }
         if let Some(n) = sv.dr_max_iterations {
             mechanics.dr_max_iterations = n;
         }
         let picard_relaxation = match sv.picard_relaxation {
-            Some(v) => self.num(
-                "solver",
-                0,
-                "picard_relaxation",
-                "solver.picard_relaxation",
-                v,
-                R::Relaxation,
-            ),
+            Some(v) => self.num("solver.picard_relaxation", v, R::Relaxation),
             None => 0.3,
         };
         let picard_tolerance = match sv.picard_tolerance {
-            Some(v) => self.num(
-                "solver",
-                0,
-                "picard_tolerance",
-                "solver.picard_tolerance",
-                v,
-                R::OpenUnit,
-            ),
+            Some(v) => self.num("solver.picard_tolerance", v, R::OpenUnit),
             None => 1e-4,
         };
         let max_time_step = match &sv.max_time_step {
-            Some(q) => self.q(
-                "solver",
-                0,
-                "max_time_step",
-                "solver.max_time_step",
-                q,
-                D::Time,
-                R::Positive,
-            ),
+            Some(q) => self.q("solver.max_time_step", q, D::Time, R::Positive),
             None => 1.0,
         };
         let out = &raw.output;
@@ -1386,24 +996,13 @@ impl Resolver<'_> {
         for m in &maps {
             if !MAP_NAMES.contains(&m.as_str()) {
                 self.err(
-                    "output",
-                    0,
-                    "maps",
-                    "output.maps".into(),
+                    "output.maps",
                     format!("unknown map '{m}' (known: {})", MAP_NAMES.join(", ")),
                 );
             }
         }
         let effective_width = match &out.effective_width {
-            Some(q) => self.q(
-                "output",
-                0,
-                "effective_width",
-                "output.effective_width",
-                q,
-                D::Length,
-                R::NonNegative,
-            ),
+            Some(q) => self.q("output.effective_width", q, D::Length, R::NonNegative),
             None => 318e-6,
         };
         Scenario {
@@ -1497,6 +1096,19 @@ pub fn bedding_segments(
         }
     }
     out
+}
+
+/// The table, its occurrence and the key a dotted path names, for locating its line:
+/// `wells[0].clusters[1].at` → ("wells", 0, "clusters"); `rock.cohesion` → ("rock", 0,
+/// "cohesion"); `dfn_sets` → ("dfn_sets", 0, "").
+fn split_path(path: &str) -> (&str, usize, &str) {
+    let (head, rest) = path.split_once('.').unwrap_or((path, ""));
+    let (table, index) = match head.split_once('[') {
+        Some((t, i)) => (t, i.trim_end_matches(']').parse().unwrap_or(0)),
+        None => (head, 0),
+    };
+    let key = rest.split(['.', '[']).next().unwrap_or("");
+    (table, index, key)
 }
 
 /// Admissible ranges.
