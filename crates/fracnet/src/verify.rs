@@ -192,7 +192,7 @@ pub fn patch(kind: SolverKind) -> Result<Vec<Check>, VerifyError> {
         // (1) No load: the pre-stressed mesh must stay in equilibrium.
         let f_ext = external_forces(&model, &Loads::default());
         let mut r = vec![0.0; model.dof_count()];
-        let r0 = residual(&model, &state, &state.u.clone(), &f_ext, &mut r);
+        let r0 = residual(&model, &state, &state.u, &f_ext, &mut r);
         let fnorm = f_ext.iter().map(|v| v * v).sum::<f64>().sqrt();
         out.push(Check::at_most(
             case,

@@ -19,8 +19,8 @@
 //!   [`MechError::NotConverged`] with the last iterate kept in the state.
 
 use super::{
-    external_forces, internal_forces_with, norm2, residual, target_residual, Loads, MechError,
-    MechModel, MechState, SolveReport, SolverKind,
+    internal_forces_with, Loads, MechError, MechModel, MechState, SolveReport, SolveStart,
+    SolverKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -50,7 +50,8 @@ impl DynamicRelaxation {
         let n = model.dof_count();
         let settings = &model.settings;
         let viscous = settings.dr_damping == DrDamping::Viscous;
-        let f_ext = external_forces(model, loads);
+        let start = SolveStart::new(model, state, loads, settings.dr_tolerance);
+        let (f_ext, target, reference) = (&start.f_ext, start.target, start.reference);
         let mass: Vec<f64> = model
             .row_stiffness
             .iter()
@@ -61,11 +62,6 @@ impl DynamicRelaxation {
         for &d in &model.fixed {
             free[d] = 0.0;
         }
-        let mut r = vec![0.0; n];
-        let zero = vec![0.0; n];
-        let reference = residual(model, state, &zero, &f_ext, &mut r);
-        let target = target_residual(reference, &f_ext, settings.dr_tolerance);
-        let reference = reference.max(f64::MIN_POSITIVE);
         let u0 = state.u.clone();
         let mut spring_force = vec![[0.0; 2]; model.springs.len()];
         let mut f0 = vec![0.0; n];
@@ -128,12 +124,7 @@ impl DynamicRelaxation {
                 }
                 if rn <= target {
                     self.total_iterations += it;
-                    return Ok(SolveReport {
-                        iterations: it,
-                        relative_residual: rel,
-                        residual_over_load: rn / norm2(&f_ext).max(f64::MIN_POSITIVE),
-                        factorizations: 0,
-                    });
+                    return Ok(start.report(it, rn, 0));
                 }
                 restart = true;
                 ke = 0.0;

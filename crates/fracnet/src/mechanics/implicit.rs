@@ -17,8 +17,8 @@
 //! contacts converge linearly.
 
 use super::{
-    external_forces, norm2, residual, spring_kinematics, spring_law, target_residual, Loads,
-    MechError, MechModel, MechState, Regime, SolveReport, SolverKind,
+    residual, spring_kinematics, spring_law, Loads, MechError, MechModel, MechState, Regime,
+    SolveReport, SolveStart, SolverKind,
 };
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
@@ -77,18 +77,16 @@ impl ImplicitSolver {
         loads: &Loads,
     ) -> Result<SolveReport, MechError> {
         let n = model.dof_count();
-        let f_ext = external_forces(model, loads);
+        let start = SolveStart::new(model, state, loads, model.settings.implicit_tolerance);
+        let (f_ext, target, reference) = (&start.f_ext, start.target, start.reference);
         let mut r = vec![0.0; n];
-        let zero = vec![0.0; n];
-        let reference = residual(model, state, &zero, &f_ext, &mut r);
         faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
         self.ensure_pattern(model)?;
-        let target = target_residual(reference, &f_ext, model.settings.implicit_tolerance);
         let mut factorizations = 0;
         let mut rel = f64::INFINITY;
         for it in 0..=model.settings.implicit_max_iterations {
-            let rn = residual(model, state, &state.u.clone(), &f_ext, &mut r);
-            rel = if reference > 0.0 { rn / reference } else { 0.0 };
+            let rn = residual(model, state, &state.u, f_ext, &mut r);
+            rel = rn / reference;
             if !rn.is_finite() {
                 let dof = r.iter().position(|x| !x.is_finite()).unwrap_or(0);
                 return Err(MechError::NonFinite {
@@ -98,12 +96,7 @@ impl ImplicitSolver {
                 });
             }
             if rn <= target {
-                return Ok(SolveReport {
-                    iterations: it,
-                    relative_residual: rel,
-                    residual_over_load: rn / norm2(&f_ext).max(f64::MIN_POSITIVE),
-                    factorizations,
-                });
+                return Ok(start.report(it, rn, factorizations));
             }
             if it == model.settings.implicit_max_iterations {
                 break;
@@ -161,7 +154,7 @@ impl ImplicitSolver {
                 if attempt == 6 {
                     break;
                 }
-                let trial = residual(model, state, &state.u.clone(), &f_ext, &mut r);
+                let trial = residual(model, state, &state.u, f_ext, &mut r);
                 if trial < (1.0 - 1e-4 * alpha) * rn || trial <= target {
                     break;
                 }

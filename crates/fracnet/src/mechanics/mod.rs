@@ -648,6 +648,45 @@ pub fn potential_energy(model: &MechModel, state: &MechState, u: &[f64], f_ext: 
     e - u.iter().zip(f_ext).map(|(a, b)| a * b).sum::<f64>()
 }
 
+/// What both solvers start from.
+pub(crate) struct SolveStart {
+    /// External nodal forces, N/m.
+    pub f_ext: Vec<f64>,
+    /// ‖r(u = 0)‖: the unbalanced applied load (at least the smallest positive f64).
+    pub reference: f64,
+    /// The ‖r‖ to reach, see [`target_residual`].
+    pub target: f64,
+    /// ‖f_ext‖ (at least the smallest positive f64).
+    pub load_norm: f64,
+}
+
+impl SolveStart {
+    pub(crate) fn new(model: &MechModel, state: &MechState, loads: &Loads, tol: f64) -> Self {
+        let f_ext = external_forces(model, loads);
+        let mut r = vec![0.0; model.dof_count()];
+        let zero = vec![0.0; model.dof_count()];
+        let reference = residual(model, state, &zero, &f_ext, &mut r);
+        let target = target_residual(reference, &f_ext, tol);
+        let load_norm = norm2(&f_ext).max(f64::MIN_POSITIVE);
+        Self {
+            f_ext,
+            reference: reference.max(f64::MIN_POSITIVE),
+            target,
+            load_norm,
+        }
+    }
+
+    /// The report of a converged solve with final residual norm `rn`.
+    pub(crate) fn report(&self, iterations: usize, rn: f64, factorizations: usize) -> SolveReport {
+        SolveReport {
+            iterations,
+            relative_residual: rn / self.reference,
+            residual_over_load: rn / self.load_norm,
+            factorizations,
+        }
+    }
+}
+
 /// The out-of-balance force a solve must reach: `tol · ‖r(u = 0)‖`, but never below the
 /// round-off of the far-field forces (1e-12 · ‖f_ext‖), which a pre-stressed
 /// equilibrium with nothing applied already sits at.
