@@ -1,50 +1,86 @@
 //! Coupled hydraulic fracturing: fluid pressure in the fracture network ↔ rock
-//! deformation, by relaxed Picard iteration (eq. 2.62–2.63), then failure checks between
-//! equilibria.
+//! deformation, then failure checks between equilibria.
 //!
-//! One time step [t, t + Δt]:
-//! 1. the flow network is the set of broken interfaces connected to the injection points;
-//! 2. Picard loop: the nodal pressures load the faces of the network's elements; the
-//!    mechanics gives the widths (opening of each element's springs, never below
-//!    w_ini = √(12 k)); the lubrication equation gives new pressures; both are relaxed
-//!    with ε; it stops when the pressure change is below the tolerance;
-//! 3. interfaces over their strength break (at most `max_breaks_per_step`), and the
-//!    network grows on the next step.
+//! One time step [t, t + Δt] on a fixed network (the broken interfaces connected to the
+//! injection points):
 //!
-//! The flow solve carries a storage term S (m²/Pa per node, the width response to a
-//! pressure change estimated from a pressurised crack of the network's size: S_i = ℓ_i
-//! 4 a / E'), so that each Picard iterate is a regular problem; the term vanishes at
-//! convergence, and the volume balance is then met to the Picard tolerance.
+//! ```text
+//!   R_i(p) = Δt Σ_e K_e(w) p |_i + Σ_e (h_e/2)(w_e,i − w⁰_e,i) + Σ_e V_L,e/2 − Q_i Δt = 0
+//!   w = W(p):  the mechanical equilibrium with p on the faces of the network's elements
+//! ```
+//!
+//! Two schemes solve it:
+//! - **Newton** (default, implicit mechanics): the Jacobian is
+//!   J = Δt K(w) + (∂R/∂w) C, where C = ∂W/∂p is the compliance of the fracture
+//!   widths to the nodal pressures, one back-substitution per flow node with the
+//!   mechanics' sparse factor. It converges in a few iterations whatever the rock's
+//!   stiffness, where relaxed Picard needs an ε that shrinks as the fracture grows.
+//! - **Picard** (the seed's scheme, eq. 2.62–2.63, with Anderson acceleration): the
+//!   flow is solved for p at fixed w with a diagonal storage estimate, the mechanics for
+//!   w at fixed p, and the pressure is relaxed. Used with dynamic relaxation (no factor).
+//!
+//! Both stop when the relative pressure change is below `tolerance` and the node
+//! balances hold to `balance_tolerance` of the step's injected volume, so that the
+//! volume balance (injected = stored + leaked) holds to that level at every step.
+//!
+//! Failure (`advance`): after the step converges, bonded interfaces are checked and the
+//! most overstressed ones break (at most `max_breaks_per_step`); the network takes the
+//! new broken edges that touch it at the next step. A step that does not converge is
+//! redone with half the Δt (down to `min_dt`); the next Δt is halved when more
+//! interfaces were overstressed than could break, and grows by 1.5 after a quiet step.
 
-use crate::flow::leakoff::{leaked_volume, LeakoffProperties};
+use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure, commit, spring_kinematics, Loads, MechError, MechModel,
-    MechState, Solver,
+    apply_failure, check_failure_with_fluid, commit, spring_kinematics, Loads, MechError,
+    MechModel, MechState, Overstress, Solver,
 };
+use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
+
+/// How the pressure/width fixed point of a step is solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CouplingScheme {
+    /// Newton on the fracture pressures with the mechanics' compliance (implicit
+    /// mechanics only; falls back to Picard with dynamic relaxation).
+    Newton,
+    /// Relaxed Picard with Anderson acceleration (eq. 2.62–2.63).
+    Picard,
+}
 
 /// Numerical parameters of the coupling.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CouplingSettings {
-    /// Picard relaxation ε of pressure and width, (0, 0.5].
+    pub scheme: CouplingScheme,
+    /// Picard relaxation ε of the pressure update, (0, 0.5].
     pub relaxation: f64,
-    /// Relative pressure change that ends the Picard loop.
+    /// Relative pressure change that ends the iteration.
     pub tolerance: f64,
-    /// Picard iterations allowed per step before the step is cut.
+    /// Σ_i |R_i| / (injected in the step) that ends the iteration.
+    pub balance_tolerance: f64,
+    /// Iterations allowed per step before the step is cut.
     pub max_iterations: usize,
-    /// Interfaces allowed to break per step.
+    /// Interfaces allowed to break per step (more: the step is cut).
     pub max_breaks_per_step: usize,
+    /// Shortest time step, s: below it the breaks are taken as they come.
+    pub min_dt: f64,
+    /// Longest time step, s.
+    pub max_dt: f64,
 }
 
 impl Default for CouplingSettings {
     fn default() -> Self {
         Self {
+            scheme: CouplingScheme::Newton,
             relaxation: 0.5,
             tolerance: 1e-6,
+            balance_tolerance: 1e-9,
             max_iterations: 400,
             max_breaks_per_step: 4,
+            min_dt: 1e-4,
+            max_dt: 1.0,
         }
     }
 }
@@ -56,33 +92,70 @@ pub enum CouplingError {
     Mechanics(#[from] MechError),
     #[error("flow: {0}")]
     Flow(#[from] crate::flow::lubrication::FlowError),
-    #[error("Picard iteration did not converge in {iterations} iterations (relative pressure change {change:.3e})")]
-    NotConverged { iterations: usize, change: f64 },
+    #[error("the coupled iteration did not converge in {iterations} iterations (relative pressure change {change:.3e}, balance residual {balance:.3e})")]
+    NotConverged {
+        iterations: usize,
+        change: f64,
+        balance: f64,
+    },
+    #[error("the time step fell below {min_dt:.3e} s without converging: {last}")]
+    StepTooSmall {
+        min_dt: f64,
+        last: Box<CouplingError>,
+    },
+}
+
+/// An injection point: geometric vertices sharing one pressure (the clusters of a well
+/// pumped together) and the total rate into them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Source {
+    pub vertices: Vec<u32>,
+    /// Total rate per unit height, m²/s.
+    pub rate: f64,
 }
 
 /// The fluid side of the model.
 #[derive(Debug, Clone)]
 pub struct HydraulicInput {
-    /// Injection: (geometric vertex, rate per unit height, m²/s).
-    pub sources: Vec<(u32, f64)>,
+    pub sources: Vec<Source>,
     /// Fracturing-fluid viscosity, Pa·s.
     pub viscosity: f64,
     /// Pore pressure (initial pressure in new fracture elements), Pa.
     pub pore_pressure: f64,
-    /// Leak-off properties of each interface (`None`: no leak-off).
-    pub leakoff: Option<LeakoffProperties>,
+    /// Leak-off law of each interface (empty: no leak-off anywhere).
+    pub leakoff: Vec<Leakoff>,
     /// Minimum hydraulic width w_ini = √(12 k), m.
     pub min_width: f64,
-    /// Fracture energy for the cohesive law, J/m² (None: strength criterion).
-    pub fracture_energy: Option<f64>,
 }
 
 /// Figures of one accepted step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepReport {
-    pub picard_iterations: usize,
+    /// Length of the accepted step, s.
+    pub dt: f64,
+    /// Coupled iterations of the accepted attempt.
+    pub iterations: usize,
+    /// Coupled iterations of all attempts, the rejected ones included.
+    pub total_iterations: usize,
+    /// Mechanics iterations (all attempts).
+    pub mechanics_iterations: usize,
+    /// Attempts rejected (no convergence).
+    pub cuts: usize,
+    /// Interfaces that broke (at most `max_breaks_per_step`).
     pub broken: usize,
+    /// Interfaces that were over their strength.
+    pub overstressed: usize,
+    /// Suggested length of the next step, s.
+    pub next_dt: f64,
     pub elements: usize,
+}
+
+/// Result of one attempt at a step, before failure is applied.
+struct Attempt {
+    p: Vec<f64>,
+    leaked: Vec<f64>,
+    iterations: usize,
+    mechanics_iterations: usize,
 }
 
 /// The coupled simulation state.
@@ -106,6 +179,8 @@ pub struct Simulation {
     /// or the opening they had when they broke), m² per unit height: counted as initial
     /// content of the network, not as injected fluid.
     pub joined: f64,
+    /// Leaked volume of each interface so far, m² per unit height.
+    pub leaked_by_interface: BTreeMap<u32, f64>,
 }
 
 impl Simulation {
@@ -129,18 +204,30 @@ impl Simulation {
             injected: 0.0,
             leaked: 0.0,
             joined: 0.0,
+            leaked_by_interface: BTreeMap::new(),
         };
         sim.refresh_network();
         sim
     }
 
+    /// Whether interface k carries fluid: broken, or softening in a cohesive zone (the
+    /// fluid fills the process zone).
+    fn is_open(&self, k: usize) -> bool {
+        self.state.failures[k].is_some() || self.state.springs[2 * k].cohesive.is_some()
+    }
+
     fn refresh_network(&mut self) {
-        let sources: Vec<u32> = self.input.sources.iter().map(|s| s.0).collect();
-        let failures = &self.state.failures;
+        let sources: Vec<Vec<u32>> = self
+            .input
+            .sources
+            .iter()
+            .map(|s| s.vertices.clone())
+            .collect();
         let before = self.stored();
-        self.network =
-            FlowNetwork::connected(&self.model.mesh, |k| failures[k].is_some(), &sources);
+        let net = FlowNetwork::connected(&self.model.mesh, |k| self.is_open(k), &sources);
+        self.network = net;
         self.joined += self.stored() - before;
+        // New nodes start at the pore pressure.
         for &v in &self.network.vertices {
             self.pressure.entry(v).or_insert(self.input.pore_pressure);
         }
@@ -157,9 +244,8 @@ impl Simulation {
             .map(|e| {
                 let k = e.interface as usize;
                 [2 * k, 2 * k + 1].map(|s| {
-                    spring_kinematics(&self.model, &self.state, &self.state.u, s)
-                        .0
-                        .max(self.input.min_width)
+                    let g = spring_kinematics(&self.model, &self.state, &self.state.u, s).0;
+                    hydraulic_width(g, self.input.min_width).0
                 })
             })
             .collect()
@@ -176,6 +262,24 @@ impl Simulation {
             / self.injected.max(f64::MIN_POSITIVE)
     }
 
+    /// Pressure scale of the model: the largest far-field stress component or pore
+    /// pressure, at least 0.1 MPa.
+    fn pressure_scale(&self) -> f64 {
+        let s = &self.model.initial_stress;
+        [s.xx, s.yy, s.xy, self.input.pore_pressure]
+            .iter()
+            .fold(1e5f64, |m, v| m.max(v.abs()))
+    }
+
+    /// Pressure at the flow node of source `i`, Pa.
+    pub fn source_pressure(&self, i: usize) -> f64 {
+        let v = self.input.sources[i].vertices[0];
+        self.pressure
+            .get(&v)
+            .copied()
+            .unwrap_or(self.input.pore_pressure)
+    }
+
     fn loads(&self, p: &[f64]) -> Loads {
         Loads {
             face_pressure: self
@@ -188,13 +292,99 @@ impl Simulation {
         }
     }
 
-    /// Advances by `dt`; on error the state is left at the start of the step.
-    pub fn step(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
-        let start_state = self.state.clone();
+    fn leaked_in_step(&self, p: &[f64], t0: f64, t1: f64, out: &mut [f64]) {
+        for (e, el) in self.network.elements.iter().enumerate() {
+            out[e] = match self.input.leakoff.get(el.interface as usize) {
+                None | Some(Leakoff::None) => 0.0,
+                Some(lk) => {
+                    let dp = 0.5 * (p[el.nodes[0] as usize] + p[el.nodes[1] as usize])
+                        - self.input.pore_pressure;
+                    leaked_volume(lk.coefficient(dp), self.opened_at[&el.interface], t0, t1)
+                        * el.length
+                }
+            };
+        }
+    }
+
+    /// ∂w/∂p: the hydraulic width of each element end (2e + j) per unit pressure at each
+    /// flow node, from the mechanics' current factor. `None` when the solver has no
+    /// factor (dynamic relaxation).
+    fn compliance(&self) -> Option<faer::Mat<f64>> {
+        let implicit = self.solver.implicit()?;
+        let net = &self.network;
+        let n = net.node_count();
+        let ndof = self.model.dof_count();
+        let mut out = faer::Mat::<f64>::zeros(2 * net.elements.len(), n);
+        // Elements touching each node, with the end (0: P, 1: Q) at the node.
+        let mut touching: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+        for (e, el) in net.elements.iter().enumerate() {
+            for (j, &node) in el.nodes.iter().enumerate() {
+                touching[node as usize].push((e, j));
+            }
+        }
+        const BLOCK: usize = 32;
+        for start in (0..n).step_by(BLOCK) {
+            let cols = BLOCK.min(n - start);
+            let mut b = faer::Mat::<f64>::zeros(ndof, cols);
+            for c in 0..cols {
+                for &(e, j) in &touching[start + c] {
+                    let itf = &self.model.mesh.interfaces[net.elements[e].interface as usize];
+                    // Consistent load of a unit pressure at end j: l/3 on its own node
+                    // pair, l/6 on the other.
+                    for (g, [na, nb]) in itf.nodes.iter().enumerate() {
+                        let share = itf.length * if g == j { 1.0 / 3.0 } else { 1.0 / 6.0 };
+                        for i in 0..2 {
+                            b[(2 * *na as usize + i, c)] -= share * itf.normal[i];
+                            b[(2 * *nb as usize + i, c)] += share * itf.normal[i];
+                        }
+                    }
+                }
+            }
+            let x = implicit.solve_tangent(b.as_ref())?;
+            for (e, el) in net.elements.iter().enumerate() {
+                let k = el.interface as usize;
+                for j in 0..2 {
+                    let s = 2 * k + j;
+                    let sp = &self.model.springs[s];
+                    let g = spring_kinematics(&self.model, &self.state, &self.state.u, s).0;
+                    let dw = hydraulic_width(g, self.input.min_width).1;
+                    let [a, bn] = sp.nodes.map(|v| v as usize);
+                    for c in 0..cols {
+                        out[(2 * e + j, start + c)] = dw
+                            * (sp.normal[0] * (x[(2 * bn, c)] - x[(2 * a, c)])
+                                + sp.normal[1] * (x[(2 * bn + 1, c)] - x[(2 * a + 1, c)]));
+                    }
+                }
+            }
+        }
+        Some(out)
+    }
+
+    /// Solves the step's fixed point on the current network from the current state.
+    fn attempt(&mut self, dt: f64) -> Result<Attempt, CouplingError> {
         let net = self.network.clone();
         let n = net.node_count();
         let w_old = self.widths();
         let mut p: Vec<f64> = net.vertices.iter().map(|v| self.pressure[v]).collect();
+        let sources: Vec<(u32, f64)> = self
+            .input
+            .sources
+            .iter()
+            .filter_map(|s| {
+                net.node_of_vertex
+                    .get(&s.vertices[0])
+                    .map(|&node| (node, s.rate))
+            })
+            .collect();
+        let injected: f64 = sources.iter().map(|s| s.1).sum::<f64>() * dt;
+        let scale_v = injected
+            .max(1e-3 * stored_volume(&net, &w_old))
+            .max(f64::MIN_POSITIVE);
+        let (t0, t1) = (self.time, self.time + dt);
+        let mut leaked = vec![0.0; net.elements.len()];
+        let newton =
+            self.settings.scheme == CouplingScheme::Newton && self.solver.implicit().is_some();
+        // Picard: storage estimate of a pressurised crack of the network's size.
         let e_prime = 1.0 / self.model.rock.elasticity.plane_strain_compliance()[0][0];
         let half: f64 = 0.5 * net.elements.iter().map(|e| e.length).sum::<f64>();
         let mut storage = vec![0.0; n];
@@ -203,36 +393,22 @@ impl Simulation {
                 storage[node as usize] += 0.5 * e.length * 4.0 * half.max(e.length) / e_prime;
             }
         }
-        let sources: Vec<(u32, f64)> = self
-            .input
-            .sources
-            .iter()
-            .filter_map(|(v, q)| net.node_of_vertex.get(v).map(|&node| (node, *q)))
-            .collect();
-        let (t0, t1) = (self.time, self.time + dt);
-        let mut iterations = 0;
-        let mut change = f64::INFINITY;
-        let mut leaked = vec![0.0; net.elements.len()];
         let mut anderson = Anderson::new(ANDERSON_DEPTH);
-        while iterations < self.settings.max_iterations {
-            iterations += 1;
+        let mut mech_its = 0;
+        let mut change = f64::INFINITY;
+        let mut balance = f64::INFINITY;
+        // Newton line search: the last accepted iterate, its residual norm, the step.
+        let mut accepted: Option<(Vec<f64>, f64, Vec<f64>)> = None;
+        let mut alpha = 1.0;
+        let mut compliance: Option<(usize, faer::Mat<f64>)> = None;
+        for it in 1..=self.settings.max_iterations {
             let loads = self.loads(&p);
-            if let Err(e) = self.solver.solve(&self.model, &mut self.state, &loads) {
-                self.state = start_state;
-                return Err(e.into());
-            }
+            mech_its += self
+                .solver
+                .solve(&self.model, &mut self.state, &loads)?
+                .iterations;
             let w = self.widths();
-            for (e, el) in net.elements.iter().enumerate() {
-                leaked[e] = match &self.input.leakoff {
-                    Some(lk) => {
-                        let dp = 0.5 * (p[el.nodes[0] as usize] + p[el.nodes[1] as usize])
-                            - self.input.pore_pressure;
-                        leaked_volume(lk.coefficient(dp), self.opened_at[&el.interface], t0, t1)
-                            * el.length
-                    }
-                    None => 0.0,
-                };
-            }
+            self.leaked_in_step(&p, t0, t1, &mut leaked);
             let flow = LubricationStep {
                 network: &net,
                 viscosity: self.input.viscosity,
@@ -242,53 +418,283 @@ impl Simulation {
                 leaked: &leaked,
                 sources: &sources,
             };
-            let p_new = flow.solve(&storage, &p)?;
-            let scale = p.iter().map(|v| v.abs()).fold(0.0, f64::max).max(1.0);
-            change = p
-                .iter()
-                .zip(&p_new)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max)
-                / scale;
-            if change <= self.settings.tolerance {
-                p = p_new;
-                break;
+            let r = flow.residual(&p);
+            let rnorm: f64 = r.iter().map(|x| x.abs()).sum();
+            balance = rnorm / scale_v;
+            if std::env::var_os("FRACNET_DEBUG_IT").is_some() {
+                eprintln!("  dt {dt:.3e} it {it} balance {balance:.3e} change {change:.3e} alpha {alpha} p0 {:.4e}", p[0]);
             }
-            p = anderson.next(&p, &p_new, self.settings.relaxation);
+            if !newton {
+                let p_new = flow.solve(&storage, &p)?;
+                change = relative_change(&p, &p_new);
+                if change <= self.settings.tolerance
+                    && balance <= self.settings.balance_tolerance.max(self.settings.tolerance)
+                {
+                    return Ok(Attempt {
+                        p,
+                        leaked,
+                        iterations: it,
+                        mechanics_iterations: mech_its,
+                    });
+                }
+                p = anderson.next(&p, &p_new, self.settings.relaxation);
+                continue;
+            }
+            // Newton with backtracking on Σ|R|.
+            if let Some((p_acc, r_acc, dp)) = &accepted {
+                if rnorm > (1.0 - 1e-4 * alpha) * r_acc
+                    && alpha > 1.0 / 64.0
+                    && balance > self.settings.balance_tolerance
+                    && change > 1e-9
+                {
+                    alpha *= 0.5;
+                    p = p_acc.iter().zip(dp).map(|(a, d)| a + alpha * d).collect();
+                    continue;
+                }
+            }
+            // Converged; or stalled at round-off (the Newton correction below 1e-9 of
+            // the pressure while the balance is within ROUNDOFF_BALANCE).
+            if (balance <= self.settings.balance_tolerance && change <= self.settings.tolerance)
+                || (change <= 1e-9 && balance <= ROUNDOFF_BALANCE)
+            {
+                return Ok(Attempt {
+                    p,
+                    leaked,
+                    iterations: it,
+                    mechanics_iterations: mech_its,
+                });
+            }
+            if let Some(s) = self.solver.implicit_mut() {
+                s.refactor_if_stale(&self.model, &self.state)?;
+            }
+            let factorizations = self.solver.implicit().map_or(0, |s| s.total_factorizations);
+            if compliance
+                .as_ref()
+                .is_none_or(|(f, _)| *f != factorizations)
+            {
+                compliance = self.compliance().map(|c| (factorizations, c));
+            }
+            let Some((_, c)) = &compliance else {
+                unreachable!("the implicit solver has just factorised")
+            };
+            let mut dp = newton_step(&flow, &p, &w, c, &r);
+            // Trust region: a shut network has almost no storage, and its first Newton
+            // corrections overshoot by orders of magnitude (measured: 1e11 Pa from a
+            // closed flaw under 10 MPa). Corrections are capped at half the model's
+            // pressure scale (far-field stress, pore pressure, current pressures).
+            let cap = 0.5 * p.iter().fold(self.pressure_scale(), |m, v| m.max(v.abs()));
+            let largest = dp.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+            if largest > cap {
+                dp.iter_mut().for_each(|d| *d *= cap / largest);
+            }
+            if dp.iter().any(|d| !d.is_finite()) {
+                return Err(CouplingError::NotConverged {
+                    iterations: it,
+                    change: f64::INFINITY,
+                    balance,
+                });
+            }
+            change = dp.iter().map(|d| d.abs()).fold(0.0, f64::max)
+                / p.iter().map(|v| v.abs()).fold(0.0, f64::max).max(1.0);
+            accepted = Some((p.clone(), rnorm, dp.clone()));
+            alpha = 1.0;
+            for (pi, d) in p.iter_mut().zip(&dp) {
+                *pi += d;
+            }
         }
-        if change > self.settings.tolerance {
-            self.state = start_state;
-            return Err(CouplingError::NotConverged { iterations, change });
+        Err(CouplingError::NotConverged {
+            iterations: self.settings.max_iterations,
+            change,
+            balance,
+        })
+    }
+
+    /// Advances by at most `dt`: the step is cut (halved) when it does not converge,
+    /// down to `min_dt`. On error the state is left at the start of the step.
+    pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
+        let start_state = self.state.clone();
+        let mut dt = dt.min(self.settings.max_dt);
+        let mut report = StepReport::default();
+        loop {
+            let result = self.attempt(dt);
+            let (attempt, over): (Attempt, Vec<Overstress>) = match result {
+                Ok(a) => {
+                    let mut trial = self.state.clone();
+                    commit(&self.model, &mut trial, self.time + dt);
+                    let over = check_failure_with_fluid(&self.model, &trial, |v| {
+                        match self.network.node_of_vertex.get(&v) {
+                            Some(&node) => a.p[node as usize],
+                            None => self.input.pore_pressure,
+                        }
+                    });
+                    (a, over)
+                }
+                Err(e) => {
+                    report.cuts += 1;
+                    self.state = start_state.clone();
+                    if dt * 0.5 < self.settings.min_dt {
+                        return Err(CouplingError::StepTooSmall {
+                            min_dt: self.settings.min_dt,
+                            last: Box::new(e),
+                        });
+                    }
+                    dt *= 0.5;
+                    continue;
+                }
+            };
+            report.total_iterations += attempt.iterations;
+            report.mechanics_iterations += attempt.mechanics_iterations;
+            report.iterations = attempt.iterations;
+            report.dt = dt;
+            report.overstressed = over.len();
+            if std::env::var_os("FRACNET_DEBUG").is_some() {
+                let mid = |k: usize| {
+                    let v = self.model.mesh.interfaces[k].vertices;
+                    let a = self.model.mesh.vertices[v[0] as usize];
+                    let b = self.model.mesh.vertices[v[1] as usize];
+                    [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
+                };
+                eprintln!(
+                    "t {:.4} dt {dt:.3e} its {} over {:?}",
+                    self.time,
+                    attempt.iterations,
+                    over.iter()
+                        .take(6)
+                        .map(|o| (o.interface, mid(o.interface), o.mode, o.ratio))
+                        .collect::<Vec<_>>()
+                );
+            }
+            // Next step: shorter when more interfaces were over their strength than may
+            // break in one step (the tip lags behind; a rejection would not help, since
+            // a cascade after the last breaks does not shrink with Δt), longer when
+            // nothing broke and the iteration was easy.
+            report.next_dt = if over.len() > self.settings.max_breaks_per_step {
+                (0.5 * dt).max(self.settings.min_dt)
+            } else if over.is_empty() && report.cuts == 0 && attempt.iterations <= 8 {
+                (1.5 * dt).min(self.settings.max_dt)
+            } else {
+                dt
+            };
+            self.accept(attempt, dt, &over, &mut report);
+            return Ok(report);
         }
-        // Final mechanics at the converged pressure.
-        let loads = self.loads(&p);
-        self.solver.solve(&self.model, &mut self.state, &loads)?;
-        for (i, v) in net.vertices.iter().enumerate() {
-            self.pressure.insert(*v, p[i]);
+    }
+
+    fn accept(&mut self, attempt: Attempt, dt: f64, over: &[Overstress], report: &mut StepReport) {
+        for (i, v) in self.network.vertices.iter().enumerate() {
+            self.pressure.insert(*v, attempt.p[i]);
         }
-        self.injected += sources.iter().map(|s| s.1).sum::<f64>() * dt;
-        self.leaked += leaked.iter().sum::<f64>();
-        self.time = t1;
+        self.injected += self.input.sources.iter().map(|s| s.rate).sum::<f64>() * dt;
+        for (e, el) in self.network.elements.iter().enumerate() {
+            *self.leaked_by_interface.entry(el.interface).or_insert(0.0) += attempt.leaked[e];
+        }
+        self.leaked += attempt.leaked.iter().sum::<f64>();
+        self.time += dt;
         commit(&self.model, &mut self.state, self.time);
-        let over = check_failure(&self.model, &self.state);
         let broken = over.len().min(self.settings.max_breaks_per_step);
         for o in over.iter().take(broken) {
             apply_failure(
                 &self.model,
                 &mut self.state,
                 o,
-                self.input.fracture_energy,
+                self.model.rock.fracture_energy,
                 self.time,
             );
         }
+        report.broken = broken;
         self.refresh_network();
-        Ok(StepReport {
-            picard_iterations: iterations,
-            broken,
-            elements: self.network.elements.len(),
-        })
+        report.elements = self.network.elements.len();
     }
 }
+
+/// Hydraulic width of an opening g with floor w_min, and its derivative:
+/// w = w_min (1 + ln(1 + exp(g / w_min))), a smooth floor: w → w_min for a shut face,
+/// w = g + w_min (to exp(−g/w_min)) for an open one. A kinked floor max(g, w_min) gives
+/// Newton a wrong derivative at every shut tip end and stalls it (measured: the node
+/// balance stuck at 6e-5 of the step's volume).
+pub fn hydraulic_width(g: f64, w_min: f64) -> (f64, f64) {
+    let x = g / w_min;
+    let softplus = x.max(0.0) + (-x.abs()).exp().ln_1p();
+    let sigmoid = if x >= 0.0 {
+        1.0 / (1.0 + (-x).exp())
+    } else {
+        let e = x.exp();
+        e / (1.0 + e)
+    };
+    (w_min * (1.0 + softplus), sigmoid)
+}
+
+/// Largest pressure change relative to the largest pressure.
+fn relative_change(p: &[f64], q: &[f64]) -> f64 {
+    let scale = p.iter().map(|v| v.abs()).fold(0.0, f64::max).max(1.0);
+    p.iter()
+        .zip(q)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+        / scale
+}
+
+/// The Newton correction δp solving J δp = −R with J = Δt K(w) + (∂R/∂w) C.
+///
+/// ∂R/∂w of element end (e, j): the storage h_e/2 on its own node, and the change of
+/// the conductance c_e = (w_P³ + w_Q³)/(24 μ h_e), ∂c_e/∂w_j = w_j²/(8 μ h_e), times
+/// Δt (p_P − p_Q) on both nodes. Rows are scaled to unit largest entry before the dense
+/// LU: nodes of closed elements have rows many orders smaller than open ones.
+fn newton_step(
+    flow: &LubricationStep<'_>,
+    p: &[f64],
+    w: &[[f64; 2]],
+    c: &faer::Mat<f64>,
+    r: &[f64],
+) -> Vec<f64> {
+    let net = flow.network;
+    let n = net.node_count();
+    let mu = flow.viscosity;
+    let dt = flow.dt;
+    let mut jac = faer::Mat::<f64>::zeros(n, n);
+    for (e, el) in net.elements.iter().enumerate() {
+        let [i, j] = el.nodes.map(|x| x as usize);
+        let h = el.length;
+        let cond = dt * 0.5 * (w[e][0].powi(3) + w[e][1].powi(3)) / (12.0 * mu * h);
+        jac[(i, i)] += cond;
+        jac[(j, j)] += cond;
+        jac[(i, j)] -= cond;
+        jac[(j, i)] -= cond;
+        let dpij = p[i] - p[j];
+        for end in 0..2 {
+            let row_own = el.nodes[end] as usize;
+            let dcond = dt * w[e][end] * w[e][end] / (8.0 * mu * h) * dpij;
+            let s = 2 * e + end;
+            for col in 0..n {
+                let cs = c[(s, col)];
+                if cs == 0.0 {
+                    continue;
+                }
+                jac[(row_own, col)] += 0.5 * h * cs;
+                jac[(i, col)] += dcond * cs;
+                jac[(j, col)] -= dcond * cs;
+            }
+        }
+    }
+    let mut rhs = faer::Mat::<f64>::zeros(n, 1);
+    for row in 0..n {
+        let scale = (0..n).map(|col| jac[(row, col)].abs()).fold(0.0, f64::max);
+        let scale = if scale > 0.0 { 1.0 / scale } else { 1.0 };
+        for col in 0..n {
+            jac[(row, col)] *= scale;
+        }
+        rhs[(row, 0)] = -r[row] * scale;
+    }
+    let lu = jac.partial_piv_lu();
+    let x = lu.solve(&rhs);
+    (0..n).map(|i| x[(i, 0)]).collect()
+}
+
+/// Node-balance residual (relative to the step's volume) accepted when the Newton
+/// correction has fallen to round-off: the widths come from a mechanical equilibrium
+/// solved to 1e-10 of its load, which bounds how far the balance can be driven. The run's
+/// balance error is at most the largest step's.
+const ROUNDOFF_BALANCE: f64 = 1e-7;
 
 /// Iterates kept by Anderson acceleration of the Picard map.
 const ANDERSON_DEPTH: usize = 5;

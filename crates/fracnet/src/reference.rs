@@ -47,6 +47,61 @@ pub fn carter_half_length(total_rate: f64, width: f64, coefficient: f64, t: f64)
         * (erfcx(beta) + 2.0 * beta / std::f64::consts::PI.sqrt() - 1.0)
 }
 
+/// The KGD similarity solutions for a Newtonian fluid at constant total rate Q0 (per unit
+/// height, both wings), no leak-off; ℓ is the half-length, w0 the inlet opening, p0 the
+/// inlet net pressure. μ' = 12 μ, K' = √(32/π) K_Ic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Kgd {
+    /// Plane-strain modulus E', Pa.
+    pub e_prime: f64,
+    /// Fluid viscosity μ (not μ'), Pa·s.
+    pub viscosity: f64,
+    /// Total rate Q0, m²/s.
+    pub rate: f64,
+    /// Fracture toughness K_Ic, Pa·m^0.5.
+    pub toughness: f64,
+}
+
+impl Kgd {
+    fn mu_prime(&self) -> f64 {
+        12.0 * self.viscosity
+    }
+
+    fn k_prime(&self) -> f64 {
+        (32.0 / std::f64::consts::PI).sqrt() * self.toughness
+    }
+
+    /// Dimensionless toughness 𝒦 = K' / (E'³ μ' Q0)^(1/4).
+    pub fn dimensionless_toughness(&self) -> f64 {
+        self.k_prime() / (self.e_prime.powi(3) * self.mu_prime() * self.rate).powf(0.25)
+    }
+
+    /// Viscosity-dominated (M-vertex) half-length, inlet opening and inlet net pressure
+    /// at time t: 0.61524 (E' Q0³ t⁴/μ')^(1/6), 1.1233 (μ' Q0³ t²/E')^(1/6),
+    /// 0.5443 (μ' E'²/t)^(1/3) (Adachi & Detournay 2002; the 7-term series gives 0.61524
+    /// for the length).
+    pub fn viscosity_vertex(&self, t: f64) -> (f64, f64, f64) {
+        let (e, m, q) = (self.e_prime, self.mu_prime(), self.rate);
+        (
+            0.61524 * (e * q.powi(3) * t.powi(4) / m).powf(1.0 / 6.0),
+            1.1233 * (m * q.powi(3) * t * t / e).powf(1.0 / 6.0),
+            0.5443 * (m * e * e / t).powf(1.0 / 3.0),
+        )
+    }
+
+    /// Toughness-dominated (K-vertex, exact) half-length, inlet opening and uniform net
+    /// pressure at time t: 0.932388 (E' Q0 t/K')^(2/3), 0.682784 (K'² Q0 t/E'²)^(1/3),
+    /// 0.183074 (K'⁴/(E' Q0 t))^(1/3).
+    pub fn toughness_vertex(&self, t: f64) -> (f64, f64, f64) {
+        let (e, k, q) = (self.e_prime, self.k_prime(), self.rate);
+        (
+            0.932388 * (e * q * t / k).powf(2.0 / 3.0),
+            0.682784 * (k * k * q * t / (e * e)).powf(1.0 / 3.0),
+            0.183074 * (k.powi(4) / (e * q * t)).powf(1.0 / 3.0),
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -65,6 +120,29 @@ mod tests {
         let lim = q0 * 1e4f64.sqrt() / (2.0 * std::f64::consts::PI * c);
         assert!((l - lim).abs() / lim < 0.01, "{l} vs {lim}");
         assert!((erfcx(0.0) - 1.0).abs() < 2e-7);
+    }
+
+    #[test]
+    fn kgd_vertices_are_consistent() {
+        // K-vertex: the uniform pressure is K_Ic / √(π ℓ), and the volume π ℓ w0 / 2 of the
+        // elliptical opening equals Q0 t (both to the 6 digits of the constants).
+        let kgd = Kgd {
+            e_prime: 20e9,
+            viscosity: 1e-3,
+            rate: 1e-4,
+            toughness: 2e6,
+        };
+        let t = 100.0;
+        let (l, w0, p) = kgd.toughness_vertex(t);
+        let p_lefm = kgd.toughness / (std::f64::consts::PI * l).sqrt();
+        assert!((p - p_lefm).abs() / p < 1e-5, "{p} vs {p_lefm}");
+        let volume = std::f64::consts::PI * l * w0 / 2.0;
+        assert!((volume - kgd.rate * t).abs() / volume < 1e-5);
+        // M-vertex: the volume ∫ w ≈ w0 ∫(1 − ξ²)^(2/3) dξ ℓ (leading-order profile)
+        // matches Q0 t to the profile's accuracy (a few per cent).
+        let (l, w0, _) = kgd.viscosity_vertex(t);
+        let volume = w0 * l * 1.478_348; // 2 ∫_0^1 (1 − ξ²)^(2/3) dξ = √π Γ(5/3)/Γ(13/6)
+        assert!((volume - kgd.rate * t).abs() / volume < 0.03, "{volume}");
     }
 
     #[test]

@@ -56,6 +56,29 @@ impl LeakoffProperties {
     }
 }
 
+/// The leak-off law of one interface.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Leakoff {
+    /// Impermeable faces.
+    #[default]
+    None,
+    /// The combined coefficient of the material's k, φ and c_t (depends on Δp).
+    Dean(LeakoffProperties),
+    /// A given Carter coefficient C_L, m/s^0.5 (verification and calibrated studies).
+    Carter(f64),
+}
+
+impl Leakoff {
+    /// Coefficient C (m/s^0.5) at pressure difference Δp = p − p_pore (Pa).
+    pub fn coefficient(&self, dp: f64) -> f64 {
+        match self {
+            Leakoff::None => 0.0,
+            Leakoff::Dean(props) => props.coefficient(dp),
+            Leakoff::Carter(c) => *c,
+        }
+    }
+}
+
 /// Volume leaked per unit fracture length (both faces, per unit height) between t0 and t1
 /// by a face opened at τ with coefficient C: 4 C (√(t1 − τ) − √(t0 − τ)), m².
 pub fn leaked_volume(coefficient: f64, tau: f64, t0: f64, t1: f64) -> f64 {

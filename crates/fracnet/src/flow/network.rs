@@ -23,7 +23,7 @@ pub struct FlowElement {
 /// The connected fracture network.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct FlowNetwork {
-    /// Geometric vertex of each flow node.
+    /// Geometric vertex of each flow node (the first vertex of a source group).
     pub vertices: Vec<u32>,
     /// Flow node of a geometric vertex.
     pub node_of_vertex: BTreeMap<u32, u32>,
@@ -32,10 +32,11 @@ pub struct FlowNetwork {
 }
 
 impl FlowNetwork {
-    /// The broken interfaces (`broken(k)`) reachable from the `sources` (geometric
-    /// vertices) through broken interfaces. Sources are nodes even when no broken
-    /// interface touches them yet.
-    pub fn connected(mesh: &Mesh, broken: impl Fn(usize) -> bool, sources: &[u32]) -> Self {
+    /// The broken interfaces (`broken(k)`) reachable from the `sources` through broken
+    /// interfaces. Each source is a group of geometric vertices that share one flow node
+    /// (the clusters of one well pumped together: the wellbore joins them at one
+    /// pressure). Sources are nodes even when no broken interface touches them yet.
+    pub fn connected(mesh: &Mesh, broken: impl Fn(usize) -> bool, sources: &[Vec<u32>]) -> Self {
         let mut by_vertex: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
         for (k, itf) in mesh.interfaces.iter().enumerate() {
             if broken(k) {
@@ -47,11 +48,22 @@ impl FlowNetwork {
         let mut net = FlowNetwork::default();
         let mut queue: VecDeque<u32> = VecDeque::new();
         let mut taken = std::collections::BTreeSet::new();
-        for &s in sources {
-            if let std::collections::btree_map::Entry::Vacant(e) = net.node_of_vertex.entry(s) {
-                e.insert(net.vertices.len() as u32);
-                net.vertices.push(s);
-                queue.push_back(s);
+        for group in sources {
+            let Some(&first) = group.first() else {
+                continue;
+            };
+            let node = match net.node_of_vertex.get(&first) {
+                Some(&n) => n,
+                None => {
+                    net.vertices.push(first);
+                    net.vertices.len() as u32 - 1
+                }
+            };
+            for &s in group {
+                if let std::collections::btree_map::Entry::Vacant(e) = net.node_of_vertex.entry(s) {
+                    e.insert(node);
+                    queue.push_back(s);
+                }
             }
         }
         while let Some(v) = queue.pop_front() {
@@ -127,7 +139,7 @@ mod tests {
         let mesh = Mesh::build(&spec).unwrap();
         let broken = |k: usize| mesh.interfaces[k].tag != InterfaceTag::Matrix;
         let source = mesh.nearest_vertex([7.0, 10.0]) as u32;
-        let net = FlowNetwork::connected(&mesh, broken, &[source]);
+        let net = FlowNetwork::connected(&mesh, broken, &[vec![source]]);
         let length: f64 = net.elements.iter().map(|e| e.length).sum();
         assert!((length - 18.0).abs() < 1e-9, "connected length {length}");
         let deg = net.degrees();

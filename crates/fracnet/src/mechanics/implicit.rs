@@ -38,11 +38,28 @@ struct Pattern {
     key: (usize, usize),
 }
 
+/// A numeric factor and the spring states it was made for.
+struct Factor {
+    regimes: Vec<Regime>,
+    epoch: u64,
+    /// Contact stiffness of each sticking or sliding spring inside the contact band (0
+    /// for the others), N/m per m.
+    band_stiffness: Vec<f64>,
+    llt: Llt<usize, f64>,
+}
+
+/// Relative change of a contact-band spring's stiffness that makes the factor stale.
+/// Inside the C¹ band the stiffness rises linearly with the overlap; a factor kept while
+/// it changes turns Newton into a linearly converging iteration (measured on a
+/// pressurised flaw under 0.5 MPa closure: contraction 0.47 per iteration in the coupled
+/// loop), while refactoring for every small change costs a factorisation per iteration.
+const BAND_STIFFNESS_CHANGE: f64 = 0.1;
+
 /// Sparse-Cholesky solver with a cached factor.
 #[derive(Default)]
 pub struct ImplicitSolver {
     pattern: Option<Pattern>,
-    factor: Option<(Vec<Regime>, u64, Llt<usize, f64>)>,
+    factor: Option<Factor>,
     /// Factorisations over all solves.
     pub total_factorizations: usize,
     /// Linear solves over all solves.
@@ -67,6 +84,64 @@ impl ImplicitSolver {
                 spring_law(model, state, s, g, sh).2
             })
             .collect()
+    }
+
+    /// Makes the cached factor the tangent at `state` unless it already is (same
+    /// regimes and stiffness epoch, contact-band stiffnesses within
+    /// `BAND_STIFFNESS_CHANGE`). Returns whether it factorised.
+    pub fn refactor_if_stale(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+    ) -> Result<bool, MechError> {
+        self.ensure_pattern(model)?;
+        let regimes = Self::regimes(model, state);
+        let band: Vec<f64> = (0..model.springs.len())
+            .map(|s| match regimes[s] {
+                Regime::Stick | Regime::Slip => {
+                    let sp = &model.springs[s];
+                    let (g, _) = spring_kinematics(model, state, &state.u, s);
+                    let b = super::contact_band(model, sp);
+                    if g >= -b {
+                        super::contact_stiffness(sp.kn, g, b)
+                    } else {
+                        0.0
+                    }
+                }
+                _ => 0.0,
+            })
+            .collect();
+        let fresh = self.factor.as_ref().is_some_and(|f| {
+            f.regimes == regimes
+                && f.epoch == state.stiffness_epoch
+                && f.band_stiffness
+                    .iter()
+                    .zip(&band)
+                    .all(|(a, b)| (a - b).abs() <= BAND_STIFFNESS_CHANGE * a.abs().max(b.abs()))
+        });
+        if fresh {
+            return Ok(false);
+        }
+        let pattern = self.pattern.as_ref().unwrap();
+        let values = stiffness_values(model, state, &regimes, pattern);
+        let k = SparseColMat::<usize, f64>::new_from_argsort(
+            pattern.symbolic.clone(),
+            &pattern.argsort,
+            &values,
+        )
+        .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
+        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+        let llt =
+            Llt::try_new_with_symbolic(pattern.llt_symbolic.clone(), k.as_ref(), faer::Side::Lower)
+                .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
+        self.factor = Some(Factor {
+            regimes,
+            epoch: state.stiffness_epoch,
+            band_stiffness: band,
+            llt,
+        });
+        self.total_factorizations += 1;
+        Ok(true)
     }
 
     /// Solves for equilibrium; see the module documentation.
@@ -101,33 +176,10 @@ impl ImplicitSolver {
             if it == model.settings.implicit_max_iterations {
                 break;
             }
-            let regimes = Self::regimes(model, state);
-            // Springs inside the contact band keep the stiffness of the last factor
-            // (modified Newton): refactoring for them at every iteration costs far more
-            // than the few extra iterations.
-            let stale = self
-                .factor
-                .as_ref()
-                .is_none_or(|(reg, epoch, _)| *reg != regimes || *epoch != state.stiffness_epoch);
-            let pattern = self.pattern.as_ref().unwrap();
-            if stale {
-                let values = stiffness_values(model, state, &regimes, pattern);
-                let k = SparseColMat::<usize, f64>::new_from_argsort(
-                    pattern.symbolic.clone(),
-                    &pattern.argsort,
-                    &values,
-                )
-                .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
-                let llt = Llt::try_new_with_symbolic(
-                    pattern.llt_symbolic.clone(),
-                    k.as_ref(),
-                    faer::Side::Lower,
-                )
-                .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
-                self.factor = Some((regimes, state.stiffness_epoch, llt));
+            if self.refactor_if_stale(model, state)? {
                 factorizations += 1;
-                self.total_factorizations += 1;
             }
+            let pattern = self.pattern.as_ref().unwrap();
             let (eq, neq) = (&pattern.eq, pattern.neq);
             let mut rhs = faer::Col::<f64>::zeros(neq);
             for i in 0..n {
@@ -135,7 +187,7 @@ impl ImplicitSolver {
                     rhs[eq[i]] = r[i];
                 }
             }
-            let (_, _, llt) = self.factor.as_ref().unwrap();
+            let llt = &self.factor.as_ref().unwrap().llt;
             let du = llt.solve(&rhs);
             self.total_solves += 1;
             // Backtracking line search on ‖r‖: a full step is taken when it reduces the
@@ -166,6 +218,37 @@ impl ImplicitSolver {
             iterations: model.settings.implicit_max_iterations,
             residual: rel,
         })
+    }
+}
+
+impl ImplicitSolver {
+    /// Solves K X = B with the factor of the last solve (the tangent at its final
+    /// regimes, contact-band stiffnesses to `BAND_STIFFNESS_CHANGE`).
+    /// B and X run over all degrees of freedom: rows of fixed ones are ignored in B and
+    /// zero in X. `None` before the first factorisation.
+    pub fn solve_tangent(&self, b: faer::MatRef<'_, f64>) -> Option<faer::Mat<f64>> {
+        let pattern = self.pattern.as_ref()?;
+        let llt = &self.factor.as_ref()?.llt;
+        let eq = &pattern.eq;
+        let mut rhs = faer::Mat::<f64>::zeros(pattern.neq, b.ncols());
+        for j in 0..b.ncols() {
+            for (i, &e) in eq.iter().enumerate() {
+                if e != usize::MAX {
+                    rhs[(e, j)] = b[(i, j)];
+                }
+            }
+        }
+        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+        let x = llt.solve(&rhs);
+        let mut out = faer::Mat::<f64>::zeros(b.nrows(), b.ncols());
+        for j in 0..b.ncols() {
+            for (i, &e) in eq.iter().enumerate() {
+                if e != usize::MAX {
+                    out[(i, j)] = x[(e, j)];
+                }
+            }
+        }
+        Some(out)
     }
 }
 

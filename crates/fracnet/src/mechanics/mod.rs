@@ -306,8 +306,14 @@ impl MechState {
         model: &MechModel,
         pick: impl Fn(crate::mesh::InterfaceTag) -> bool,
     ) -> Vec<usize> {
+        self.precut_where(model, |k| pick(model.mesh.interfaces[k].tag))
+    }
+
+    /// Breaks, as pre-existing, every interface k with `pick(k)` (an initial flaw chosen
+    /// by position). Returns them.
+    pub fn precut_where(&mut self, model: &MechModel, pick: impl Fn(usize) -> bool) -> Vec<usize> {
         let picked: Vec<usize> = (0..model.mesh.interfaces.len())
-            .filter(|&k| pick(model.mesh.interfaces[k].tag))
+            .filter(|&k| pick(k))
             .collect();
         for &k in &picked {
             self.break_interface(
@@ -748,6 +754,23 @@ impl Solver {
         }
     }
 
+    /// The implicit solver, when it is the one in use (it can supply the tangent
+    /// compliance the coupling's Newton iteration needs).
+    pub fn implicit(&self) -> Option<&implicit::ImplicitSolver> {
+        match self {
+            Solver::Implicit(s) => Some(s),
+            Solver::DynamicRelaxation(_) => None,
+        }
+    }
+
+    /// The implicit solver, mutable.
+    pub fn implicit_mut(&mut self) -> Option<&mut implicit::ImplicitSolver> {
+        match self {
+            Solver::Implicit(s) => Some(s),
+            Solver::DynamicRelaxation(_) => None,
+        }
+    }
+
     pub fn kind(&self) -> SolverKind {
         match self {
             Solver::Implicit(_) => SolverKind::Implicit,
@@ -807,13 +830,30 @@ pub fn interface_traction(model: &MechModel, u: &[f64], k: usize) -> (f64, f64) 
 /// loaded specimen at 0.73 T0. The element-stress traction is within 0.4 % (measured on
 /// the `tensile_strength` specimen).
 pub fn check_failure(model: &MechModel, state: &MechState) -> Vec<Overstress> {
+    check_failure_with_fluid(model, state, |_| 0.0)
+}
+
+/// [`check_failure`] in effective stress: the normal traction is T_n + p, where p =
+/// `fluid(v)` is the largest fluid pressure at the interface's two vertices (the pore
+/// pressure in intact rock, the fracture pressure where a vertex is on the fluid
+/// network). With the total traction the far-field compression enters the crack-tip
+/// criterion and the apparent toughness grows as (σ + T0)√h; in effective stress the
+/// bond ahead of a fluid-filled tip sees only the singular part, T0 √h, and a dry tip
+/// (fluid lag) is held by the full closure stress, so the tip follows the fluid.
+pub fn check_failure_with_fluid(
+    model: &MechModel,
+    state: &MechState,
+    fluid: impl Fn(u32) -> f64,
+) -> Vec<Overstress> {
     let mut out = Vec::new();
     for k in 0..model.mesh.interfaces.len() {
         if state.failures[k].is_some() || state.springs[2 * k].cohesive.is_some() {
             continue;
         }
         let st = &model.strengths[k];
+        let [va, vb] = model.mesh.interfaces[k].vertices;
         let (tn, ts) = interface_traction(model, &state.u, k);
+        let tn = tn + fluid(va).max(fluid(vb));
         let tens = tn / st.tensile_strength;
         let shear =
             ts.abs() / (st.cohesion + st.friction_angle_deg.to_radians().tan() * (-tn).max(0.0));

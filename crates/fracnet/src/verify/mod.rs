@@ -8,6 +8,9 @@
 //! | `tensile_strength` | specimen pulled until its first interface fails | 5 % (a random mesh has interfaces within a few degrees of normal to the load; the interface traction follows the element stresses to the springs' compliance, ~0.5 %) |
 //! | `shear_slip` | weak plane under normal stress, shear raised until it slips | 5 % (the same reasons) |
 //! | `force_fd` | forces vs finite-difference derivative of the stored energy; K vs force increments | 1e-6 relative (central differences of a piecewise-quadratic energy are exact up to round-off) |
+//! | `kgd_viscosity` | fluid-driven plane-strain fracture on a prescribed straight path vs the M-vertex, h = 0.5 and 0.25 m (implicit mechanics, Newton coupling) | the issue's: half-length 5 %, inlet opening 10 %, inlet net pressure 15 % over the last half with ≥ 30 elements per wing; volume balance 1e-6 (`mass_balance`); errors must fall with h |
+
+pub mod hydraulic;
 
 use crate::material::Elasticity;
 use crate::mechanics::{
@@ -93,15 +96,18 @@ pub enum VerifyError {
     Mesh(#[from] MeshError),
     #[error("solver: {0}")]
     Mech(#[from] MechError),
+    #[error("coupled run: {0}")]
+    Coupling(#[from] crate::coupling::CouplingError),
 }
 
 /// Names of all cases, in the order `run_all` runs them.
-pub const CASES: [&str; 5] = [
+pub const CASES: [&str; 6] = [
     "patch",
     "sneddon",
     "tensile_strength",
     "shear_slip",
     "force_fd",
+    "kgd_viscosity",
 ];
 
 /// Runs the named case with every solver.
@@ -116,6 +122,10 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
             "shear_slip" => out.extend(shear_slip(kind)?),
             "force_fd" if kind == SolverKind::Implicit => out.extend(force_fd()?),
             "force_fd" => {}
+            "kgd_viscosity" if kind == SolverKind::Implicit => {
+                out.extend(hydraulic::kgd_viscosity()?)
+            }
+            "kgd_viscosity" => {}
             other => panic!("unknown verification case {other}"),
         }
     }

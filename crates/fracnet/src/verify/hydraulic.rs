@@ -1,0 +1,406 @@
+//! Coupled verification: a single plane-strain (KGD) fracture driven by fluid from one
+//! injection point, against the similarity solutions of `reference::Kgd`.
+//!
+//! The fracture path is prescribed: a straight line of mesh edges through the injection
+//! point, weak (the case's strength) while every other interface is unbreakable, as the
+//! KGD solution assumes. The far field is stress-free with zero pore pressure, so the
+//! strength criterion's apparent toughness ≈ 2 T0 √h is small (viscosity regime), and
+//! the cohesive law with G_c sets the toughness in the toughness regime.
+
+use super::{Check, VerifyError};
+use crate::coupling::{CouplingSettings, HydraulicInput, Simulation, Source};
+use crate::flow::leakoff::Leakoff;
+use crate::material::Elasticity;
+use crate::mechanics::{
+    spring_kinematics, InterfaceStrength, MechModel, MechState, MechanicsSettings, Rock, Solver,
+    SolverKind, Stress,
+};
+use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshSpec, RefineZone};
+use crate::reference::Kgd;
+use serde::Serialize;
+
+/// Inputs of one KGD run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KgdCase {
+    /// Element size along the fracture path, m.
+    pub element_size: f64,
+    pub youngs_modulus: f64,
+    pub poisson_ratio: f64,
+    /// Fluid viscosity μ, Pa·s.
+    pub viscosity: f64,
+    /// Total rate per unit height Q0, m²/s.
+    pub rate: f64,
+    /// Tensile strength of the path, Pa.
+    pub tensile_strength: f64,
+    /// K_Ic for the cohesive law (None: strength only).
+    pub toughness: Option<f64>,
+    /// Carter leak-off coefficient C_L, m/s^0.5 (None: no leak-off).
+    pub carter: Option<f64>,
+    /// Isotropic far-field compression σ0, Pa (pore pressure zero).
+    pub confining_stress: f64,
+    /// End of pumping, s.
+    pub end_time: f64,
+    /// Largest half-length the path and refined band cover, m.
+    pub path_half_length: f64,
+    /// Side of the square domain, m.
+    pub domain: f64,
+    /// Mesh seed.
+    pub seed: u64,
+}
+
+impl KgdCase {
+    /// The similarity solutions for this case (toughness 0 when strength only).
+    pub fn reference(&self) -> Kgd {
+        Kgd {
+            e_prime: crate::reference::plane_strain_modulus(
+                self.youngs_modulus,
+                self.poisson_ratio,
+            ),
+            viscosity: self.viscosity,
+            rate: self.rate,
+            toughness: self.toughness.unwrap_or(0.0),
+        }
+    }
+}
+
+/// State of the fracture after one step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct KgdSample {
+    pub time_s: f64,
+    /// Half the extent of the fluid-filled fracture along the path, m.
+    pub half_length_m: f64,
+    /// Opening at the injection point, m.
+    pub inlet_width_m: f64,
+    /// Pressure at the injection point minus the (zero) far-field stress, Pa.
+    pub inlet_net_pressure_pa: f64,
+    /// |injected − stored − leaked| / injected (initial content of joined elements
+    /// counted as stored at the start).
+    pub balance: f64,
+    pub elements: usize,
+    pub injected_m2: f64,
+    pub leaked_m2: f64,
+}
+
+/// A finished KGD run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KgdRun {
+    pub samples: Vec<KgdSample>,
+    pub triangles: usize,
+    pub steps: usize,
+    pub coupled_iterations: usize,
+    pub mechanics_iterations: usize,
+    pub cuts: usize,
+    /// Final (x − centre, pressure − σ0, mean opening) at each fracture vertex, by x.
+    pub profile: Vec<[f64; 3]>,
+}
+
+/// Builds the simulation of `case`: mesh with the path and its refined band, rock, a
+/// flaw of two elements each side of the injection point.
+pub fn kgd_simulation(case: &KgdCase) -> Result<Simulation, VerifyError> {
+    let (c, h) = (0.5 * case.domain, case.element_size);
+    let mut spec = MeshSpec::rectangle(case.domain, case.domain, case.domain / 20.0, case.seed);
+    let reach = case.path_half_length + 2.0 * h;
+    let radius = (6.0 * h).max(1.0);
+    let n = (2.0 * reach / radius).ceil() as usize;
+    for i in 0..=n {
+        spec.refine.push(RefineZone {
+            center: [c - reach + 2.0 * reach * i as f64 / n as f64, c],
+            radius,
+            element_size: h,
+        });
+    }
+    spec.constraints.push(ConstraintSegment {
+        from: [c - reach, c],
+        to: [c + reach, c],
+        tag: InterfaceTag::NaturalFracture(0),
+    });
+    spec.points.push([c, c]);
+    let mesh = Mesh::build(&spec)?;
+    let source = mesh.nearest_vertex([c, c]) as u32;
+    let path = InterfaceStrength::new(case.tensile_strength, 1e12, 30.0);
+    let rock = Rock {
+        elasticity: Elasticity::isotropic(case.youngs_modulus, case.poisson_ratio),
+        density: 2600.0,
+        matrix: InterfaceStrength::new(1e12, 1e12, 30.0),
+        natural_fractures: vec![path],
+        bedding_planes: vec![],
+        fracture_energy: case
+            .toughness
+            .map(|k| k * k * (1.0 - case.poisson_ratio * case.poisson_ratio) / case.youngs_modulus),
+    };
+    let model = MechModel::new(
+        mesh,
+        rock,
+        Stress::from_compressive(case.confining_stress, case.confining_stress, 0.0),
+        MechanicsSettings::default(),
+    );
+    let mut state = MechState::initial(&model);
+    let flaw = 2.0 * h + 1e-9;
+    state.precut_where(&model, |k| {
+        let itf = &model.mesh.interfaces[k];
+        itf.tag == InterfaceTag::NaturalFracture(0)
+            && itf
+                .vertices
+                .iter()
+                .all(|&v| (model.mesh.vertices[v as usize][0] - c).abs() <= flaw)
+    });
+    let leakoff = match case.carter {
+        Some(cl) => model
+            .mesh
+            .interfaces
+            .iter()
+            .map(|i| {
+                if i.tag == InterfaceTag::Matrix {
+                    Leakoff::None
+                } else {
+                    Leakoff::Carter(cl)
+                }
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let input = HydraulicInput {
+        sources: vec![Source {
+            vertices: vec![source],
+            rate: case.rate,
+        }],
+        viscosity: case.viscosity,
+        pore_pressure: 0.0,
+        leakoff,
+        min_width: 1e-5,
+    };
+    let settings = CouplingSettings {
+        max_breaks_per_step: 2,
+        max_dt: case.end_time / 50.0,
+        min_dt: case.end_time * 1e-7,
+        ..CouplingSettings::default()
+    };
+    Ok(Simulation::new(
+        model,
+        state,
+        Solver::new(SolverKind::Implicit),
+        input,
+        settings,
+    ))
+}
+
+/// Half-length, inlet opening and inlet pressure of the simulation's fracture.
+pub fn kgd_sample(sim: &Simulation, confining: f64) -> KgdSample {
+    let mesh = &sim.model.mesh;
+    let xs = sim
+        .network
+        .vertices
+        .iter()
+        .map(|&v| mesh.vertices[v as usize][0]);
+    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
+    let source = sim.input.sources[0].vertices[0];
+    let mut w_sum = 0.0;
+    let mut count = 0;
+    for e in &sim.network.elements {
+        let itf = &mesh.interfaces[e.interface as usize];
+        for j in 0..2 {
+            if itf.vertices[j] == source {
+                let s = 2 * e.interface as usize + j;
+                w_sum += spring_kinematics(&sim.model, &sim.state, &sim.state.u, s).0;
+                count += 1;
+            }
+        }
+    }
+    KgdSample {
+        time_s: sim.time,
+        half_length_m: 0.5 * (hi - lo).max(0.0),
+        inlet_width_m: w_sum / count.max(1) as f64,
+        inlet_net_pressure_pa: sim.source_pressure(0) - confining,
+        balance: sim.balance_error(),
+        elements: sim.network.elements.len(),
+        injected_m2: sim.injected,
+        leaked_m2: sim.leaked,
+    }
+}
+
+/// (x − centre, net pressure, mean opening) at each vertex of the fluid network, by x.
+pub fn fracture_profile(sim: &Simulation, centre: f64, confining: f64) -> Vec<[f64; 3]> {
+    let mesh = &sim.model.mesh;
+    let mut by_vertex: std::collections::BTreeMap<u32, (f64, usize)> = Default::default();
+    for e in &sim.network.elements {
+        let itf = &mesh.interfaces[e.interface as usize];
+        for j in 0..2 {
+            let s = 2 * e.interface as usize + j;
+            let g = spring_kinematics(&sim.model, &sim.state, &sim.state.u, s).0;
+            let entry = by_vertex.entry(itf.vertices[j]).or_insert((0.0, 0));
+            entry.0 += g;
+            entry.1 += 1;
+        }
+    }
+    let mut out: Vec<[f64; 3]> = by_vertex
+        .into_iter()
+        .map(|(v, (sum, n))| {
+            let p = sim
+                .pressure
+                .get(&v)
+                .copied()
+                .unwrap_or(sim.input.pore_pressure);
+            [
+                mesh.vertices[v as usize][0] - centre,
+                p - confining,
+                sum / n as f64,
+            ]
+        })
+        .collect();
+    out.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    out
+}
+
+/// Runs `case` to its end time, calling `progress` after every step.
+pub fn run_kgd(
+    case: &KgdCase,
+    mut progress: impl FnMut(&KgdSample),
+) -> Result<KgdRun, VerifyError> {
+    let mut sim = kgd_simulation(case)?;
+    let mut run = KgdRun {
+        samples: Vec::new(),
+        triangles: sim.model.mesh.triangles.len(),
+        steps: 0,
+        coupled_iterations: 0,
+        mechanics_iterations: 0,
+        cuts: 0,
+        profile: Vec::new(),
+    };
+    let mut dt = case.end_time / 1000.0;
+    while sim.time < case.end_time * (1.0 - 1e-12) {
+        let rep = sim.advance(dt.min(case.end_time - sim.time))?;
+        run.steps += 1;
+        run.coupled_iterations += rep.total_iterations;
+        run.mechanics_iterations += rep.mechanics_iterations;
+        run.cuts += rep.cuts;
+        let sample = kgd_sample(&sim, case.confining_stress);
+        progress(&sample);
+        run.samples.push(sample);
+        dt = rep.next_dt;
+    }
+    run.profile = fracture_profile(&sim, 0.5 * case.domain, case.confining_stress);
+    Ok(run)
+}
+
+/// The viscosity-dominated case at element size `h`: E = 10 GPa, ν = 0.2, μ = 0.1 Pa·s,
+/// Q0 = 1e-3 m²/s, T0 = 0.05 MPa (𝒦 ≈ 0.03 from the apparent toughness 2 T0 √h), 50 s
+/// of pumping: ℓ = 0.88 t^(2/3) reaches 7.5 m (30 elements of 0.25 m) at 25 s and 12 m
+/// at the end.
+pub fn kgd_viscosity_case(h: f64) -> KgdCase {
+    KgdCase {
+        element_size: h,
+        youngs_modulus: 10e9,
+        poisson_ratio: 0.2,
+        viscosity: 0.1,
+        rate: 1e-3,
+        tensile_strength: 0.05e6,
+        toughness: None,
+        carter: None,
+        confining_stress: 5e6,
+        end_time: 50.0,
+        path_half_length: 16.0,
+        domain: 160.0,
+        seed: 11,
+    }
+}
+
+/// Errors of a run against a reference over the samples of the last half of the run
+/// with the fracture at least `min_elements` long each side: the largest relative
+/// errors of half-length, inlet opening and inlet net pressure.
+pub fn vertex_errors(
+    run: &KgdRun,
+    case: &KgdCase,
+    vertex: impl Fn(f64) -> (f64, f64, f64),
+    min_elements: f64,
+) -> Option<[f64; 3]> {
+    let t_half = 0.5 * case.end_time;
+    let mut worst: Option<[f64; 3]> = None;
+    for s in &run.samples {
+        if s.time_s < t_half || s.half_length_m < min_elements * case.element_size {
+            continue;
+        }
+        let (l, w, p) = vertex(s.time_s);
+        let e = [
+            (s.half_length_m - l).abs() / l,
+            (s.inlet_width_m - w).abs() / w,
+            (s.inlet_net_pressure_pa - p).abs() / p,
+        ];
+        let acc = worst.get_or_insert([0.0; 3]);
+        for i in 0..3 {
+            acc[i] = acc[i].max(e[i]);
+        }
+    }
+    worst
+}
+
+/// `kgd_viscosity`: M-vertex length within 5 %, inlet opening 10 %, inlet net pressure
+/// 15 % over the last half of the run with ≥ 30 elements per wing at h = 0.25 m; the
+/// errors must fall from h = 0.5 m; volume balance ≤ 1e-6 at every step.
+pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
+    let case_name = "kgd_viscosity";
+    let mut out = Vec::new();
+    let mut errs = Vec::new();
+    for h in [0.5, 0.25] {
+        let case = kgd_viscosity_case(h);
+        let run = run_kgd(&case, |_| {})?;
+        let kgd = case.reference();
+        let min_elements = if h <= 0.25 { 30.0 } else { 0.0 };
+        let label = format!("h = {h} m, 𝒦 = {:.3}", apparent_toughness(&case));
+        let Some(e) = vertex_errors(&run, &case, |t| kgd.viscosity_vertex(t), min_elements) else {
+            out.push(Check::at_most(
+                case_name,
+                format!("fracture reached {min_elements} elements per wing, {label}"),
+                0.0,
+                1.0,
+            ));
+            continue;
+        };
+        if h <= 0.25 {
+            for (i, (q, tol)) in [
+                ("half-length", 0.05),
+                ("inlet opening", 0.10),
+                ("inlet net pressure", 0.15),
+            ]
+            .iter()
+            .enumerate()
+            {
+                out.push(Check::at_most(
+                    case_name,
+                    format!("max relative error of {q} vs M-vertex, last half, {label}"),
+                    *tol,
+                    e[i],
+                ));
+            }
+        }
+        errs.push(e);
+        let worst_balance = run.samples.iter().map(|s| s.balance).fold(0.0, f64::max);
+        out.push(Check::at_most(
+            "mass_balance",
+            format!("kgd_viscosity, h = {h} m: max |injected − stored − leaked| / injected"),
+            1e-6,
+            worst_balance,
+        ));
+    }
+    if errs.len() == 2 {
+        let sum = |e: &[f64; 3]| e.iter().sum::<f64>();
+        out.push(Check::at_most(
+            case_name,
+            "sum of the three errors, h = 0.25 m / h = 0.5 m (must fall)".into(),
+            1.0,
+            sum(&errs[1]) / sum(&errs[0]),
+        ));
+    }
+    Ok(out)
+}
+
+/// 𝒦 of a strength-only case from the apparent toughness K ≈ 2 T0 √h (measured on the
+/// Sneddon crack, see the README).
+pub fn apparent_toughness(case: &KgdCase) -> f64 {
+    let mut kgd = case.reference();
+    if case.toughness.is_none() {
+        kgd.toughness = 2.0 * case.tensile_strength * case.element_size.sqrt();
+    }
+    kgd.dimensionless_toughness()
+}
