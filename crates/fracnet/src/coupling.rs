@@ -262,6 +262,31 @@ impl Simulation {
             / self.injected.max(f64::MIN_POSITIVE)
     }
 
+    /// Vertices the fracture fluid reaches for the failure criterion: both ends of every
+    /// network element open (above twice the floor width) at one end at least. A shut
+    /// element passes no pressure on: with the floor's conductance its far vertex would
+    /// otherwise take the fluid pressure with no fluid in it, and the tip would run
+    /// ahead of the fluid through broken but shut elements (measured on the M-vertex
+    /// case at h = 0.25 m: 3–4 shut elements ahead before, one after; the run took
+    /// 495 coupled iterations instead of 705).
+    fn wet_vertices(&self) -> std::collections::BTreeSet<u32> {
+        let mut wet = std::collections::BTreeSet::new();
+        for e in &self.network.elements {
+            let k = e.interface as usize;
+            let open = [2 * k, 2 * k + 1].iter().any(|&s| {
+                spring_kinematics(&self.model, &self.state, &self.state.u, s).0
+                    > 2.0 * self.input.min_width
+            });
+            if open {
+                wet.extend(self.model.mesh.interfaces[k].vertices);
+            }
+        }
+        for src in &self.input.sources {
+            wet.extend(src.vertices.iter().copied());
+        }
+        wet
+    }
+
     /// Pressure scale of the model: the largest far-field stress component or pore
     /// pressure, at least 0.1 MPa.
     fn pressure_scale(&self) -> f64 {
@@ -521,10 +546,11 @@ impl Simulation {
                 Ok(a) => {
                     let mut trial = self.state.clone();
                     commit(&self.model, &mut trial, self.time + dt);
+                    let wet = self.wet_vertices();
                     let over = check_failure_with_fluid(&self.model, &trial, |v| {
                         match self.network.node_of_vertex.get(&v) {
-                            Some(&node) => a.p[node as usize],
-                            None => self.input.pore_pressure,
+                            Some(&node) if wet.contains(&v) => a.p[node as usize],
+                            _ => self.input.pore_pressure,
                         }
                     });
                     (a, over)

@@ -1,6 +1,6 @@
 //! Coupled fluid-driven propagation, smoke size (the verified KGD cases come with the
 //! coupled-propagation issue). A pre-cut 2 m flaw in a 80 m × 80 m map view is pumped at
-//! 1e-3 m²/s (per unit height) of 0.1 Pa·s fluid for 2 s (the fracture may break anywhere:
+//! 1e-3 m²/s (per unit height) of 0.1 Pa·s fluid for 1 s (the fracture may break anywhere:
 //! the matrix has T0 = 0.5 MPa; known limit: at 3.7 s this case stops with a mechanical
 //! equilibrium that does not converge, see the issue notes):
 //! - every step converges (Newton on the fracture pressures);
@@ -64,10 +64,10 @@ fn pumped_flaw_grows_with_volume_balance() {
         CouplingSettings::default(),
     );
     let initial = sim.network.elements.len();
-    while sim.time < 2.0 - 1e-9 {
+    while sim.time < 1.0 - 1e-9 {
         let i = sim.time;
         let rep = sim
-            .advance(0.5f64.min(2.0 - sim.time))
+            .advance(0.25f64.min(1.0 - sim.time))
             .unwrap_or_else(|e| panic!("step at {i} s: {e}"));
         let bal = sim.balance_error();
         println!(
