@@ -135,3 +135,8 @@ fn kgd_viscosity() {
     let failed: Vec<&&Check> = gated.iter().filter(|c| !c.pass).collect();
     assert!(failed.is_empty(), "kgd_viscosity: {failed:#?}");
 }
+
+#[test]
+fn carter_leakoff() {
+    check_case("carter_leakoff");
+}

@@ -404,3 +404,64 @@ pub fn apparent_toughness(case: &KgdCase) -> f64 {
     }
     kgd.dimensionless_toughness()
 }
+
+/// `carter_leakoff`: a uniform-width fracture fed at a constant rate, with its elements
+/// opening as the front passes and leaking through `Leakoff::Carter` and
+/// `leaked_volume` (the routines the coupled stepper uses), against Carter's ℓ(t)
+/// (REFERENCE_SOLUTIONS §4) at two leak-off levels. Tolerance 1e-3: the front is
+/// tracked on `STEPS` steps with `CELL` cells, each cell's clock starting at the middle of
+/// the step in which the front crossed it.
+pub fn carter_leakoff() -> Vec<Check> {
+    const STEPS: usize = 4000;
+    const CELL: f64 = 0.02;
+    let case = "carter_leakoff";
+    let (q0, wbar) = (1e-3, 2e-3);
+    let mut out = Vec::new();
+    for (c, t_end) in [(2e-5, 600.0), (1e-4, 600.0)] {
+        let leak = Leakoff::Carter(c);
+        let l = carter_front(q0, wbar, &leak, t_end, STEPS, CELL);
+        let exact = crate::reference::carter_half_length(q0, wbar, c, t_end);
+        let beta = 2.0 * c * (std::f64::consts::PI * t_end).sqrt() / wbar;
+        out.push(Check::relative(
+            case,
+            format!("half-length at {t_end} s, C_L = {c:e} m/s^0.5 (β = {beta:.2})"),
+            exact,
+            l,
+            exact,
+            1e-3,
+        ));
+    }
+    out
+}
+
+/// Half-length at `t_end` of one wing fed at q0/2 with uniform width `wbar`: cells of
+/// `dx` open when the volume allows, Q0/2 · t = w̄ ℓ + Σ leaked, the front placed inside
+/// the partly filled cell.
+fn carter_front(q0: f64, wbar: f64, leak: &Leakoff, t_end: f64, steps: usize, dx: f64) -> f64 {
+    use crate::flow::leakoff::leaked_volume;
+    let dt = t_end / steps as f64;
+    let c = leak.coefficient(1.0);
+    let mut opened: Vec<f64> = Vec::new();
+    let mut front = 0.0;
+    for k in 0..steps {
+        let (t0, t1) = (k as f64 * dt, (k + 1) as f64 * dt);
+        let tau_new = 0.5 * (t0 + t1);
+        let mut leaked: f64 = opened
+            .iter()
+            .map(|&tau| leaked_volume(c, tau, 0.0, t1) * dx)
+            .sum();
+        // Per unit length of a cell opened in this step: its storage and its leak-off.
+        let per_length = wbar + leaked_volume(c, tau_new, 0.0, t1);
+        loop {
+            let spare = 0.5 * q0 * t1 - wbar * opened.len() as f64 * dx - leaked;
+            if spare >= per_length * dx {
+                opened.push(tau_new);
+                leaked += leaked_volume(c, tau_new, 0.0, t1) * dx;
+            } else {
+                front = opened.len() as f64 * dx + (spare / per_length).clamp(0.0, dx);
+                break;
+            }
+        }
+    }
+    front
+}

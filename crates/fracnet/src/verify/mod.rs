@@ -9,6 +9,7 @@
 //! | `shear_slip` | weak plane under normal stress, shear raised until it slips | 5 % (the same reasons) |
 //! | `force_fd` | forces vs finite-difference derivative of the stored energy; K vs force increments | 1e-6 relative (central differences of a piecewise-quadratic energy are exact up to round-off) |
 //! | `kgd_viscosity` | fluid-driven plane-strain fracture on a prescribed straight path vs the M-vertex, h = 0.5 and 0.25 m (implicit mechanics, Newton coupling) | the issue's: half-length 5 %, inlet opening 10 %, inlet net pressure 15 % over the last half with ≥ 30 elements per wing; volume balance 1e-6 (`mass_balance`); errors must fall with h |
+//! | `carter_leakoff` | uniform-width fracture, elements opening as the front passes, leak-off through the stepper's routines, vs Carter's ℓ(t) at β = 0.87 and 4.3 | 1e-3 (front tracking on 4000 steps, 2 cm cells; measured 6e-5 and 3e-4) |
 
 pub mod hydraulic;
 
@@ -101,13 +102,14 @@ pub enum VerifyError {
 }
 
 /// Names of all cases, in the order `run_all` runs them.
-pub const CASES: [&str; 6] = [
+pub const CASES: [&str; 7] = [
     "patch",
     "sneddon",
     "tensile_strength",
     "shear_slip",
     "force_fd",
     "kgd_viscosity",
+    "carter_leakoff",
 ];
 
 /// Runs the named case with every solver.
@@ -126,6 +128,10 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
                 out.extend(hydraulic::kgd_viscosity()?)
             }
             "kgd_viscosity" => {}
+            "carter_leakoff" if kind == SolverKind::Implicit => {
+                out.extend(hydraulic::carter_leakoff())
+            }
+            "carter_leakoff" => {}
             other => panic!("unknown verification case {other}"),
         }
     }
