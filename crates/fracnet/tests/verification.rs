@@ -117,7 +117,8 @@ fn cohesive_zones_agree_between_solvers() {
 /// The M-vertex case (implicit mechanics, Newton coupling, h = 0.5 and 0.25 m). Gated:
 /// inlet opening (10 %), inlet net pressure (15 %), volume balance (1e-6), and the
 /// errors falling with h. The half-length check (5 %) is printed, not gated: measured
-/// +9 % at h = 0.25 m (+15 % at 0.5 m), the open item of issue 3.
+/// 13.9 % at most over the last half at h = 0.25 m (9–10 % at the end; +15 % at 0.5 m),
+/// the open item of issue 3.
 #[test]
 fn kgd_viscosity() {
     let checks = run_case("kgd_viscosity").expect("kgd_viscosity runs");
