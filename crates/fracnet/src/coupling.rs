@@ -426,7 +426,15 @@ impl Simulation {
         let mut accepted: Option<(Vec<f64>, f64, Vec<f64>)> = None;
         let mut alpha = 1.0;
         let mut compliance: Option<(usize, faer::Mat<f64>)> = None;
-        for it in 1..=self.settings.max_iterations {
+        // Newton converges in well under NEWTON_MAX_ITERATIONS when it converges at all; a
+        // failing attempt is cut sooner (measured on the h = 0.5 m M-vertex case: failed
+        // attempts of 400 iterations cost 100 s each).
+        let max_iterations = if newton {
+            self.settings.max_iterations.min(NEWTON_MAX_ITERATIONS)
+        } else {
+            self.settings.max_iterations
+        };
+        for it in 1..=max_iterations {
             let loads = self.loads(&p);
             mech_its += self
                 .solver
@@ -528,7 +536,7 @@ impl Simulation {
             }
         }
         Err(CouplingError::NotConverged {
-            iterations: self.settings.max_iterations,
+            iterations: max_iterations,
             change,
             balance,
         })
@@ -715,6 +723,9 @@ fn newton_step(
     let x = lu.solve(&rhs);
     (0..n).map(|i| x[(i, 0)]).collect()
 }
+
+/// Iterations a Newton attempt may take before the step is cut.
+const NEWTON_MAX_ITERATIONS: usize = 60;
 
 /// Node-balance residual (relative to the step's volume) accepted when the Newton
 /// correction has fallen to round-off: the widths come from a mechanical equilibrium
