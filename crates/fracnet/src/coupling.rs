@@ -454,9 +454,6 @@ impl Simulation {
             let r = flow.residual(&p);
             let rnorm: f64 = r.iter().map(|x| x.abs()).sum();
             balance = rnorm / scale_v;
-            if std::env::var_os("FRACNET_DEBUG_IT").is_some() {
-                eprintln!("  dt {dt:.3e} it {it} balance {balance:.3e} change {change:.3e} alpha {alpha} p0 {:.4e}", p[0]);
-            }
             if !newton {
                 let p_new = flow.solve(&storage, &p)?;
                 change = relative_change(&p, &p_new);
@@ -581,23 +578,6 @@ impl Simulation {
             report.iterations = attempt.iterations;
             report.dt = dt;
             report.overstressed = over.len();
-            if std::env::var_os("FRACNET_DEBUG").is_some() {
-                let mid = |k: usize| {
-                    let v = self.model.mesh.interfaces[k].vertices;
-                    let a = self.model.mesh.vertices[v[0] as usize];
-                    let b = self.model.mesh.vertices[v[1] as usize];
-                    [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
-                };
-                eprintln!(
-                    "t {:.4} dt {dt:.3e} its {} over {:?}",
-                    self.time,
-                    attempt.iterations,
-                    over.iter()
-                        .take(6)
-                        .map(|o| (o.interface, mid(o.interface), o.mode, o.ratio))
-                        .collect::<Vec<_>>()
-                );
-            }
             // Next step: shorter when more interfaces were over their strength than may
             // break in one step (the tip lags behind; a rejection would not help, since
             // a cascade after the last breaks does not shrink with Δt), longer when
