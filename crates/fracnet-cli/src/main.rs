@@ -34,15 +34,18 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
         /// Run only these cases (repeatable): patch, sneddon, tensile_strength,
-        /// shear_slip, force_fd.
+        /// shear_slip, force_fd, kgd_viscosity, carter_leakoff.
         #[arg(long = "case", value_name = "NAME")]
         cases: Vec<String>,
     },
     /// Run a scenario (the built-in default when none is given).
     ///
-    /// This version builds the mesh and the pre-stressed rock model and solves its initial
-    /// equilibrium with the scenario's solver; the coupled fluid-driven propagation is not
-    /// implemented yet. Writes DIR/summary.json.
+    /// Builds the mesh and the pre-stressed rock, cuts each cluster's initial flaw and pumps
+    /// the schedule: fluid flow in the fracture network coupled to the rock's deformation
+    /// and failure. Writes DIR/summary.json, DIR/timeseries.csv (a row per time step),
+    /// DIR/profile.csv (pressure and opening along each cluster's fracture) and, with
+    /// `[output] vtk`, DIR/vtk/*.vtu + fracnet.pvd every output interval. A run that stops
+    /// on an error keeps what it wrote and exits with status 1.
     ///
     /// Examples:
     ///   fracnet run

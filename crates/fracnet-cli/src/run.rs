@@ -1,8 +1,11 @@
 //! `fracnet run` and `fracnet check`.
 
-use fracnet::mechanics::{MechModel, MechState, Solver, Stress};
+use fracnet::driver::{Record, ScenarioRun};
 use fracnet::mesh::Mesh;
+use fracnet::output::tables;
 use fracnet::scenario::Scenario;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -77,6 +80,7 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
         Ok(s) => s,
         Err(code) => return code,
     };
+    let plain = quiet || !std::io::stderr().is_terminal();
     let say = |msg: &str| {
         if !quiet {
             eprintln!("{msg}");
@@ -92,74 +96,272 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
     {
         eprintln!("warning: the thread pool was already set up; [solver] threads ignored");
     }
-    let mesh = match Mesh::build(&s.mesh_spec()) {
-        Ok(m) => m,
+    let t_setup = Instant::now();
+    let mut r = match ScenarioRun::new(&s) {
+        Ok(r) => r,
         Err(e) => {
-            eprintln!("error: {}: mesh: {e}", s.file);
+            eprintln!("error: {}: {e}", s.file);
             return ExitCode::from(2);
         }
     };
-    let stats = mesh.stats.clone();
+    let setup_s = t_setup.elapsed().as_secs_f64();
+    let stats = r.sim.model.mesh.stats.clone();
     say(&format!(
-        "mesh: {} triangles, {} interfaces, min angle {:.1}°",
-        stats.triangles, stats.interfaces, stats.min_angle_deg
+        "mesh: {} triangles, {} interfaces, min angle {:.1}°; pumping {:.1} s, {} phase(s)",
+        stats.triangles,
+        stats.interfaces,
+        stats.min_angle_deg,
+        s.end_time,
+        r.phases.len()
     ));
-    let model = MechModel::new(
-        mesh,
-        s.rock(),
-        Stress::from_compressive(s.sxx, s.syy, s.sxy),
-        s.mechanics,
-    );
-    let mut state = MechState::initial(&model);
-    let mut solver = Solver::new(s.solver);
-    let t = Instant::now();
-    let report = solver.solve(&model, &mut state, &Default::default());
-    let solve_s = t.elapsed().as_secs_f64();
-    let (ok, report_json) = match &report {
-        Ok(r) => (true, serde_json::to_value(r).expect("report serialises")),
-        Err(e) => (false, serde_json::Value::String(e.to_string())),
-    };
-    let summary = serde_json::json!({
-        "scenario": s.name,
-        "scenario_file": s.file,
-        "fracnet_version": env!("CARGO_PKG_VERSION"),
-        "elements": stats.triangles,
-        "interfaces": stats.interfaces,
-        "nodes": stats.nodes,
-        "steps": 0,
-        "wall_time_s": start.elapsed().as_secs_f64(),
-        "mesh": stats,
-        "mechanics": {
-            "solver": s.solver.to_string(),
-            "initial_equilibrium": report_json,
-            "solve_s": solve_s,
-        },
-        "stage": "initial equilibrium only: coupled propagation is not implemented in this version",
-    });
-    if s.vtk {
-        let dir = out.join("vtk");
-        if let Err(e) = fracnet::output::vtk::write_frame(&dir, 0, &[0.0], &model, &state) {
-            eprintln!("error: cannot write {}: {e}", dir.display());
-            return ExitCode::from(1);
-        }
-        say(&format!("wrote {}", dir.join("fracnet.pvd").display()));
-    }
-    let path = out.join("summary.json");
-    if let Err(e) = fracnet::output::write_atomic(
-        &path,
-        serde_json::to_string_pretty(&summary)
-            .expect("json")
-            .as_bytes(),
-    ) {
-        eprintln!("error: cannot write {}: {e}", path.display());
+    let out_files = Outputs::new(out, &s);
+    let mut records: Vec<Record> = Vec::new();
+    let mut frame_times: Vec<f64> = Vec::new();
+    if let Err(e) = out_files.frame(&r, &mut frame_times) {
+        eprintln!("error: {e}");
         return ExitCode::from(1);
     }
-    say(&format!("wrote {}", path.display()));
-    eprintln!("note: this version stops after the initial equilibrium (fluid-driven propagation is not implemented yet)");
-    if ok {
-        ExitCode::SUCCESS
+    let bar = if plain {
+        None
     } else {
-        eprintln!("error: initial equilibrium failed: {}", report.unwrap_err());
-        ExitCode::from(1)
+        let b = ProgressBar::new((s.end_time * 1000.0).ceil() as u64);
+        b.set_style(
+            ProgressStyle::with_template("{bar:30} {msg} [{elapsed_precise}, ETA {eta_precise}]")
+                .expect("progress template"),
+        );
+        Some(b)
+    };
+    let mut next_frame = s.output_interval;
+    let mut last_line = Instant::now();
+    let t_steps = Instant::now();
+    let mut stop: Option<String> = None;
+    while !r.finished() {
+        match r.step() {
+            Ok((_, rec)) => {
+                let line = format!(
+                    "t {:8.3} s  pumped {:8.3} m³  p_w {:7.3} MPa  net {:6.3} MPa  half-length {:6.2} m  step {} ({} iterations)",
+                    rec.time_s,
+                    rec.injected_m3,
+                    rec.wellbore_pressure_pa * 1e-6,
+                    rec.net_pressure_pa * 1e-6,
+                    rec.half_length_m,
+                    r.counters.time_steps,
+                    rec.coupling_iterations
+                );
+                match &bar {
+                    Some(b) => {
+                        b.set_position((rec.time_s * 1000.0) as u64);
+                        b.set_message(line);
+                    }
+                    None => {
+                        if !quiet && last_line.elapsed().as_secs_f64() >= 5.0 {
+                            eprintln!("{line}");
+                            last_line = Instant::now();
+                        }
+                    }
+                }
+                records.push(rec);
+                if r.sim.time >= next_frame * (1.0 - 1e-9) || r.finished() {
+                    while next_frame <= r.sim.time * (1.0 + 1e-9) {
+                        next_frame += s.output_interval;
+                    }
+                    let wall = start.elapsed().as_secs_f64();
+                    let res = out_files.frame(&r, &mut frame_times).and_then(|_| {
+                        out_files.tables(&r, &records)?;
+                        out_files.summary(&r, &records, wall, "running", None)
+                    });
+                    if let Err(e) = res {
+                        stop = Some(e);
+                        break;
+                    }
+                }
+            }
+            Err(e) => {
+                stop = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let steps_s = t_steps.elapsed().as_secs_f64();
+    let wall = start.elapsed().as_secs_f64();
+    let status = if stop.is_some() {
+        "stopped"
+    } else {
+        "completed"
+    };
+    let mut summary_res = out_files.tables(&r, &records);
+    if summary_res.is_ok() {
+        summary_res = out_files.summary_with_stages(
+            &r,
+            &records,
+            wall,
+            status,
+            stop.as_deref(),
+            [("setup", setup_s), ("time_steps", steps_s)],
+        );
+    }
+    if let Err(e) = summary_res {
+        eprintln!("error: {e}");
+        return ExitCode::from(1);
+    }
+    let bal = r.sim.balance_error();
+    say(&format!(
+        "{status} at t = {:.3} s after {} steps in {:.1} s: pumped {:.4} m³, wellbore pressure {:.3} MPa, volume balance {:.1e}; results in {}",
+        r.sim.time,
+        r.counters.time_steps,
+        wall,
+        r.sim.injected * s.thickness,
+        r.wellbore_pressure() * 1e-6,
+        bal,
+        out.display()
+    ));
+    match stop {
+        Some(why) => {
+            eprintln!(
+                "error: run stopped: {why} (outputs up to t = {:.4} s kept in {})",
+                r.sim.time,
+                out.display()
+            );
+            ExitCode::from(1)
+        }
+        None => ExitCode::SUCCESS,
+    }
+}
+
+/// The files of a run folder.
+struct Outputs {
+    dir: std::path::PathBuf,
+    vtk: bool,
+    cluster_names: Vec<String>,
+}
+
+impl Outputs {
+    fn new(dir: &Path, s: &Scenario) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            vtk: s.vtk,
+            cluster_names: s.clusters.iter().map(|c| c.name.clone()).collect(),
+        }
+    }
+
+    fn write(&self, name: &str, bytes: &[u8]) -> Result<(), String> {
+        let p = self.dir.join(name);
+        fracnet::output::write_atomic(&p, bytes)
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))
+    }
+
+    /// A VTK frame at the current time (when the scenario asks for VTK).
+    fn frame(&self, r: &ScenarioRun, times: &mut Vec<f64>) -> Result<(), String> {
+        if !self.vtk {
+            return Ok(());
+        }
+        times.push(r.sim.time);
+        let dir = self.dir.join("vtk");
+        fracnet::output::vtk::write_frame(&dir, times.len() - 1, times, &r.sim.model, &r.sim.state)
+            .map_err(|e| format!("cannot write {}: {e}", dir.display()))
+    }
+
+    fn tables(&self, r: &ScenarioRun, records: &[Record]) -> Result<(), String> {
+        let ts = tables::timeseries_csv(records, &self.cluster_names)
+            .map_err(|e| format!("timeseries.csv: {e}"))?;
+        self.write("timeseries.csv", &ts)?;
+        let pr = tables::profile_csv(&r.profiles()).map_err(|e| format!("profile.csv: {e}"))?;
+        self.write("profile.csv", &pr)
+    }
+
+    fn summary(
+        &self,
+        r: &ScenarioRun,
+        records: &[Record],
+        wall: f64,
+        status: &str,
+        reason: Option<&str>,
+    ) -> Result<(), String> {
+        self.summary_with_stages(r, records, wall, status, reason, [])
+    }
+
+    fn summary_with_stages<const N: usize>(
+        &self,
+        r: &ScenarioRun,
+        records: &[Record],
+        wall: f64,
+        status: &str,
+        reason: Option<&str>,
+        stages: [(&str, f64); N],
+    ) -> Result<(), String> {
+        let s = &r.scenario;
+        let h = s.thickness;
+        let stats = &r.sim.model.mesh.stats;
+        let (tensile, shear, initial) = r.lengths_by_mode();
+        let (wide, total) = r.length_wider_than(s.effective_width);
+        let clusters = r.cluster_states();
+        let p_final = r.wellbore_pressure();
+        let wells: Vec<serde_json::Value> = s
+            .wells
+            .iter()
+            .enumerate()
+            .map(|(i, w)| {
+                let pumped_here = r
+                    .phases
+                    .get(r.phase)
+                    .is_some_and(|p| s.clusters[p.clusters[0]].well == i);
+                serde_json::json!({
+                    "name": w.name,
+                    "final_pressure_pa": if pumped_here { p_final } else { s.pore_pressure },
+                    "max_pressure_pa": r.max_pressure[i],
+                })
+            })
+            .collect();
+        let stage_seconds: serde_json::Map<String, serde_json::Value> = stages
+            .iter()
+            .map(|(k, v)| (k.to_string(), serde_json::json!(v)))
+            .collect();
+        let summary = serde_json::json!({
+            "scenario": s.name,
+            "scenario_file": s.file,
+            "fracnet_version": env!("CARGO_PKG_VERSION"),
+            "status": status,
+            "stop_reason": reason,
+            "time_s": r.sim.time,
+            "end_time_s": s.end_time,
+            "elements": stats.triangles,
+            "interfaces": stats.interfaces,
+            "nodes": stats.nodes,
+            "steps": r.counters.time_steps,
+            "wall_time_s": wall,
+            "mesh": stats,
+            "injected_volume_m3": r.sim.injected * h,
+            "stored_volume_m3": (r.sim.stored() - r.sim.joined) * h,
+            "leaked_volume_m3": r.sim.leaked * h,
+            "mass_balance_error": r.sim.balance_error(),
+            "max_step_mass_balance_error": records.iter().map(|x| x.mass_balance_error).fold(0.0, f64::max),
+            "final_wellbore_pressure_pa": p_final,
+            "final_net_pressure_pa": p_final - fracnet::driver::smallest_compression(s),
+            "wells": wells,
+            "total_fracture_length_m": total,
+            "tensile_length_m": tensile,
+            "shear_length_m": shear,
+            "initial_flaw_length_m": initial,
+            "effective_fracture_area_m2": wide * h,
+            "unpropped_fraction": if total > 0.0 { 1.0 - wide / total } else { 0.0 },
+            "clusters": clusters,
+            "counters": {
+                "time_steps": r.counters.time_steps,
+                "picard_iterations": r.counters.picard_iterations,
+                "mechanics_iterations": r.counters.mechanics_iterations,
+                "step_cuts": r.counters.cuts,
+                "stage_seconds": stage_seconds,
+            },
+            "mechanics": { "solver": s.solver.to_string(), "coupling": "newton" },
+        });
+        self.write(
+            "summary.json",
+            serde_json::to_string_pretty(&summary)
+                .expect("json")
+                .as_bytes(),
+        )
     }
 }

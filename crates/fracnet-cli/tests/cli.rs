@@ -275,12 +275,16 @@ fn bad_scenarios_are_refused_with_file_line_key() {
     );
 }
 
+/// `fracnet run` on the smoke scenario: exit 0, and the contract's files with a volume
+/// balance within 1e-6 and the pumped volume equal to rate × duration.
 #[test]
-fn run_writes_a_summary_of_the_default_case() {
+fn run_writes_the_contract_files_of_a_coupled_case() {
     let dir = scratch("run");
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/smoke.toml");
     let out = fracnet()
         .args(["run", "--quiet", "--out"])
         .arg(&dir)
+        .arg(&scenario)
         .output()
         .unwrap();
     assert!(
@@ -293,11 +297,37 @@ fn run_writes_a_summary_of_the_default_case() {
     )
     .unwrap();
     assert_eq!(s["fracnet_version"], env!("CARGO_PKG_VERSION"));
-    assert!(s["elements"].as_u64().unwrap() > 10_000);
-    assert!(
-        s["mechanics"]["initial_equilibrium"]["residual_over_load"]
-            .as_f64()
-            .unwrap()
-            < 1e-10
+    assert_eq!(s["status"], "completed");
+    // 0.01 m³/s for 0.5 s.
+    let injected = s["injected_volume_m3"].as_f64().unwrap();
+    assert!((injected - 0.005).abs() <= 1e-12, "injected {injected}");
+    assert!(s["mass_balance_error"].as_f64().unwrap() <= 1e-6);
+    let stored = s["stored_volume_m3"].as_f64().unwrap();
+    let leaked = s["leaked_volume_m3"].as_f64().unwrap();
+    assert!(((stored + leaked) - injected).abs() <= 1e-6 * injected);
+    assert!(s["counters"]["time_steps"].as_u64().unwrap() > 0);
+    assert_eq!(s["clusters"][0]["name"], "C1");
+    let ts = std::fs::read_to_string(Path::new(&dir).join("timeseries.csv")).unwrap();
+    let header = ts.lines().next().unwrap();
+    for col in [
+        "time_s",
+        "injected_m3",
+        "stored_m3",
+        "leaked_m3",
+        "wellbore_pressure_pa",
+        "net_pressure_pa",
+        "half_length_m",
+        "wellbore_width_m",
+        "broken_interfaces",
+    ] {
+        assert!(header.split(',').any(|c| c == col), "timeseries.csv lacks {col}");
+    }
+    assert_eq!(
+        ts.lines().count() - 1,
+        s["counters"]["time_steps"].as_u64().unwrap() as usize
     );
+    let profile = std::fs::read_to_string(Path::new(&dir).join("profile.csv")).unwrap();
+    assert!(profile.starts_with("cluster,s_m,x_m,y_m,pressure_pa,width_m"));
+    assert!(profile.lines().count() > 3);
+    assert!(Path::new(&dir).join("vtk/fracnet.pvd").exists());
 }

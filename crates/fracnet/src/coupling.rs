@@ -210,6 +210,12 @@ impl Simulation {
         sim
     }
 
+    /// Replaces the injection sources (a new pumping phase) and rebuilds the network.
+    pub fn set_sources(&mut self, sources: Vec<Source>) {
+        self.input.sources = sources;
+        self.refresh_network();
+    }
+
     /// Whether interface k carries fluid: broken, or softening in a cohesive zone (the
     /// fluid fills the process zone).
     fn is_open(&self, k: usize) -> bool {
@@ -262,15 +268,20 @@ impl Simulation {
             / self.injected.max(f64::MIN_POSITIVE)
     }
 
-    /// Vertices the fracture fluid reaches for the failure criterion: both ends of every
-    /// network element open (above twice the floor width) at one end at least. A shut
-    /// element passes no pressure on: with the floor's conductance its far vertex would
-    /// otherwise take the fluid pressure with no fluid in it, and the tip would run
-    /// ahead of the fluid through broken but shut elements (measured on the M-vertex
-    /// case at h = 0.25 m: 3–4 shut elements ahead before, one after; the run took
-    /// 495 coupled iterations instead of 705).
+    /// Vertices where the fracture fluid enters the failure criterion: the tips of the
+    /// wet network — vertices with exactly one wet element (open above twice the floor
+    /// width at one end at least) — and sources not yet inside a wet element's body.
+    ///
+    /// Only tips: an intact interface that touches the fracture at a vertex along its
+    /// body would otherwise be judged with the fracture pressure in it, while the rock
+    /// beside a pressurised crack carries a total normal stress ≈ −p on planes parallel
+    /// to it, so its effective stress sits at ≈ 0 ± the discretisation error and it
+    /// breaks at any small T0 (measured: a pumped 8 m flaw grew 13 m of parallel strands
+    /// 0.2 m beside itself and none at its tips). Shut elements pass no pressure on: the
+    /// tip would run ahead of the fluid through broken but shut elements (M-vertex case
+    /// at h = 0.25 m: 3–4 shut elements ahead before, one after).
     fn wet_vertices(&self) -> std::collections::BTreeSet<u32> {
-        let mut wet = std::collections::BTreeSet::new();
+        let mut degree: BTreeMap<u32, usize> = BTreeMap::new();
         for e in &self.network.elements {
             let k = e.interface as usize;
             let open = [2 * k, 2 * k + 1].iter().any(|&s| {
@@ -278,11 +289,23 @@ impl Simulation {
                     > 2.0 * self.input.min_width
             });
             if open {
-                wet.extend(self.model.mesh.interfaces[k].vertices);
+                for v in self.model.mesh.interfaces[k].vertices {
+                    *degree.entry(v).or_insert(0) += 1;
+                }
             }
         }
+        let mut wet: std::collections::BTreeSet<u32> = degree
+            .iter()
+            .filter(|(_, &d)| d == 1)
+            .map(|(&v, _)| v)
+            .collect();
         for src in &self.input.sources {
-            wet.extend(src.vertices.iter().copied());
+            wet.extend(
+                src.vertices
+                    .iter()
+                    .copied()
+                    .filter(|v| degree.get(v).copied().unwrap_or(0) <= 1),
+            );
         }
         wet
     }
@@ -317,15 +340,19 @@ impl Simulation {
         }
     }
 
-    fn leaked_in_step(&self, p: &[f64], t0: f64, t1: f64, out: &mut [f64]) {
+    /// Volume leaked by each element over [t0, t1] at pressures p (`out`), and its
+    /// derivative with respect to the element's mean pressure (`slope`, m²/Pa).
+    fn leaked_in_step(&self, p: &[f64], t0: f64, t1: f64, out: &mut [f64], slope: &mut [f64]) {
         for (e, el) in self.network.elements.iter().enumerate() {
-            out[e] = match self.input.leakoff.get(el.interface as usize) {
-                None | Some(Leakoff::None) => 0.0,
+            (out[e], slope[e]) = match self.input.leakoff.get(el.interface as usize) {
+                None | Some(Leakoff::None) => (0.0, 0.0),
                 Some(lk) => {
                     let dp = 0.5 * (p[el.nodes[0] as usize] + p[el.nodes[1] as usize])
                         - self.input.pore_pressure;
-                    leaked_volume(lk.coefficient(dp), self.opened_at[&el.interface], t0, t1)
-                        * el.length
+                    let (c, dc) = lk.coefficient_and_slope(dp);
+                    let per_c =
+                        leaked_volume(1.0, self.opened_at[&el.interface], t0, t1) * el.length;
+                    (c * per_c, dc * per_c)
                 }
             };
         }
@@ -407,6 +434,7 @@ impl Simulation {
             .max(f64::MIN_POSITIVE);
         let (t0, t1) = (self.time, self.time + dt);
         let mut leaked = vec![0.0; net.elements.len()];
+        let mut leak_slope = vec![0.0; net.elements.len()];
         let newton =
             self.settings.scheme == CouplingScheme::Newton && self.solver.implicit().is_some();
         // Picard: storage estimate of a pressurised crack of the network's size.
@@ -441,7 +469,7 @@ impl Simulation {
                 .solve(&self.model, &mut self.state, &loads)?
                 .iterations;
             let w = self.widths();
-            self.leaked_in_step(&p, t0, t1, &mut leaked);
+            self.leaked_in_step(&p, t0, t1, &mut leaked, &mut leak_slope);
             let flow = LubricationStep {
                 network: &net,
                 viscosity: self.input.viscosity,
@@ -507,7 +535,7 @@ impl Simulation {
             let Some((_, c)) = &compliance else {
                 unreachable!("the implicit solver has just factorised")
             };
-            let mut dp = newton_step(&flow, &p, &w, c, &r);
+            let mut dp = newton_step(&flow, &p, &w, c, &leak_slope, &r);
             // Trust region: a shut network has almost no storage, and its first Newton
             // corrections overshoot by orders of magnitude (measured: 1e11 Pa from a
             // closed flaw under 10 MPa). Corrections are capped at half the model's
@@ -648,17 +676,21 @@ fn relative_change(p: &[f64], q: &[f64]) -> f64 {
         / scale
 }
 
-/// The Newton correction δp solving J δp = −R with J = Δt K(w) + (∂R/∂w) C.
+/// The Newton correction δp solving J δp = −R with J = Δt K(w) + (∂R/∂w) C + ∂R/∂p|_leak.
+///
+/// Leak-off: element e leaks V_e(p̄_e) with p̄_e the mean of its nodes' pressures, half
+/// to each node, so ∂R_a/∂p_b = ¼ dV_e/dp̄ for a, b its nodes (`leak_slope`).
 ///
 /// ∂R/∂w of element end (e, j): the storage h_e/2 on its own node, and the change of
-/// the conductance c_e = (w_P³ + w_Q³)/(24 μ h_e), ∂c_e/∂w_j = w_j²/(8 μ h_e), times
-/// Δt (p_P − p_Q) on both nodes. Rows are scaled to unit largest entry before the dense
+/// the conductance c_e = w̄³/(12 μ h_e) (`element_cube`), times Δt (p_P − p_Q) on both
+/// nodes. Rows are scaled to unit largest entry before the dense
 /// LU: nodes of closed elements have rows many orders smaller than open ones.
 fn newton_step(
     flow: &LubricationStep<'_>,
     p: &[f64],
     w: &[[f64; 2]],
     c: &faer::Mat<f64>,
+    leak_slope: &[f64],
     r: &[f64],
 ) -> Vec<f64> {
     let net = flow.network;
@@ -669,15 +701,22 @@ fn newton_step(
     for (e, el) in net.elements.iter().enumerate() {
         let [i, j] = el.nodes.map(|x| x as usize);
         let h = el.length;
-        let cond = dt * 0.5 * (w[e][0].powi(3) + w[e][1].powi(3)) / (12.0 * mu * h);
+        let (w3, dw3a, dw3b) = crate::flow::lubrication::element_cube(w[e][0], w[e][1]);
+        let cond = dt * w3 / (12.0 * mu * h);
         jac[(i, i)] += cond;
         jac[(j, j)] += cond;
         jac[(i, j)] -= cond;
         jac[(j, i)] -= cond;
+        let dl = 0.25 * leak_slope[e];
+        for a in [i, j] {
+            for b in [i, j] {
+                jac[(a, b)] += dl;
+            }
+        }
         let dpij = p[i] - p[j];
         for end in 0..2 {
             let row_own = el.nodes[end] as usize;
-            let dcond = dt * w[e][end] * w[e][end] / (8.0 * mu * h) * dpij;
+            let dcond = dt * [dw3a, dw3b][end] / (12.0 * mu * h) * dpij;
             let s = 2 * e + end;
             for col in 0..n {
                 let cs = c[(s, col)];

@@ -114,27 +114,13 @@ fn cohesive_zones_agree_between_solvers() {
     assert!(diff <= 1e-4 * umax, "solvers differ: {:.3e}", diff / umax);
 }
 
-/// The M-vertex case (implicit mechanics, Newton coupling, h = 0.5 and 0.25 m). Gated:
-/// inlet opening (10 %), inlet net pressure (15 %), volume balance (1e-6), and the
-/// errors falling with h. The half-length check (5 %) is printed, not gated: measured
-/// 13.9 % at most over the last half at h = 0.25 m (9–10 % at the end; +15 % at 0.5 m),
-/// the open item of issue 3.
+/// The M-vertex case (implicit mechanics, Newton coupling, h = 0.5 and 0.25 m): every
+/// check gated — half-length (5 %), inlet opening (10 %), inlet net pressure (15 %) over
+/// the last half at h = 0.25 m, volume balance (1e-6) at both sizes, the errors falling
+/// with h.
 #[test]
 fn kgd_viscosity() {
-    let checks = run_case("kgd_viscosity").expect("kgd_viscosity runs");
-    for c in &checks {
-        println!("{c}");
-    }
-    let gated: Vec<&Check> = checks
-        .iter()
-        .filter(|c| !c.quantity.contains("half-length"))
-        .collect();
-    assert!(
-        gated.len() >= 5,
-        "expected the opening, pressure, balance and trend checks"
-    );
-    let failed: Vec<&&Check> = gated.iter().filter(|c| !c.pass).collect();
-    assert!(failed.is_empty(), "kgd_viscosity: {failed:#?}");
+    check_case("kgd_viscosity");
 }
 
 #[test]

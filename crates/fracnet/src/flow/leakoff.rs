@@ -40,8 +40,15 @@ pub struct LeakoffProperties {
 impl LeakoffProperties {
     /// Combined coefficient C (m/s^0.5) at pressure difference Δp (Pa).
     pub fn coefficient(&self, dp: f64) -> f64 {
+        self.coefficient_and_slope(dp).0
+    }
+
+    /// C and dC/dΔp (m/s^0.5 per Pa) at Δp: C_v ∝ √Δp and C_c ∝ Δp, so
+    /// dC_v = C_v/(2Δp), dC_c = C_c/Δp, and with D = √(C_v² + 4C_c²) the quotient rule on
+    /// C = 2 C_v C_c / (C_v + D).
+    pub fn coefficient_and_slope(&self, dp: f64) -> (f64, f64) {
         if dp <= 0.0 || self.permeability <= 0.0 || self.porosity <= 0.0 {
-            return 0.0;
+            return (0.0, 0.0);
         }
         let kphi = self.permeability * self.porosity;
         let cv = (kphi * dp / (2.0 * self.fluid_viscosity)).sqrt();
@@ -50,9 +57,15 @@ impl LeakoffProperties {
                 / (std::f64::consts::PI * self.reservoir_viscosity))
                 .sqrt();
         if cc == 0.0 {
-            return 0.0;
+            return (0.0, 0.0);
         }
-        2.0 * cv * cc / (cv + (cv * cv + 4.0 * cc * cc).sqrt())
+        let d = (cv * cv + 4.0 * cc * cc).sqrt();
+        let (dcv, dcc) = (cv / (2.0 * dp), cc / dp);
+        let dd = (cv * dcv + 4.0 * cc * dcc) / d;
+        let den = cv + d;
+        let c = 2.0 * cv * cc / den;
+        let dc = 2.0 * ((dcv * cc + cv * dcc) * den - cv * cc * (dcv + dd)) / (den * den);
+        (c, dc)
     }
 }
 
@@ -71,10 +84,15 @@ pub enum Leakoff {
 impl Leakoff {
     /// Coefficient C (m/s^0.5) at pressure difference Δp = p − p_pore (Pa).
     pub fn coefficient(&self, dp: f64) -> f64 {
+        self.coefficient_and_slope(dp).0
+    }
+
+    /// Coefficient and its derivative with respect to Δp (zero for a given C_L).
+    pub fn coefficient_and_slope(&self, dp: f64) -> (f64, f64) {
         match self {
-            Leakoff::None => 0.0,
-            Leakoff::Dean(props) => props.coefficient(dp),
-            Leakoff::Carter(c) => *c,
+            Leakoff::None => (0.0, 0.0),
+            Leakoff::Dean(props) => props.coefficient_and_slope(dp),
+            Leakoff::Carter(c) => (*c, 0.0),
         }
     }
 }
@@ -121,6 +139,17 @@ mod tests {
         };
         assert!((thin.coefficient(dp) - cc).abs() < 1e-3 * cc);
         assert_eq!(p.coefficient(-1.0), 0.0);
+        // The slope against a central difference (relative step 1e-5: truncation error
+        // ~1e-10, round-off ~1e-11 relative).
+        for dp in [1e4, 1e6, 3e7] {
+            let (_, slope) = p.coefficient_and_slope(dp);
+            let h = 1e-5 * dp;
+            let fd = (p.coefficient(dp + h) - p.coefficient(dp - h)) / (2.0 * h);
+            assert!(
+                (slope - fd).abs() <= 1e-7 * fd.abs(),
+                "{slope} vs {fd} at {dp}"
+            );
+        }
     }
 
     /// Carter's uniform-width fracture (REFERENCE_SOLUTIONS §4): integrating the leak-off

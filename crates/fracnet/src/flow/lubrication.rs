@@ -5,8 +5,16 @@
 //!
 //! ```text
 //!   Δt Σ_e K_e p  +  Σ_e (h_e/2) (w_e,i − w⁰_e,i)  +  Σ_e V_L,e / 2  =  Q_i Δt
-//!   K_e = w̄³ / (12 μ h_e) [1 −1; −1 1],   w̄³ = (w_P³ + w_Q³) / 2
+//!   K_e = w̄³ / (12 μ h_e) [1 −1; −1 1],   w̄³ = 2 w_P² w_Q² / (w_P + w_Q)
 //! ```
+//!
+//! w̄³ is the conductance of a channel whose opening varies linearly from w_P to w_Q
+//! (1 / w̄³ = mean of 1/w³ along it, the series resistance of the cubic law). The mean
+//! of the nodal cubes (w_P³ + w_Q³)/2, which DESIGN.md names as one consistent choice,
+//! overstates the conductance of tip elements many times (a tip element from 0.29 mm to
+//! shut: 20×) and let the fluid, and with it the fracture, run ahead: on the M-vertex
+//! case the half-length came out 13–19 % long at h = 0.5 m and 10–14 % at h = 0.25 m;
+//! with the series form −6 % and +2.6 % (see `verify::hydraulic`).
 //!
 //! (consistent storage lumped to the nodes: the stored volume is the trapezoid
 //! Σ_e h_e (w_P + w_Q) / 2). The rows of K sum to zero, so summing the node equations
@@ -58,12 +66,23 @@ pub fn stored_volume(network: &FlowNetwork, width: &[[f64; 2]]) -> f64 {
         .sum()
 }
 
+/// The element's w³ for the cubic law from its end widths a, b > 0: 2a²b²/(a + b), the
+/// exact conductance of a linearly varying opening, with its derivatives
+/// ∂/∂a = 2ab²(a + 2b)/(a + b)² and ∂/∂b (symmetric).
+pub fn element_cube(a: f64, b: f64) -> (f64, f64, f64) {
+    let s = a + b;
+    (
+        2.0 * a * a * b * b / s,
+        2.0 * a * b * b * (a + 2.0 * b) / (s * s),
+        2.0 * b * a * a * (b + 2.0 * a) / (s * s),
+    )
+}
+
 impl LubricationStep<'_> {
     /// Conductance w̄³ / (12 μ h_e) of element e, m³/(Pa·s) per unit height.
     fn conductance(&self, e: usize) -> f64 {
         let w = self.width[e];
-        let w3 = 0.5 * (w[0].powi(3) + w[1].powi(3));
-        w3 / (12.0 * self.viscosity * self.network.elements[e].length)
+        element_cube(w[0], w[1]).0 / (12.0 * self.viscosity * self.network.elements[e].length)
     }
 
     /// Right-hand side b_i = Q_i Δt − Δ stored_i − leaked_i / 2, m².
@@ -199,6 +218,33 @@ mod tests {
         );
         // Symmetric about the source.
         assert!((p[n / 2 - 100] - p[n / 2 + 100]).abs() <= 1e-9 * got);
+    }
+
+    /// The series conductance of a linear taper: n sub-elements of the taper in series
+    /// (each with its midpoint w³) approach 2a²b²/(a + b) (second order in 1/n: 1.3e-4 at
+    /// n = 400 and 5e-6 at n = 2000 for a 10:1 taper), the mean of cubes does not; the derivatives match
+    /// central differences.
+    #[test]
+    fn element_cube_is_the_series_conductance_of_a_taper() {
+        let (a, b) = (1e-3, 1e-4);
+        let n = 2000;
+        let resistance: f64 = (0..n)
+            .map(|i| {
+                let w = a + (b - a) * (i as f64 + 0.5) / n as f64;
+                1.0 / (w * w * w * n as f64)
+            })
+            .sum();
+        let (w3, da, db) = element_cube(a, b);
+        assert!(
+            (1.0 / resistance - w3).abs() <= 1e-5 * w3,
+            "{} vs {w3}",
+            1.0 / resistance
+        );
+        assert!(0.5 * (a * a * a + b * b * b) > 10.0 * w3);
+        let h = 1e-9;
+        let fa = (element_cube(a + h, b).0 - element_cube(a - h, b).0) / (2.0 * h);
+        let fb = (element_cube(a, b + h).0 - element_cube(a, b - h).0) / (2.0 * h);
+        assert!((fa - da).abs() <= 1e-6 * da.abs() && (fb - db).abs() <= 1e-6 * db.abs());
     }
 
     /// With widths changing and leak-off, the node equations summed give

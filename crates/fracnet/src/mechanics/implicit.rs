@@ -187,9 +187,24 @@ impl ImplicitSolver {
                     rhs[eq[i]] = r[i];
                 }
             }
-            let llt = &self.factor.as_ref().unwrap().llt;
-            let du = llt.solve(&rhs);
-            self.total_solves += 1;
+            let factor = self.factor.as_ref().unwrap();
+            let llt = &factor.llt;
+            let sliding = factor.regimes.contains(&Regime::Slip);
+            let du: Vec<f64> = if sliding {
+                // K leaves out the friction force's dependence on the normal gap, and with
+                // it Newton's quadratic convergence; with many sliding springs the plain
+                // iteration u += K⁻¹ r cycles (measured: a 3-cycle at ‖r‖ ≈ 0.1 of the
+                // load on a pumped flaw with four sliding springs). GMRES on the true
+                // Jacobian (products by finite differences of the residual) with K as
+                // preconditioner gives the Newton correction.
+                let (k, solves) = newton_krylov(model, state, &r, eq, neq, llt);
+                self.total_solves += solves;
+                k
+            } else {
+                self.total_solves += 1;
+                let x = llt.solve(&rhs);
+                (0..neq).map(|i| x[i]).collect()
+            };
             // Backtracking line search on ‖r‖: a full step is taken when it reduces the
             // residual; otherwise the step is halved (up to 6 times). Piecewise-linear
             // contact laws can make full Newton steps cycle between two regime sets.
@@ -219,6 +234,54 @@ impl ImplicitSolver {
             residual: rel,
         })
     }
+}
+
+/// GMRES iterations allowed per Newton correction, and the relative residual they aim for.
+const KRYLOV_ITERATIONS: usize = 30;
+const KRYLOV_TOLERANCE: f64 = 1e-4;
+
+/// The Newton correction J du = r (restricted to free DOFs) by GMRES with the factor of K
+/// as right preconditioner and the exact tangent product J v (`tangent_product`: K plus
+/// the friction–normal coupling of sliding springs). Finite differences of the residual
+/// were tried first: with a step √ε_mach ‖u‖ they straddle the kinks of barely closed or
+/// barely sliding springs (gaps of 1e-11 m against a step of 1e-10 m) and Newton then
+/// crept at 0.7 % per iteration (measured on a pumped flaw at ‖r‖ = 7e-9 of the load).
+/// Returns the correction and the number of factor solves.
+fn newton_krylov(
+    model: &MechModel,
+    state: &MechState,
+    r0: &[f64],
+    eq: &[usize],
+    neq: usize,
+    llt: &Llt<usize, f64>,
+) -> (Vec<f64>, usize) {
+    let n = r0.len();
+    let mut b = vec![0.0; neq];
+    for i in 0..n {
+        if eq[i] != usize::MAX {
+            b[eq[i]] = r0[i];
+        }
+    }
+    let (mut vf, mut jv) = (vec![0.0; n], vec![0.0; n]);
+    let mut solves = 0;
+    let apply = |v: &[f64], out: &mut [f64]| {
+        for i in 0..n {
+            vf[i] = if eq[i] != usize::MAX { v[eq[i]] } else { 0.0 };
+        }
+        super::tangent_product(model, state, &state.u, &vf, &mut jv);
+        for i in 0..n {
+            if eq[i] != usize::MAX {
+                out[eq[i]] = jv[i];
+            }
+        }
+    };
+    let precondition = |v: &[f64]| {
+        solves += 1;
+        let x = llt.solve(faer::Col::<f64>::from_fn(neq, |i| v[i]));
+        (0..neq).map(|i| x[i]).collect::<Vec<f64>>()
+    };
+    let k = super::krylov::gmres(apply, precondition, &b, KRYLOV_TOLERANCE, KRYLOV_ITERATIONS);
+    (k.x, solves)
 }
 
 impl ImplicitSolver {

@@ -29,6 +29,7 @@
 
 pub mod dynamic_relaxation;
 pub mod implicit;
+pub mod krylov;
 pub mod model;
 
 pub use model::{InterfaceStrength, MechModel, Rock, Spring};
@@ -526,9 +527,113 @@ pub fn internal_forces_with(
     f: &mut [f64],
     spring_force: &mut [[f64; 2]],
 ) {
+    sweep(model, u, true, f, spring_force, |s, d| {
+        let sp = &model.springs[s];
+        let st = &state.springs[s];
+        let (n, t) = (sp.normal, [-sp.normal[1], sp.normal[0]]);
+        let g = d[0] * n[0] + d[1] * n[1] + st.g_offset;
+        let sh = d[0] * t[0] + d[1] * t[1] + st.s_offset;
+        let (fnn, fs) = if st.broken || st.cohesive.is_some() {
+            let (fnn, fs, _) = spring_law(model, state, s, g, sh);
+            (fnn, fs)
+        } else {
+            (sp.kn * g, sp.ks * sh)
+        };
+        [fnn * n[0] + fs * t[0], fnn * n[1] + fs * t[1]]
+    });
+}
+
+/// The tangent stiffness at u applied to v, J v = ∂f_int/∂u · v, exact for every regime
+/// (the elements are linear; each spring's 2 × 2 tangent of its law at u, including the
+/// dependence of sliding friction on the normal gap, which the symmetric K of the implicit
+/// solver leaves out). One-sided at the regime boundaries: the tangent of the regime the
+/// spring is in.
+pub fn tangent_product(
+    model: &MechModel,
+    state: &MechState,
+    u: &[f64],
+    v: &[f64],
+    out: &mut [f64],
+) {
+    let mut spring_force = vec![[0.0f64; 2]; model.springs.len()];
+    sweep(model, v, false, out, &mut spring_force, |s, dv| {
+        let sp = &model.springs[s];
+        let (n, t) = (sp.normal, [-sp.normal[1], sp.normal[0]]);
+        let (dg, dsh) = (dv[0] * n[0] + dv[1] * n[1], dv[0] * t[0] + dv[1] * t[1]);
+        let (g, sh) = spring_kinematics(model, state, u, s);
+        let m = spring_tangent(model, state, s, g, sh);
+        let dfn = m[0][0] * dg + m[0][1] * dsh;
+        let dfs = m[1][0] * dg + m[1][1] * dsh;
+        [dfn * n[0] + dfs * t[0], dfn * n[1] + dfs * t[1]]
+    });
+}
+
+/// Tangent [[∂F_n/∂g, ∂F_n/∂s], [∂F_s/∂g, ∂F_s/∂s]] of [`spring_law`] at (g, s).
+pub fn spring_tangent(
+    model: &MechModel,
+    state: &MechState,
+    s: usize,
+    g: f64,
+    sh: f64,
+) -> [[f64; 2]; 2] {
+    let sp = &model.springs[s];
+    let st = &state.springs[s];
+    if !st.broken && st.cohesive.is_none() {
+        return [[sp.kn, 0.0], [0.0, sp.ks]];
+    }
+    if st.cohesive.is_some() {
+        // The cohesive law by central differences on its smooth pieces, with a step far
+        // below its onset opening.
+        let h = 1e-9 * (g.abs() + sh.abs()) + 1e-15;
+        let f = |g: f64, sh: f64| {
+            let (a, b, _) = spring_law(model, state, s, g, sh);
+            [a, b]
+        };
+        let (gp, gm) = (f(g + h, sh), f(g - h, sh));
+        let (sp_, sm) = (f(g, sh + h), f(g, sh - h));
+        return [
+            [(gp[0] - gm[0]) / (2.0 * h), (sp_[0] - sm[0]) / (2.0 * h)],
+            [(gp[1] - gm[1]) / (2.0 * h), (sp_[1] - sm[1]) / (2.0 * h)],
+        ];
+    }
+    let eps = model.settings.open_stiffness_fraction;
+    if g >= 0.0 {
+        return [[eps * sp.kn, 0.0], [0.0, eps * sp.ks]];
+    }
+    let band = contact_band(model, sp);
+    let kc = contact_stiffness(sp.kn, g, band);
+    match spring_law(model, state, s, g, sh) {
+        (_, fs, Regime::Slip) => {
+            let mu = model.strengths[sp.interface as usize]
+                .residual_friction_angle_deg
+                .to_radians()
+                .tan();
+            // F_s = −μ F_n(g) sign(trial): ∂F_s/∂g = −μ k_c sign.
+            [[kc, 0.0], [-mu * kc * fs.signum(), 0.0]]
+        }
+        _ => [[kc, 0.0], [0.0, sp.ks]],
+    }
+}
+
+/// The element and spring sweep shared by the internal forces and the tangent product:
+/// elements take the strain of x (plus the initial stress when `with_initial_stress`),
+/// each spring gets the relative displacement of x across it and returns its force
+/// vector on node b (−force on node a).
+fn sweep(
+    model: &MechModel,
+    x: &[f64],
+    with_initial_stress: bool,
+    f: &mut [f64],
+    spring_force: &mut [[f64; 2]],
+    spring: impl Fn(usize, [f64; 2]) -> [f64; 2] + Sync,
+) {
     use rayon::prelude::*;
     const CHUNK: usize = 1024;
-    let s0 = model.initial_stress;
+    let s0 = if with_initial_stress {
+        model.initial_stress
+    } else {
+        Stress::default()
+    };
     let single = model.materials.len() == 1;
     // Below this size the threads' wake-up costs more than the sweep.
     let parallel = model.mesh.triangles.len() >= PARALLEL_MIN_TRIANGLES;
@@ -537,7 +642,7 @@ pub fn internal_forces_with(
         for (j, fe) in fc.chunks_exact_mut(6).enumerate() {
             let t = t0 + j;
             let g = &model.tri_grad[t];
-            let ue = &u[6 * t..6 * t + 6];
+            let ue = &x[6 * t..6 * t + 6];
             let e0 = g[0] * ue[0] + g[1] * ue[2] + g[2] * ue[4];
             let e1 = g[3] * ue[1] + g[4] * ue[3] + g[5] * ue[5];
             let e2 = g[3] * ue[0]
@@ -564,20 +669,8 @@ pub fn internal_forces_with(
     let springs = |(c, sc): (usize, &mut [[f64; 2]])| {
         for (j, out) in sc.iter_mut().enumerate() {
             let s = c * CHUNK + j;
-            let sp = &model.springs[s];
-            let st = &state.springs[s];
-            let [a, b] = sp.nodes.map(|n| n as usize);
-            let d = [u[2 * b] - u[2 * a], u[2 * b + 1] - u[2 * a + 1]];
-            let (n, t) = (sp.normal, [-sp.normal[1], sp.normal[0]]);
-            let g = d[0] * n[0] + d[1] * n[1] + st.g_offset;
-            let sh = d[0] * t[0] + d[1] * t[1] + st.s_offset;
-            let (fnn, fs) = if st.broken || st.cohesive.is_some() {
-                let (fnn, fs, _) = spring_law(model, state, s, g, sh);
-                (fnn, fs)
-            } else {
-                (sp.kn * g, sp.ks * sh)
-            };
-            *out = [fnn * n[0] + fs * t[0], fnn * n[1] + fs * t[1]];
+            let [a, b] = model.springs[s].nodes.map(|n| n as usize);
+            *out = spring(s, [x[2 * b] - x[2 * a], x[2 * b + 1] - x[2 * a + 1]]);
         }
     };
     if parallel {

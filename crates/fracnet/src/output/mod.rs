@@ -42,4 +42,5 @@ mod tests {
     }
 }
 
+pub mod tables;
 pub mod vtk;

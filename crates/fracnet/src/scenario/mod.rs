@@ -212,6 +212,7 @@ struct RawSolver {
     picard_relaxation: Option<f64>,
     picard_tolerance: Option<f64>,
     max_time_step: Option<Quantity>,
+    min_width: Option<Quantity>,
     threads: Option<usize>,
     spring_thickness_fraction: Option<f64>,
     dr_tolerance: Option<f64>,
@@ -311,6 +312,8 @@ pub struct Scenario {
     pub picard_relaxation: f64,
     pub picard_tolerance: f64,
     pub max_time_step: f64,
+    /// Numerical floor of the hydraulic width, m (`[solver] min_width`, default 10 µm).
+    pub min_width: f64,
     pub threads: usize,
     pub maps: Vec<String>,
     pub vtk: bool,
@@ -882,8 +885,17 @@ impl Resolver<'_> {
                     None => {
                         // Along the largest far-field compression (normal to the smallest):
                         // ½ atan2(2 s_xy, s_xx − s_yy) is the direction of the largest.
+                        // Two local element sizes (the finest refinement zone that
+                        // covers the cluster, else the domain's size).
                         let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-                        (2.0 * element_size, theta.to_degrees())
+                        let local = refine
+                            .iter()
+                            .filter(|z| {
+                                (at[0] - z.center[0]).hypot(at[1] - z.center[1]) <= z.radius
+                            })
+                            .map(|z| z.element_size)
+                            .fold(element_size, f64::min);
+                        (2.0 * local, theta.to_degrees())
                     }
                 };
                 let perforations = cl.perforations.as_ref().map(|pf| {
@@ -984,6 +996,10 @@ impl Resolver<'_> {
             Some(v) => self.num("solver.picard_tolerance", v, R::OpenUnit),
             None => 1e-4,
         };
+        let min_width = match &sv.min_width {
+            Some(q) => self.q("solver.min_width", q, D::Length, R::Positive),
+            None => crate::driver::DEFAULT_MIN_WIDTH,
+        };
         let max_time_step = match &sv.max_time_step {
             Some(q) => self.q("solver.max_time_step", q, D::Time, R::Positive),
             None => 1.0,
@@ -1038,6 +1054,7 @@ impl Resolver<'_> {
             picard_relaxation,
             picard_tolerance,
             max_time_step,
+            min_width,
             threads: sv.threads.unwrap_or(0),
             maps,
             vtk: out.vtk.unwrap_or(true),

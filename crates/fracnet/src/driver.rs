@@ -1,0 +1,593 @@
+//! A scenario's run: the coupled simulation built from a validated [`Scenario`] and stepped
+//! through its pumping schedule, with the per-step record and the end-of-run figures that
+//! `fracnet run` writes (timeseries.csv, profile.csv, summary.json).
+//!
+//! Set-up, from the scenario:
+//! - the mesh carries every natural fracture and bedding plane, a point at each cluster and
+//!   each cluster's initial flaw as constraints; the flaw's interfaces are cut before the
+//!   first step;
+//! - every interface leaks off with the Dean coefficient of its own material (matrix,
+//!   natural fracture or bedding plane: k, φ), the rock's total compressibility, the
+//!   fracturing and reservoir fluids' viscosities;
+//! - a 2D map view of thickness H injecting Q m³/s is a KGD-type fracture fed with Q/H per
+//!   unit height: every volume below is per unit height times H;
+//! - the clusters pumped in one step share one flow node (one wellbore pressure, no
+//!   perforation friction yet): the total rate splits among them by that condition.
+
+use crate::coupling::{
+    CouplingError, CouplingSettings, HydraulicInput, Simulation, Source, StepReport,
+};
+use crate::flow::leakoff::{Leakoff, LeakoffProperties};
+use crate::mechanics::{spring_kinematics, FailureMode, MechModel, MechState, Solver, Stress};
+use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshError};
+use crate::scenario::Scenario;
+use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Why a run could not start or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("mesh: {0}")]
+    Mesh(#[from] MeshError),
+    #[error("cluster {name} at ({x:.3}, {y:.3}) m: its flaw found no mesh edge to cut")]
+    NoFlaw { name: String, x: f64, y: f64 },
+    #[error("stopped at t = {time:.6} s: {source}")]
+    Step {
+        time: f64,
+        #[source]
+        source: CouplingError,
+    },
+}
+
+/// One phase of the pumping schedule: [start, end) with the clusters fed and the total
+/// rate (m³/s; zero in a shut-in).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Phase {
+    pub step: usize,
+    pub start: f64,
+    pub end: f64,
+    pub clusters: Vec<usize>,
+    pub rate: f64,
+}
+
+/// The schedule as consecutive phases: each step's pumping, then its shut-in if any, then
+/// a shut-in of the last step's clusters up to the scenario's end time.
+pub fn phases(s: &Scenario) -> Vec<Phase> {
+    let mut out = Vec::new();
+    let mut t = 0.0;
+    for (i, st) in s.schedule.iter().enumerate() {
+        out.push(Phase {
+            step: i,
+            start: t,
+            end: t + st.duration,
+            clusters: st.clusters.clone(),
+            rate: st.rate,
+        });
+        t += st.duration;
+        if st.shut_in > 0.0 {
+            out.push(Phase {
+                step: i,
+                start: t,
+                end: t + st.shut_in,
+                clusters: st.clusters.clone(),
+                rate: 0.0,
+            });
+            t += st.shut_in;
+        }
+    }
+    if let Some(last) = out.last().cloned() {
+        if s.end_time > t * (1.0 + 1e-12) {
+            out.push(Phase {
+                step: last.step,
+                start: t,
+                end: s.end_time,
+                clusters: last.clusters,
+                rate: 0.0,
+            });
+        }
+    }
+    out.retain(|p| p.start < s.end_time * (1.0 - 1e-12));
+    if let Some(p) = out.last_mut() {
+        p.end = p.end.min(s.end_time);
+    }
+    out
+}
+
+/// A cluster's fracture at one instant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClusterState {
+    pub name: String,
+    /// Fluid volume in the cluster's fractures and leaked from them, m³.
+    pub volume_m3: f64,
+    /// Total length of the broken interfaces connected to the cluster, m.
+    pub fracture_length_m: f64,
+    /// Largest distance from the cluster to its fracture network, m.
+    pub half_length_m: f64,
+    /// Largest opening in the cluster's fractures, m.
+    pub max_width_m: f64,
+    /// Opening at the cluster, m.
+    pub inlet_width_m: f64,
+}
+
+/// A row of timeseries.csv.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Record {
+    pub time_s: f64,
+    pub injected_m3: f64,
+    pub stored_m3: f64,
+    pub leaked_m3: f64,
+    pub wellbore_pressure_pa: f64,
+    pub net_pressure_pa: f64,
+    pub half_length_m: f64,
+    pub wellbore_width_m: f64,
+    pub broken_interfaces: usize,
+    pub dt_s: f64,
+    pub rate_m3_s: f64,
+    pub coupling_iterations: usize,
+    pub mechanics_iterations: usize,
+    pub cuts: usize,
+    pub mass_balance_error: f64,
+    pub clusters: Vec<ClusterState>,
+}
+
+/// Counters of the whole run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Counters {
+    pub time_steps: usize,
+    pub picard_iterations: usize,
+    pub mechanics_iterations: usize,
+    pub cuts: usize,
+}
+
+/// A scenario being run.
+pub struct ScenarioRun {
+    pub scenario: Scenario,
+    pub sim: Simulation,
+    /// Mesh vertex of each cluster.
+    pub cluster_vertices: Vec<u32>,
+    pub phases: Vec<Phase>,
+    /// Index of the phase in force.
+    pub phase: usize,
+    pub counters: Counters,
+    /// Largest wellbore pressure seen, per well, Pa.
+    pub max_pressure: Vec<f64>,
+    next_dt: f64,
+}
+
+/// The smallest far-field principal compression, Pa.
+pub fn smallest_compression(s: &Scenario) -> f64 {
+    let centre = 0.5 * (s.sxx + s.syy);
+    let radius = (0.25 * (s.sxx - s.syy).powi(2) + s.sxy * s.sxy).sqrt();
+    centre - radius
+}
+
+/// Numerical floor of the hydraulic width when the scenario gives none, m: shut and barely
+/// open elements keep w³ ≥ (10 µm)³ (the material floor √(12 k) of shale, ~nm, would leave
+/// the pressure of shut elements undetermined to round-off).
+pub const DEFAULT_MIN_WIDTH: f64 = 1e-5;
+
+impl ScenarioRun {
+    /// Builds the mesh, the model and the simulation of `s`.
+    pub fn new(s: &Scenario) -> Result<Self, RunError> {
+        let mut spec = s.mesh_spec();
+        let flaws: Vec<([f64; 2], [f64; 2])> = s
+            .clusters
+            .iter()
+            .map(|c| {
+                let (sn, cs) = c.flaw_angle_deg.to_radians().sin_cos();
+                let h = c.flaw_half_length;
+                (
+                    [c.at[0] - h * cs, c.at[1] - h * sn],
+                    [c.at[0] + h * cs, c.at[1] + h * sn],
+                )
+            })
+            .collect();
+        spec.constraints
+            .extend(flaws.iter().map(|&(from, to)| ConstraintSegment {
+                from,
+                to,
+                tag: InterfaceTag::Matrix,
+            }));
+        let mesh = Mesh::build(&spec)?;
+        let cluster_vertices: Vec<u32> = s
+            .clusters
+            .iter()
+            .map(|c| mesh.nearest_vertex(c.at) as u32)
+            .collect();
+        let model = MechModel::new(
+            mesh,
+            s.rock(),
+            Stress::from_compressive(s.sxx, s.syy, s.sxy),
+            s.mechanics,
+        );
+        let mut state = MechState::initial(&model);
+        let tol = 1e-6 * s.element_size;
+        for (c, (a, b)) in s.clusters.iter().zip(&flaws) {
+            let cut = state.precut_where(&model, |k| {
+                let itf = &model.mesh.interfaces[k];
+                itf.vertices.iter().all(|&v| {
+                    crate::mesh::geometry::point_segment_distance(
+                        model.mesh.vertices[v as usize],
+                        *a,
+                        *b,
+                    ) <= tol
+                })
+            });
+            if cut.is_empty() {
+                return Err(RunError::NoFlaw {
+                    name: c.name.clone(),
+                    x: c.at[0],
+                    y: c.at[1],
+                });
+            }
+        }
+        let props = |k: f64, phi: f64| {
+            Leakoff::Dean(LeakoffProperties {
+                permeability: k,
+                porosity: phi,
+                total_compressibility: s.compressibility,
+                fluid_viscosity: s.viscosity,
+                reservoir_viscosity: s.reservoir_viscosity,
+            })
+        };
+        let leakoff = model
+            .mesh
+            .interfaces
+            .iter()
+            .map(|i| match i.tag {
+                InterfaceTag::Matrix => props(s.matrix.permeability, s.matrix.porosity),
+                InterfaceTag::NaturalFracture(j) => {
+                    let p = &s.natural_fractures[j as usize].2;
+                    props(p.permeability, p.porosity)
+                }
+                InterfaceTag::BeddingPlane(_) => match &s.bedding_properties {
+                    Some(p) => props(p.permeability, p.porosity),
+                    None => Leakoff::None,
+                },
+            })
+            .collect();
+        let w_ini = (12.0 * s.matrix.permeability).sqrt();
+        let ph = phases(s);
+        let input = HydraulicInput {
+            sources: Vec::new(),
+            viscosity: s.viscosity,
+            pore_pressure: s.pore_pressure,
+            leakoff,
+            min_width: w_ini.max(s.min_width),
+        };
+        let settings = CouplingSettings {
+            relaxation: s.picard_relaxation,
+            max_dt: s.max_time_step,
+            min_dt: (s.end_time * 1e-8).max(1e-9),
+            ..CouplingSettings::default()
+        };
+        let mut sim = Simulation::new(model, state, Solver::new(s.solver), input, settings);
+        let first = ph.first().cloned();
+        let mut run = Self {
+            scenario: s.clone(),
+            sim: {
+                if let Some(p) = &first {
+                    sim.set_sources(sources_of(p, &cluster_vertices, s.thickness));
+                }
+                sim
+            },
+            cluster_vertices,
+            max_pressure: vec![s.pore_pressure; s.wells.len()],
+            phases: ph,
+            phase: 0,
+            counters: Counters::default(),
+            next_dt: (s.max_time_step).min(s.end_time / 200.0),
+        };
+        run.next_dt = run.next_dt.max(run.sim.settings.min_dt);
+        Ok(run)
+    }
+
+    /// Whether the run has reached its end time.
+    pub fn finished(&self) -> bool {
+        self.sim.time >= self.scenario.end_time * (1.0 - 1e-12) || self.phases.is_empty()
+    }
+
+    /// Advances one time step, ending exactly on phase boundaries.
+    pub fn step(&mut self) -> Result<(StepReport, Record), RunError> {
+        let t = self.sim.time;
+        while self.phase + 1 < self.phases.len() && t >= self.phases[self.phase].end * (1.0 - 1e-12)
+        {
+            self.phase += 1;
+            let p = self.phases[self.phase].clone();
+            self.sim.set_sources(sources_of(
+                &p,
+                &self.cluster_vertices,
+                self.scenario.thickness,
+            ));
+        }
+        let end = self.phases[self.phase].end;
+        let mut dt = self.next_dt.min(end - t);
+        // Do not leave a sliver of a step before the boundary.
+        if end - t - dt < 0.25 * dt {
+            dt = end - t;
+        }
+        let rep = self
+            .sim
+            .advance(dt)
+            .map_err(|source| RunError::Step { time: t, source })?;
+        self.next_dt = rep.next_dt;
+        self.counters.time_steps += 1;
+        self.counters.picard_iterations += rep.total_iterations;
+        self.counters.mechanics_iterations += rep.mechanics_iterations;
+        self.counters.cuts += rep.cuts;
+        let rec = self.record(&rep);
+        let well = self.scenario.clusters[self.phases[self.phase].clusters[0]].well;
+        self.max_pressure[well] = self.max_pressure[well].max(rec.wellbore_pressure_pa);
+        Ok((rep, rec))
+    }
+
+    /// The rate in force, m³/s.
+    pub fn rate(&self) -> f64 {
+        self.phases.get(self.phase).map_or(0.0, |p| p.rate)
+    }
+
+    /// Wellbore pressure of the clusters in force, Pa.
+    pub fn wellbore_pressure(&self) -> f64 {
+        if self.sim.input.sources.is_empty() {
+            return self.scenario.pore_pressure;
+        }
+        self.sim.source_pressure(0)
+    }
+
+    fn record(&self, rep: &StepReport) -> Record {
+        let h = self.scenario.thickness;
+        let clusters = self.cluster_states();
+        let p = self.wellbore_pressure();
+        Record {
+            time_s: self.sim.time,
+            injected_m3: self.sim.injected * h,
+            stored_m3: (self.sim.stored() - self.sim.joined) * h,
+            leaked_m3: self.sim.leaked * h,
+            wellbore_pressure_pa: p,
+            net_pressure_pa: p - smallest_compression(&self.scenario),
+            half_length_m: clusters.iter().map(|c| c.half_length_m).fold(0.0, f64::max),
+            wellbore_width_m: clusters.iter().map(|c| c.inlet_width_m).fold(0.0, f64::max),
+            broken_interfaces: self.sim.state.failures.iter().flatten().count(),
+            dt_s: rep.dt,
+            rate_m3_s: self.rate(),
+            coupling_iterations: rep.total_iterations,
+            mechanics_iterations: rep.mechanics_iterations,
+            cuts: rep.cuts,
+            mass_balance_error: self.sim.balance_error(),
+            clusters,
+        }
+    }
+
+    /// Opening of spring s (both faces), m.
+    fn opening(&self, s: usize) -> f64 {
+        spring_kinematics(&self.sim.model, &self.sim.state, &self.sim.state.u, s).0
+    }
+
+    /// Interfaces of the fracture network reached from vertex `v` through broken (or
+    /// softening) interfaces.
+    pub fn component(&self, v: u32) -> Vec<usize> {
+        let mesh = &self.sim.model.mesh;
+        let mut by_vertex: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+        for (k, itf) in mesh.interfaces.iter().enumerate() {
+            if self.is_fractured(k) {
+                for &x in &itf.vertices {
+                    by_vertex.entry(x).or_default().push(k);
+                }
+            }
+        }
+        let mut seen_v = BTreeSet::from([v]);
+        let mut seen_k = BTreeSet::new();
+        let mut stack = vec![v];
+        while let Some(x) = stack.pop() {
+            for &k in by_vertex.get(&x).map_or(&[][..], |v| v.as_slice()) {
+                if seen_k.insert(k) {
+                    for &y in &mesh.interfaces[k].vertices {
+                        if seen_v.insert(y) {
+                            stack.push(y);
+                        }
+                    }
+                }
+            }
+        }
+        seen_k.into_iter().collect()
+    }
+
+    fn is_fractured(&self, k: usize) -> bool {
+        self.sim.state.failures[k].is_some() || self.sim.state.springs[2 * k].cohesive.is_some()
+    }
+
+    /// The fracture of each cluster now.
+    pub fn cluster_states(&self) -> Vec<ClusterState> {
+        let mesh = &self.sim.model.mesh;
+        let h = self.scenario.thickness;
+        self.scenario
+            .clusters
+            .iter()
+            .zip(&self.cluster_vertices)
+            .map(|(c, &v)| {
+                let comp = self.component(v);
+                let mut st = ClusterState {
+                    name: c.name.clone(),
+                    volume_m3: 0.0,
+                    fracture_length_m: 0.0,
+                    half_length_m: 0.0,
+                    max_width_m: 0.0,
+                    inlet_width_m: 0.0,
+                };
+                let mut inlet = (0.0, 0usize);
+                for &k in &comp {
+                    let itf = &mesh.interfaces[k];
+                    st.fracture_length_m += itf.length;
+                    let g = [self.opening(2 * k), self.opening(2 * k + 1)];
+                    st.volume_m3 += 0.5 * itf.length * (g[0].max(0.0) + g[1].max(0.0)) * h;
+                    st.volume_m3 += self
+                        .sim
+                        .leaked_by_interface
+                        .get(&(k as u32))
+                        .unwrap_or(&0.0)
+                        * h;
+                    for j in 0..2 {
+                        let x = mesh.vertices[itf.vertices[j] as usize];
+                        let d = ((x[0] - c.at[0]).powi(2) + (x[1] - c.at[1]).powi(2)).sqrt();
+                        st.half_length_m = st.half_length_m.max(d);
+                        st.max_width_m = st.max_width_m.max(g[j]);
+                        if itf.vertices[j] == v {
+                            inlet.0 += g[j];
+                            inlet.1 += 1;
+                        }
+                    }
+                }
+                st.inlet_width_m = inlet.0 / inlet.1.max(1) as f64;
+                st
+            })
+            .collect()
+    }
+
+    /// Pressure and opening along the main fracture of each cluster: from the cluster, each
+    /// wing follows the broken interface best aligned with its current direction; the first
+    /// wing has s < 0, the second s > 0. Rows (cluster, s, x, y, pressure, width).
+    pub fn profiles(&self) -> Vec<(String, f64, f64, f64, f64, f64)> {
+        let mesh = &self.sim.model.mesh;
+        let mut by_vertex: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+        for (k, itf) in mesh.interfaces.iter().enumerate() {
+            if self.is_fractured(k) {
+                for &x in &itf.vertices {
+                    by_vertex.entry(x).or_default().push(k);
+                }
+            }
+        }
+        let pressure = |v: u32| {
+            self.sim
+                .pressure
+                .get(&v)
+                .copied()
+                .unwrap_or(self.scenario.pore_pressure)
+        };
+        // Mean opening at vertex v over the fractured interfaces touching it.
+        let width_at = |v: u32| {
+            let ks = by_vertex.get(&v).map_or(&[][..], |x| x.as_slice());
+            let mut sum = 0.0;
+            for &k in ks {
+                let j = if mesh.interfaces[k].vertices[0] == v {
+                    0
+                } else {
+                    1
+                };
+                sum += self.opening(2 * k + j);
+            }
+            sum / ks.len().max(1) as f64
+        };
+        let mut rows = Vec::new();
+        for (c, &v0) in self.scenario.clusters.iter().zip(&self.cluster_vertices) {
+            let x0 = mesh.vertices[v0 as usize];
+            let starts: Vec<usize> = by_vertex.get(&v0).cloned().unwrap_or_default();
+            let mut wings: Vec<Vec<(f64, u32)>> = Vec::new();
+            let mut used = BTreeSet::new();
+            for &k0 in &starts {
+                if wings.len() == 2 || used.contains(&k0) {
+                    continue;
+                }
+                let mut wing = Vec::new();
+                let (mut v, mut k, mut s) = (v0, k0, 0.0);
+                loop {
+                    used.insert(k);
+                    let itf = &mesh.interfaces[k];
+                    let next = if itf.vertices[0] == v {
+                        itf.vertices[1]
+                    } else {
+                        itf.vertices[0]
+                    };
+                    s += itf.length;
+                    wing.push((s, next));
+                    let (a, b) = (mesh.vertices[v as usize], mesh.vertices[next as usize]);
+                    let dir = [(b[0] - a[0]) / itf.length, (b[1] - a[1]) / itf.length];
+                    let best = by_vertex
+                        .get(&next)
+                        .into_iter()
+                        .flatten()
+                        .filter(|&&kk| !used.contains(&kk))
+                        .map(|&kk| {
+                            let o = &mesh.interfaces[kk];
+                            let far = if o.vertices[0] == next {
+                                o.vertices[1]
+                            } else {
+                                o.vertices[0]
+                            };
+                            let f = mesh.vertices[far as usize];
+                            let cos = ((f[0] - b[0]) * dir[0] + (f[1] - b[1]) * dir[1]) / o.length;
+                            (cos, kk)
+                        })
+                        .filter(|(cos, _)| *cos > 0.0)
+                        .max_by(|a, b| a.0.total_cmp(&b.0));
+                    match best {
+                        Some((_, kk)) => {
+                            v = next;
+                            k = kk;
+                        }
+                        None => break,
+                    }
+                }
+                wings.push(wing);
+            }
+            let mut pts: Vec<(f64, u32)> = Vec::new();
+            if let Some(w) = wings.first() {
+                pts.extend(w.iter().rev().map(|&(s, v)| (-s, v)));
+            }
+            pts.push((0.0, v0));
+            if let Some(w) = wings.get(1) {
+                pts.extend(w.iter().copied());
+            }
+            if starts.is_empty() {
+                pts.clear();
+            }
+            let _ = x0;
+            for (s, v) in pts {
+                let x = mesh.vertices[v as usize];
+                rows.push((c.name.clone(), s, x[0], x[1], pressure(v), width_at(v)));
+            }
+        }
+        rows
+    }
+
+    /// Fracture length by failure mode (tensile, shear, initial flaw), m.
+    pub fn lengths_by_mode(&self) -> (f64, f64, f64) {
+        let mesh = &self.sim.model.mesh;
+        let mut out = (0.0, 0.0, 0.0);
+        for (k, f) in self.sim.state.failures.iter().enumerate() {
+            if let Some(f) = f {
+                let l = mesh.interfaces[k].length;
+                match f.mode {
+                    FailureMode::Tensile => out.0 += l,
+                    FailureMode::Shear => out.1 += l,
+                    FailureMode::Initial => out.2 += l,
+                }
+            }
+        }
+        out
+    }
+
+    /// Length of broken interfaces whose mean opening exceeds `w`, m; and the total.
+    pub fn length_wider_than(&self, w: f64) -> (f64, f64) {
+        let mesh = &self.sim.model.mesh;
+        let mut out = (0.0, 0.0);
+        for k in 0..mesh.interfaces.len() {
+            if self.sim.state.failures[k].is_some() {
+                let l = mesh.interfaces[k].length;
+                out.1 += l;
+                if 0.5 * (self.opening(2 * k) + self.opening(2 * k + 1)) > w {
+                    out.0 += l;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The flow sources of a phase: its clusters as one group sharing one node, fed with the
+/// phase's rate per unit height.
+fn sources_of(p: &Phase, cluster_vertices: &[u32], thickness: f64) -> Vec<Source> {
+    vec![Source {
+        vertices: p.clusters.iter().map(|&c| cluster_vertices[c]).collect(),
+        rate: p.rate / thickness,
+    }]
+}
