@@ -320,7 +320,10 @@ fn run_writes_the_contract_files_of_a_coupled_case() {
         "wellbore_width_m",
         "broken_interfaces",
     ] {
-        assert!(header.split(',').any(|c| c == col), "timeseries.csv lacks {col}");
+        assert!(
+            header.split(',').any(|c| c == col),
+            "timeseries.csv lacks {col}"
+        );
     }
     assert_eq!(
         ts.lines().count() - 1,

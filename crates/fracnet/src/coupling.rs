@@ -392,7 +392,7 @@ impl Simulation {
                     }
                 }
             }
-            let x = implicit.solve_tangent(b.as_ref())?;
+            let x = implicit.solve_true_tangent(&self.model, &self.state, b.as_ref())?;
             for (e, el) in net.elements.iter().enumerate() {
                 let k = el.interface as usize;
                 for j in 0..2 {
@@ -582,7 +582,9 @@ impl Simulation {
                     let wet = self.wet_vertices();
                     let over = check_failure_with_fluid(&self.model, &trial, |v| {
                         match self.network.node_of_vertex.get(&v) {
-                            Some(&node) if wet.contains(&v) => a.p[node as usize],
+                            Some(&node) if wet.contains(&v) => {
+                                a.p[node as usize].max(self.input.pore_pressure)
+                            }
                             _ => self.input.pore_pressure,
                         }
                     });

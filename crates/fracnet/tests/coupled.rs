@@ -1,8 +1,10 @@
-//! Coupled fluid-driven propagation, smoke size (the verified KGD cases come with the
-//! coupled-propagation issue). A pre-cut 2 m flaw in a 80 m × 80 m map view is pumped at
-//! 1e-3 m²/s (per unit height) of 0.1 Pa·s fluid for 1 s (the fracture may break anywhere:
-//! the matrix has T0 = 0.5 MPa; known limit: at 3.7 s this case stops with a mechanical
-//! equilibrium that does not converge, see the issue notes):
+//! Coupled fluid-driven propagation, smoke size (the verified KGD cases are in
+//! `verification.rs`). A pre-cut 2 m flaw in a 80 m × 80 m map view, 10/12 MPa far field,
+//! 5 MPa pore pressure, is pumped at 1e-3 m²/s (per unit height) of 0.1 Pa·s fluid for 2 s
+//! (the fracture may break anywhere: the matrix has T0 = 0.5 MPa); it breaks down at
+//! ≈ 22 MPa and grows from ≈ 1.8 s. Known limit: with zero pore pressure the same flaw
+//! broke down only at 52 MPa — the node beyond the first open element goes into suction
+//! and holds its element shut (fluid lag without a cavitation floor).
 //! - every step converges (Newton on the fracture pressures);
 //! - the volume balance |injected + joined − stored − leaked| / injected stays ≤ 1e-6
 //!   (the contract's bound; each step leaves at most 1e-7 of its volume);
@@ -52,7 +54,7 @@ fn pumped_flaw_grows_with_volume_balance() {
             rate: 1e-3,
         }],
         viscosity: 0.1,
-        pore_pressure: 0.0,
+        pore_pressure: 5e6,
         leakoff: Vec::new(),
         min_width: 1e-6,
     };
@@ -64,10 +66,10 @@ fn pumped_flaw_grows_with_volume_balance() {
         CouplingSettings::default(),
     );
     let initial = sim.network.elements.len();
-    while sim.time < 1.0 - 1e-9 {
+    while sim.time < 2.0 - 1e-9 {
         let i = sim.time;
         let rep = sim
-            .advance(0.25f64.min(1.0 - sim.time))
+            .advance(0.25f64.min(2.0 - sim.time))
             .unwrap_or_else(|e| panic!("step at {i} s: {e}"));
         let bal = sim.balance_error();
         println!(

@@ -285,6 +285,62 @@ fn newton_krylov(
 }
 
 impl ImplicitSolver {
+    /// Solves J X = B with the true tangent J at `state` (`tangent_product`): the factor's
+    /// solution when no spring slides (then K is J up to the contact-band refresh rule),
+    /// otherwise each column by GMRES preconditioned with the factor. Same conventions as
+    /// [`Self::solve_tangent`].
+    pub fn solve_true_tangent(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        b: faer::MatRef<'_, f64>,
+    ) -> Option<faer::Mat<f64>> {
+        let factor = self.factor.as_ref()?;
+        if !factor.regimes.contains(&Regime::Slip) {
+            return self.solve_tangent(b);
+        }
+        let pattern = self.pattern.as_ref()?;
+        let (eq, neq, n) = (&pattern.eq, pattern.neq, b.nrows());
+        let mut out = faer::Mat::<f64>::zeros(n, b.ncols());
+        let (mut vf, mut jv) = (vec![0.0; n], vec![0.0; n]);
+        for j in 0..b.ncols() {
+            let mut rhs = vec![0.0; neq];
+            for i in 0..n {
+                if eq[i] != usize::MAX {
+                    rhs[eq[i]] = b[(i, j)];
+                }
+            }
+            let apply = |v: &[f64], o: &mut [f64]| {
+                for i in 0..n {
+                    vf[i] = if eq[i] != usize::MAX { v[eq[i]] } else { 0.0 };
+                }
+                super::tangent_product(model, state, &state.u, &vf, &mut jv);
+                for i in 0..n {
+                    if eq[i] != usize::MAX {
+                        o[eq[i]] = jv[i];
+                    }
+                }
+            };
+            let precondition = |v: &[f64]| {
+                let x = factor.llt.solve(faer::Col::<f64>::from_fn(neq, |i| v[i]));
+                (0..neq).map(|i| x[i]).collect::<Vec<f64>>()
+            };
+            let k = super::krylov::gmres(
+                apply,
+                precondition,
+                &rhs,
+                KRYLOV_TOLERANCE,
+                KRYLOV_ITERATIONS,
+            );
+            for i in 0..n {
+                if eq[i] != usize::MAX {
+                    out[(i, j)] = k.x[eq[i]];
+                }
+            }
+        }
+        Some(out)
+    }
+
     /// Solves K X = B with the factor of the last solve (the tangent at its final
     /// regimes, contact-band stiffnesses to `BAND_STIFFNESS_CHANGE`).
     /// B and X run over all degrees of freedom: rows of fixed ones are ignored in B and
