@@ -745,8 +745,10 @@ fn newton_step(
     (0..n).map(|i| x[(i, 0)]).collect()
 }
 
-/// Iterations a Newton attempt may take before the step is cut.
-const NEWTON_MAX_ITERATIONS: usize = 60;
+/// Iterations a Newton attempt may take before the step is cut: failed attempts cost
+/// more than half of all iterations of the M-vertex case at 60 (h = 0.5 m: 6.5 min at 60,
+/// 4.3 min at 25, the same fracture at the end).
+const NEWTON_MAX_ITERATIONS: usize = 25;
 
 /// Node-balance residual (relative to the step's volume) accepted when the Newton
 /// correction has fallen to round-off: the widths come from a mechanical equilibrium

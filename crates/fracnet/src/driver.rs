@@ -367,14 +367,7 @@ impl ScenarioRun {
     /// softening) interfaces.
     pub fn component(&self, v: u32) -> Vec<usize> {
         let mesh = &self.sim.model.mesh;
-        let mut by_vertex: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
-        for (k, itf) in mesh.interfaces.iter().enumerate() {
-            if self.is_fractured(k) {
-                for &x in &itf.vertices {
-                    by_vertex.entry(x).or_default().push(k);
-                }
-            }
-        }
+        let by_vertex = self.fractured_by_vertex();
         let mut seen_v = BTreeSet::from([v]);
         let mut seen_k = BTreeSet::new();
         let mut stack = vec![v];
@@ -390,6 +383,19 @@ impl ScenarioRun {
             }
         }
         seen_k.into_iter().collect()
+    }
+
+    /// The broken (or softening) interfaces at each vertex.
+    fn fractured_by_vertex(&self) -> BTreeMap<u32, Vec<usize>> {
+        let mut by_vertex: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+        for (k, itf) in self.sim.model.mesh.interfaces.iter().enumerate() {
+            if self.is_fractured(k) {
+                for &x in &itf.vertices {
+                    by_vertex.entry(x).or_default().push(k);
+                }
+            }
+        }
+        by_vertex
     }
 
     fn is_fractured(&self, k: usize) -> bool {
@@ -448,14 +454,7 @@ impl ScenarioRun {
     /// wing has s < 0, the second s > 0. Rows (cluster, s, x, y, pressure, width).
     pub fn profiles(&self) -> Vec<(String, f64, f64, f64, f64, f64)> {
         let mesh = &self.sim.model.mesh;
-        let mut by_vertex: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
-        for (k, itf) in mesh.interfaces.iter().enumerate() {
-            if self.is_fractured(k) {
-                for &x in &itf.vertices {
-                    by_vertex.entry(x).or_default().push(k);
-                }
-            }
-        }
+        let by_vertex = self.fractured_by_vertex();
         let pressure = |v: u32| {
             self.sim
                 .pressure

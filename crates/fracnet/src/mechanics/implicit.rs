@@ -236,6 +236,26 @@ impl ImplicitSolver {
     }
 }
 
+/// J v on the free DOFs (`eq` maps DOFs to equations), with two full-size buffers.
+fn free_tangent_product(
+    model: &MechModel,
+    state: &MechState,
+    eq: &[usize],
+    v: &[f64],
+    out: &mut [f64],
+    (vf, jv): &mut (Vec<f64>, Vec<f64>),
+) {
+    for (i, &e) in eq.iter().enumerate() {
+        vf[i] = if e != usize::MAX { v[e] } else { 0.0 };
+    }
+    super::tangent_product(model, state, &state.u, vf, jv);
+    for (i, &e) in eq.iter().enumerate() {
+        if e != usize::MAX {
+            out[e] = jv[i];
+        }
+    }
+}
+
 /// GMRES iterations allowed per Newton correction, and the relative residual they aim for.
 const KRYLOV_ITERATIONS: usize = 30;
 const KRYLOV_TOLERANCE: f64 = 1e-4;
@@ -262,19 +282,10 @@ fn newton_krylov(
             b[eq[i]] = r0[i];
         }
     }
-    let (mut vf, mut jv) = (vec![0.0; n], vec![0.0; n]);
+    let mut buffers = (vec![0.0; n], vec![0.0; n]);
     let mut solves = 0;
-    let apply = |v: &[f64], out: &mut [f64]| {
-        for i in 0..n {
-            vf[i] = if eq[i] != usize::MAX { v[eq[i]] } else { 0.0 };
-        }
-        super::tangent_product(model, state, &state.u, &vf, &mut jv);
-        for i in 0..n {
-            if eq[i] != usize::MAX {
-                out[eq[i]] = jv[i];
-            }
-        }
-    };
+    let apply =
+        |v: &[f64], out: &mut [f64]| free_tangent_product(model, state, eq, v, out, &mut buffers);
     let precondition = |v: &[f64]| {
         solves += 1;
         let x = llt.solve(faer::Col::<f64>::from_fn(neq, |i| v[i]));
@@ -302,7 +313,7 @@ impl ImplicitSolver {
         let pattern = self.pattern.as_ref()?;
         let (eq, neq, n) = (&pattern.eq, pattern.neq, b.nrows());
         let mut out = faer::Mat::<f64>::zeros(n, b.ncols());
-        let (mut vf, mut jv) = (vec![0.0; n], vec![0.0; n]);
+        let mut buffers = (vec![0.0; n], vec![0.0; n]);
         for j in 0..b.ncols() {
             let mut rhs = vec![0.0; neq];
             for i in 0..n {
@@ -311,15 +322,7 @@ impl ImplicitSolver {
                 }
             }
             let apply = |v: &[f64], o: &mut [f64]| {
-                for i in 0..n {
-                    vf[i] = if eq[i] != usize::MAX { v[eq[i]] } else { 0.0 };
-                }
-                super::tangent_product(model, state, &state.u, &vf, &mut jv);
-                for i in 0..n {
-                    if eq[i] != usize::MAX {
-                        o[eq[i]] = jv[i];
-                    }
-                }
+                free_tangent_product(model, state, eq, v, o, &mut buffers)
             };
             let precondition = |v: &[f64]| {
                 let x = factor.llt.solve(faer::Col::<f64>::from_fn(neq, |i| v[i]));

@@ -342,9 +342,21 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
     let case_name = "kgd_viscosity";
     let mut out = Vec::new();
     let mut errs = Vec::new();
-    for h in [0.5, 0.25] {
+    // The two sizes run side by side (one per core).
+    let sizes = [0.5, 0.25];
+    let runs: Vec<Result<KgdRun, VerifyError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = sizes
+            .iter()
+            .map(|&h| scope.spawn(move || run_kgd(&kgd_viscosity_case(h), |_| {})))
+            .collect();
+        handles
+            .into_iter()
+            .map(|t| t.join().expect("a KGD run panicked"))
+            .collect()
+    });
+    for (h, run) in sizes.into_iter().zip(runs) {
         let case = kgd_viscosity_case(h);
-        let run = run_kgd(&case, |_| {})?;
+        let run = run?;
         let kgd = case.reference();
         let min_elements = if h <= 0.25 { 30.0 } else { 0.0 };
         let label = format!("h = {h} m, 𝒦 = {:.3}", apparent_toughness(&case));
