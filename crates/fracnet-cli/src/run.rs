@@ -168,7 +168,7 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
                     let wall = start.elapsed().as_secs_f64();
                     let res = out_files.frame(&r, &mut frame_times).and_then(|_| {
                         out_files.tables(&r, &records)?;
-                        out_files.summary(&r, &records, wall, "running", None)
+                        out_files.summary_with_stages(&r, &records, wall, "running", None, [])
                     });
                     if let Err(e) = res {
                         stop = Some(e);
@@ -272,17 +272,6 @@ impl Outputs {
         self.write("profile.csv", &pr)
     }
 
-    fn summary(
-        &self,
-        r: &ScenarioRun,
-        records: &[Record],
-        wall: f64,
-        status: &str,
-        reason: Option<&str>,
-    ) -> Result<(), String> {
-        self.summary_with_stages(r, records, wall, status, reason, [])
-    }
-
     fn summary_with_stages<const N: usize>(
         &self,
         r: &ScenarioRun,
@@ -355,7 +344,10 @@ impl Outputs {
                 "step_cuts": r.counters.cuts,
                 "stage_seconds": stage_seconds,
             },
-            "mechanics": { "solver": s.solver.to_string(), "coupling": "newton" },
+            "mechanics": {
+                "solver": s.solver.to_string(),
+                "coupling": if r.sim.solver.implicit().is_some() { "newton" } else { "picard" },
+            },
         });
         self.write(
             "summary.json",
