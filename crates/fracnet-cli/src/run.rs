@@ -133,6 +133,7 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
     };
     let mut next_frame = s.output_interval;
     let mut last_line = Instant::now();
+    let mut last_write = Instant::now();
     let t_steps = Instant::now();
     let mut stop: Option<String> = None;
     while !r.finished() {
@@ -174,6 +175,19 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
                         stop = Some(e);
                         break;
                     }
+                    last_write = Instant::now();
+                } else if last_write.elapsed().as_secs_f64() >= TABLES_EVERY_S {
+                    // Long steps: keep the tables and summary current between frames too,
+                    // so a run that is killed leaves its record up to the last minute.
+                    let wall = start.elapsed().as_secs_f64();
+                    let res = out_files.tables(&r, &records).and_then(|_| {
+                        out_files.summary_with_stages(&r, &records, wall, "running", None, [])
+                    });
+                    if let Err(e) = res {
+                        stop = Some(e);
+                        break;
+                    }
+                    last_write = Instant::now();
                 }
             }
             Err(e) => {
@@ -230,6 +244,9 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
         None => ExitCode::SUCCESS,
     }
 }
+
+/// Wall seconds between rewrites of the tables and the summary when no frame is due.
+const TABLES_EVERY_S: f64 = 60.0;
 
 /// The files of a run folder.
 struct Outputs {
