@@ -167,10 +167,9 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
                         next_frame += s.output_interval;
                     }
                     let wall = start.elapsed().as_secs_f64();
-                    let res = out_files.frame(&r, &mut frame_times).and_then(|_| {
-                        out_files.tables(&r, &records)?;
-                        out_files.summary_with_stages(&r, &records, wall, "running", None, [])
-                    });
+                    let res = out_files
+                        .frame(&r, &mut frame_times)
+                        .and_then(|_| out_files.progress(&r, &records, wall));
                     if let Err(e) = res {
                         stop = Some(e);
                         break;
@@ -180,9 +179,7 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
                     // Long steps: keep the tables and summary current between frames too,
                     // so a run that is killed leaves its record up to the last minute.
                     let wall = start.elapsed().as_secs_f64();
-                    let res = out_files.tables(&r, &records).and_then(|_| {
-                        out_files.summary_with_stages(&r, &records, wall, "running", None, [])
-                    });
+                    let res = out_files.progress(&r, &records, wall);
                     if let Err(e) = res {
                         stop = Some(e);
                         break;
@@ -287,6 +284,12 @@ impl Outputs {
         self.write("timeseries.csv", &ts)?;
         let pr = tables::profile_csv(&r.profiles()).map_err(|e| format!("profile.csv: {e}"))?;
         self.write("profile.csv", &pr)
+    }
+
+    /// Tables and a `running` summary of the run so far.
+    fn progress(&self, r: &ScenarioRun, records: &[Record], wall: f64) -> Result<(), String> {
+        self.tables(r, records)?;
+        self.summary_with_stages(r, records, wall, "running", None, [])
     }
 
     fn summary_with_stages<const N: usize>(

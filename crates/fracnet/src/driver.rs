@@ -478,7 +478,6 @@ impl ScenarioRun {
         };
         let mut rows = Vec::new();
         for (c, &v0) in self.scenario.clusters.iter().zip(&self.cluster_vertices) {
-            let x0 = mesh.vertices[v0 as usize];
             let starts: Vec<usize> = by_vertex.get(&v0).cloned().unwrap_or_default();
             let mut wings: Vec<Vec<(f64, u32)>> = Vec::new();
             let mut used = BTreeSet::new();
@@ -539,7 +538,6 @@ impl ScenarioRun {
             if starts.is_empty() {
                 pts.clear();
             }
-            let _ = x0;
             for (s, v) in pts {
                 let x = mesh.vertices[v as usize];
                 rows.push((c.name.clone(), s, x[0], x[1], pressure(v), width_at(v)));
