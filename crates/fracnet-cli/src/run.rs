@@ -324,8 +324,16 @@ impl Outputs {
                 })
             })
             .collect();
+        let t = &r.sim.times;
+        let solver_stages = [
+            ("mechanics", t.mechanics),
+            ("compliance", t.compliance),
+            ("flow", t.flow),
+            ("failure", t.failure),
+        ];
         let stage_seconds: serde_json::Map<String, serde_json::Value> = stages
             .iter()
+            .chain(&solver_stages)
             .map(|(k, v)| (k.to_string(), serde_json::json!(v)))
             .collect();
         let summary = serde_json::json!({
@@ -362,6 +370,8 @@ impl Outputs {
                 "picard_iterations": r.counters.picard_iterations,
                 "mechanics_iterations": r.counters.mechanics_iterations,
                 "step_cuts": r.counters.cuts,
+                "factorizations": r.sim.solver.implicit().map_or(0, |s| s.total_factorizations),
+                "linear_solves": r.sim.solver.implicit().map_or(0, |s| s.total_solves),
                 "stage_seconds": stage_seconds,
             },
             "mechanics": {

@@ -1,23 +1,42 @@
-//! Runs the viscosity-dominated KGD verification case and prints it against the M-vertex:
-//! `cargo run --release -p fracnet --example kgd -- [element_size_m] [end_time_s]`.
-use fracnet::verify::hydraulic::{kgd_viscosity_case, run_kgd};
+//! Runs a KGD verification case and prints it against its reference:
+//! `cargo run --release -p fracnet --example kgd -- [element_size_m] [end_time_s]` (the
+//! viscosity-dominated case against the M-vertex), or
+//! `... --example kgd -- leakoff [element_size_m] [end_time_s] [C_L] [viscosity_Pa_s]`
+//! (against the leak-off-dominated length Q0 √t / (π C')).
+use fracnet::verify::hydraulic::{kgd_leakoff_case, kgd_viscosity_case, run_kgd};
 
 fn main() {
-    let args: Vec<f64> = std::env::args()
-        .skip(1)
-        .filter_map(|a| a.parse().ok())
-        .collect();
-    let mut case = kgd_viscosity_case(args.first().copied().unwrap_or(0.5));
+    let raw: Vec<String> = std::env::args().skip(1).collect();
+    let leakoff = raw.first().is_some_and(|a| a == "leakoff");
+    let args: Vec<f64> = raw.iter().filter_map(|a| a.parse().ok()).collect();
+    let h = args.first().copied().unwrap_or(0.5);
+    let mut case = if leakoff {
+        kgd_leakoff_case(
+            h,
+            args.get(2).copied().unwrap_or(1.1e-4),
+            args.get(3).copied().unwrap_or(0.01),
+        )
+    } else {
+        kgd_viscosity_case(h)
+    };
     if let Some(&t) = args.get(1) {
         case.end_time = t;
     }
     let kgd = case.reference();
+    let reference = |t: f64| {
+        if let Some(cl) = case.carter {
+            let l = case.rate * t.sqrt() / (std::f64::consts::PI * 2.0 * cl);
+            (l, f64::NAN, f64::NAN)
+        } else {
+            kgd.viscosity_vertex(t)
+        }
+    };
     let start = std::time::Instant::now();
-    println!("time_s  half_length_m (M-vertex)  inlet_width_mm (M)  inlet_p_MPa (M)  balance  elements  wall_s");
+    println!("time_s  half_length_m (ref)  inlet_width_mm (ref)  inlet_p_MPa (ref)  balance  efficiency  elements  wall_s");
     let run = run_kgd(&case, |s| {
-        let (l, w, p) = kgd.viscosity_vertex(s.time_s);
+        let (l, w, p) = reference(s.time_s);
         println!(
-            "{:7.3} {:7.3} ({:7.3})  {:7.4} ({:7.4})  {:7.4} ({:7.4})  {:.1e}  {}  {:.1}",
+            "{:7.3} {:7.3} ({:7.3})  {:7.4} ({:7.4})  {:7.4} ({:7.4})  {:.1e}  {:.3}  {}  {:.1}",
             s.time_s,
             s.half_length_m,
             l,
@@ -26,6 +45,7 @@ fn main() {
             s.inlet_net_pressure_pa * 1e-6,
             p * 1e-6,
             s.balance,
+            1.0 - s.leaked_m2 / s.injected_m2,
             s.elements,
             start.elapsed().as_secs_f64()
         );

@@ -38,6 +38,7 @@ use crate::mechanics::{
 };
 use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
+use std::time::Instant;
 
 /// How the pressure/width fixed point of a step is solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -150,6 +151,19 @@ pub struct StepReport {
     pub elements: usize,
 }
 
+/// Wall time spent in each stage of the coupled steps so far, s.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StageTimes {
+    /// Mechanical equilibria (residuals, factorisations, Newton corrections).
+    pub mechanics: f64,
+    /// Compliance ∂w/∂p of the fracture widths (one tangent solve per flow node).
+    pub compliance: f64,
+    /// Flow residuals, Jacobians and their dense solves.
+    pub flow: f64,
+    /// Failure checks and network updates after accepted steps.
+    pub failure: f64,
+}
+
 /// Result of one attempt at a step, before failure is applied.
 struct Attempt {
     p: Vec<f64>,
@@ -181,6 +195,8 @@ pub struct Simulation {
     pub joined: f64,
     /// Leaked volume of each interface so far, m² per unit height.
     pub leaked_by_interface: BTreeMap<u32, f64>,
+    /// Wall time by stage.
+    pub times: StageTimes,
 }
 
 impl Simulation {
@@ -205,6 +221,7 @@ impl Simulation {
             leaked: 0.0,
             joined: 0.0,
             leaked_by_interface: BTreeMap::new(),
+            times: StageTimes::default(),
         };
         sim.refresh_network();
         sim
@@ -464,10 +481,11 @@ impl Simulation {
         };
         for it in 1..=max_iterations {
             let loads = self.loads(&p);
-            mech_its += self
-                .solver
-                .solve(&self.model, &mut self.state, &loads)?
-                .iterations;
+            let clock = Instant::now();
+            let solved = self.solver.solve(&self.model, &mut self.state, &loads);
+            self.times.mechanics += clock.elapsed().as_secs_f64();
+            mech_its += solved?.iterations;
+            let clock = Instant::now();
             let w = self.widths();
             self.leaked_in_step(&p, t0, t1, &mut leaked, &mut leak_slope);
             let flow = LubricationStep {
@@ -482,6 +500,7 @@ impl Simulation {
             let r = flow.residual(&p);
             let rnorm: f64 = r.iter().map(|x| x.abs()).sum();
             balance = rnorm / scale_v;
+            self.times.flow += clock.elapsed().as_secs_f64();
             if !newton {
                 let p_new = flow.solve(&storage, &p)?;
                 change = relative_change(&p, &p_new);
@@ -522,9 +541,12 @@ impl Simulation {
                     mechanics_iterations: mech_its,
                 });
             }
+            let clock = Instant::now();
             if let Some(s) = self.solver.implicit_mut() {
                 s.refactor_if_stale(&self.model, &self.state)?;
             }
+            self.times.mechanics += clock.elapsed().as_secs_f64();
+            let clock = Instant::now();
             let factorizations = self.solver.implicit().map_or(0, |s| s.total_factorizations);
             if compliance
                 .as_ref()
@@ -532,10 +554,13 @@ impl Simulation {
             {
                 compliance = self.compliance().map(|c| (factorizations, c));
             }
+            self.times.compliance += clock.elapsed().as_secs_f64();
             let Some((_, c)) = &compliance else {
                 unreachable!("the implicit solver has just factorised")
             };
+            let clock = Instant::now();
             let mut dp = newton_step(&flow, &p, &w, c, &leak_slope, &r);
+            self.times.flow += clock.elapsed().as_secs_f64();
             // Trust region: a shut network has almost no storage, and its first Newton
             // corrections overshoot by orders of magnitude (measured: 1e11 Pa from a
             // closed flaw under 10 MPa). Corrections are capped at half the model's
@@ -577,6 +602,7 @@ impl Simulation {
             let result = self.attempt(dt);
             let (attempt, over): (Attempt, Vec<Overstress>) = match result {
                 Ok(a) => {
+                    let clock = Instant::now();
                     let mut trial = self.state.clone();
                     commit(&self.model, &mut trial, self.time + dt);
                     let wet = self.wet_vertices();
@@ -588,6 +614,7 @@ impl Simulation {
                             _ => self.input.pore_pressure,
                         }
                     });
+                    self.times.failure += clock.elapsed().as_secs_f64();
                     (a, over)
                 }
                 Err(e) => {
@@ -619,7 +646,9 @@ impl Simulation {
             } else {
                 dt
             };
+            let clock = Instant::now();
             self.accept(attempt, dt, &over, &mut report);
+            self.times.failure += clock.elapsed().as_secs_f64();
             return Ok(report);
         }
     }

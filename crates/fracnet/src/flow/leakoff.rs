@@ -87,15 +87,27 @@ impl Leakoff {
         self.coefficient_and_slope(dp).0
     }
 
-    /// Coefficient and its derivative with respect to Δp (zero for a given C_L).
+    /// Coefficient and its derivative with respect to Δp. A given C_L applies above
+    /// `CARTER_ONSET` of overpressure and fades to zero (C¹ smoothstep) toward Δp = 0: the
+    /// fracture cannot leak below the reservoir pressure. Without the fade a small pumped
+    /// flaw with C_L = 1.1e-4 m/s^0.5 lost more than it was fed (leak-off ∝ 1/√(t − τ) at
+    /// its opening) and its pressure fell to −190 MPa in 0.02 s.
     pub fn coefficient_and_slope(&self, dp: f64) -> (f64, f64) {
         match self {
             Leakoff::None => (0.0, 0.0),
             Leakoff::Dean(props) => props.coefficient_and_slope(dp),
-            Leakoff::Carter(c) => (*c, 0.0),
+            Leakoff::Carter(c) => {
+                let x = (dp / CARTER_ONSET).clamp(0.0, 1.0);
+                let ramp = x * x * (3.0 - 2.0 * x);
+                let slope = 6.0 * x * (1.0 - x) / CARTER_ONSET;
+                (c * ramp, c * slope)
+            }
         }
     }
 }
+
+/// Overpressure above which a given Carter coefficient applies in full, Pa.
+pub const CARTER_ONSET: f64 = 1e5;
 
 /// Volume leaked per unit fracture length (both faces, per unit height) between t0 and t1
 /// by a face opened at τ with coefficient C: 4 C (√(t1 − τ) − √(t0 − τ)), m².
@@ -147,6 +159,31 @@ mod tests {
             let fd = (p.coefficient(dp + h) - p.coefficient(dp - h)) / (2.0 * h);
             assert!(
                 (slope - fd).abs() <= 1e-7 * fd.abs(),
+                "{slope} vs {fd} at {dp}"
+            );
+        }
+    }
+
+    /// A given C_L holds in full from `CARTER_ONSET` of overpressure, vanishes at and
+    /// below the pore pressure, rises monotonically between, and its slope matches central
+    /// differences (1e-6 relative: the smoothstep is a cubic, the step 1e-3 Pa).
+    #[test]
+    fn carter_coefficient_fades_below_the_onset() {
+        let lk = Leakoff::Carter(1e-4);
+        assert_eq!(lk.coefficient_and_slope(2.0 * CARTER_ONSET), (1e-4, 0.0));
+        assert_eq!(lk.coefficient_and_slope(CARTER_ONSET), (1e-4, 0.0));
+        assert_eq!(lk.coefficient_and_slope(0.0), (0.0, 0.0));
+        assert_eq!(lk.coefficient_and_slope(-1e6), (0.0, 0.0));
+        let mut last = 0.0;
+        for i in 1..10 {
+            let dp = CARTER_ONSET * i as f64 / 10.0;
+            let (c, slope) = lk.coefficient_and_slope(dp);
+            assert!(c > last && c < 1e-4, "C({dp}) = {c}");
+            last = c;
+            let h = 1e-3;
+            let fd = (lk.coefficient(dp + h) - lk.coefficient(dp - h)) / (2.0 * h);
+            assert!(
+                (slope - fd).abs() <= 1e-6 * fd.abs(),
                 "{slope} vs {fd} at {dp}"
             );
         }

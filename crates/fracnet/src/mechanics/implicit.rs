@@ -209,7 +209,8 @@ impl ImplicitSolver {
             // residual; otherwise the step is halved (up to 6 times). Piecewise-linear
             // contact laws can make full Newton steps cycle between two regime sets.
             let base = state.u.clone();
-            let mut alpha = 1.0;
+            // A sliding spring is not carried through its stick cone (`slip_reversal_step`).
+            let mut alpha = slip_reversal_step(model, state, &factor.regimes, eq, &du);
             for attempt in 0..7 {
                 for i in 0..n {
                     state.u[i] = if eq[i] != usize::MAX {
@@ -254,6 +255,42 @@ fn free_tangent_product(
             out[e] = jv[i];
         }
     }
+}
+
+/// Longest fraction of the Newton correction `du` (free DOFs) that takes no sliding spring
+/// past the centre of its stick cone. A sliding spring's tangent has no shear stiffness,
+/// so the correction can carry it through the cone (width 2 μ|F_n|/k_s, 1e-7 m for a
+/// shut flaw under 40 MPa) into sliding the other way: measured on the pumped Table 3
+/// flaws, the friction force of one spring flipped ±4e5 N/m on every iteration and the
+/// residual 2-cycled at 1e-2 of the load for 100 iterations. Stopped at the centre, the
+/// spring is next iterated as sticking, with its true stiffness.
+fn slip_reversal_step(
+    model: &MechModel,
+    state: &MechState,
+    regimes: &[Regime],
+    eq: &[usize],
+    du: &[f64],
+) -> f64 {
+    let mut moved = state.u.clone();
+    for (i, &e) in eq.iter().enumerate() {
+        if e != usize::MAX {
+            moved[i] += du[e];
+        }
+    }
+    let mut alpha = 1.0f64;
+    for (s, r) in regimes.iter().enumerate() {
+        if *r != Regime::Slip {
+            continue;
+        }
+        let sp = &model.springs[s];
+        let slip = state.springs[s].slip;
+        let t0 = spring_kinematics(model, state, &state.u, s).1 - slip;
+        let t1 = spring_kinematics(model, state, &moved, s).1 - slip;
+        if t0 * t1 < 0.0 && sp.ks > 0.0 {
+            alpha = alpha.min(t0 / (t0 - t1));
+        }
+    }
+    alpha
 }
 
 /// GMRES iterations allowed per Newton correction, and the relative residual they aim for.
@@ -513,4 +550,61 @@ pub fn dense_stiffness_for_check(
         }
     });
     k
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A broken interface pressed shut and sheared past its friction limit slides; a
+    /// correction that would carry it through its stick cone into sliding the other way is
+    /// cut where its elastic shear vanishes, and there the spring sticks.
+    #[test]
+    fn a_sliding_spring_is_stopped_inside_its_stick_cone() {
+        let model = crate::mechanics::test_model(4.0, 4.0, 3, 10e6, 10e6);
+        let mut state = MechState::initial(&model);
+        state.precut_where(&model, |k| k == 0);
+        let s = 0;
+        let sp = &model.springs[s];
+        let mu = model.strengths[sp.interface as usize]
+            .residual_friction_angle_deg
+            .to_radians()
+            .tan();
+        // Slide: elastic shear 10× the cone half-width at the initial (closed) gap.
+        let (g0, _) = spring_kinematics(&model, &state, &state.u, s);
+        assert!(g0 < 0.0, "the interface must start shut (g = {g0:e})");
+        let fnc = super::super::contact_force(sp.kn, g0, super::super::contact_band(&model, sp));
+        let cone = mu * (-fnc) / sp.ks;
+        let t = sp.tangent();
+        let b = sp.nodes[1] as usize;
+        let push = 10.0 * cone - state.springs[s].s_offset;
+        state.u[2 * b] += push * t[0];
+        state.u[2 * b + 1] += push * t[1];
+        let regimes = ImplicitSolver::regimes(&model, &state);
+        assert_eq!(regimes[s], Regime::Slip);
+        // A correction that moves node b back by 30 cone half-widths: to −20.
+        let pattern = build_pattern(&model).unwrap();
+        let mut du = vec![0.0; pattern.neq];
+        for (i, d) in [-30.0 * cone * t[0], -30.0 * cone * t[1]]
+            .into_iter()
+            .enumerate()
+        {
+            let e = pattern.eq[2 * b + i];
+            assert_ne!(e, usize::MAX, "node b must be free");
+            du[e] = d;
+        }
+        let alpha = slip_reversal_step(&model, &state, &regimes, &pattern.eq, &du);
+        assert!((alpha - 1.0 / 3.0).abs() < 1e-9, "alpha {alpha}");
+        let mut moved = state.clone();
+        for i in 0..2 {
+            moved.u[2 * b + i] += alpha * du[pattern.eq[2 * b + i]];
+        }
+        assert_eq!(ImplicitSolver::regimes(&model, &moved)[s], Regime::Stick);
+        // Moving further into the slide is not cut.
+        du.iter_mut().for_each(|d| *d = -*d);
+        assert_eq!(
+            slip_reversal_step(&model, &state, &regimes, &pattern.eq, &du),
+            1.0
+        );
+    }
 }

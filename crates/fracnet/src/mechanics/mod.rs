@@ -1029,6 +1029,30 @@ pub fn apply_failure(
     }
 }
 
+/// A small isotropic model for unit tests: a `width` × `height` rectangle meshed at 1 m,
+/// E = 20 GPa, ν = 0.2, matrix T0 = 1 MPa, S0 = 5 MPa, 30°, under the compressive far
+/// field (σx, σy).
+#[cfg(test)]
+pub(crate) fn test_model(width: f64, height: f64, seed: u64, sx: f64, sy: f64) -> MechModel {
+    let mesh =
+        crate::mesh::Mesh::build(&crate::mesh::MeshSpec::rectangle(width, height, 1.0, seed))
+            .unwrap();
+    let rock = Rock {
+        elasticity: crate::material::Elasticity::isotropic(20e9, 0.2),
+        density: 2600.0,
+        matrix: InterfaceStrength::new(1e6, 5e6, 30.0),
+        natural_fractures: vec![],
+        bedding_planes: vec![],
+        fracture_energy: None,
+    };
+    MechModel::new(
+        mesh,
+        rock,
+        Stress::from_compressive(sx, sy, 0.0),
+        MechanicsSettings::default(),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -192,28 +192,11 @@ pub fn write_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::material::Elasticity;
-    use crate::mechanics::{InterfaceStrength, MechanicsSettings, Rock, Stress};
-    use crate::mesh::{Mesh, MeshSpec};
     use vtkio::model::Piece;
 
     #[test]
     fn frames_read_back_with_their_cells() {
-        let mesh = Mesh::build(&MeshSpec::rectangle(5.0, 4.0, 1.0, 2)).unwrap();
-        let rock = Rock {
-            elasticity: Elasticity::isotropic(30e9, 0.25),
-            density: 2600.0,
-            matrix: InterfaceStrength::new(1e6, 1e6, 30.0),
-            natural_fractures: vec![],
-            bedding_planes: vec![],
-            fracture_energy: None,
-        };
-        let model = MechModel::new(
-            mesh,
-            rock,
-            Stress::from_compressive(5e6, 6e6, 0.0),
-            MechanicsSettings::default(),
-        );
+        let model = crate::mechanics::test_model(5.0, 4.0, 2, 5e6, 6e6);
         let state = MechState::initial(&model);
         let dir = std::env::temp_dir().join(format!("fracnet-vtk-{}", std::process::id()));
         write_frame(&dir, 0, &[0.0], &model, &state).unwrap();

@@ -306,6 +306,17 @@ pub fn kgd_viscosity_case(h: f64) -> KgdCase {
     }
 }
 
+/// The leak-off-dominated case at element size `h`: the viscosity case's rock and rate,
+/// Carter leak-off C_L on the path and a thinner fluid, so that after a short storage
+/// phase nearly all the pumped fluid leaks off and ℓ → Q0 √t / (π C') (C' = 2 C_L).
+pub fn kgd_leakoff_case(h: f64, carter: f64, viscosity: f64) -> KgdCase {
+    KgdCase {
+        viscosity,
+        carter: Some(carter),
+        ..kgd_viscosity_case(h)
+    }
+}
+
 /// Errors of a run against a reference over the samples of the last half of the run
 /// with the fracture at least `min_elements` long each side: the largest relative
 /// errors of half-length, inlet opening and inlet net pressure.
@@ -452,7 +463,7 @@ pub fn carter_leakoff() -> Vec<Check> {
 fn carter_front(q0: f64, wbar: f64, leak: &Leakoff, t_end: f64, steps: usize, dx: f64) -> f64 {
     use crate::flow::leakoff::leaked_volume;
     let dt = t_end / steps as f64;
-    let c = leak.coefficient(1.0);
+    let c = leak.coefficient(crate::flow::leakoff::CARTER_ONSET);
     let mut opened: Vec<f64> = Vec::new();
     let mut front = 0.0;
     for k in 0..steps {
