@@ -168,6 +168,8 @@ pub struct StageTimes {
 struct Attempt {
     p: Vec<f64>,
     leaked: Vec<f64>,
+    /// Pore fluid drawn into lag nodes over the step, m² per unit height.
+    drawn: f64,
     iterations: usize,
     mechanics_iterations: usize,
 }
@@ -195,6 +197,9 @@ pub struct Simulation {
     pub joined: f64,
     /// Leaked volume of each interface so far, m² per unit height.
     pub leaked_by_interface: BTreeMap<u32, f64>,
+    /// Pore fluid drawn from the formation into the fluid lag (nodes held at the pore
+    /// pressure), m² per unit height.
+    pub drawn: f64,
     /// Wall time by stage.
     pub times: StageTimes,
 }
@@ -221,6 +226,7 @@ impl Simulation {
             leaked: 0.0,
             joined: 0.0,
             leaked_by_interface: BTreeMap::new(),
+            drawn: 0.0,
             times: StageTimes::default(),
         };
         sim.refresh_network();
@@ -279,9 +285,15 @@ impl Simulation {
         stored_volume(&self.network, &self.widths())
     }
 
-    /// |injected + joined − stored − leaked| / injected.
+    /// Pumped fluid held in the network, m² per unit height: the stored volume less the
+    /// initial content of joined elements and the pore fluid drawn into the lag.
+    pub fn stored_pumped(&self) -> f64 {
+        self.stored() - self.joined - self.drawn
+    }
+
+    /// |injected + joined + drawn − stored − leaked| / injected.
     pub fn balance_error(&self) -> f64 {
-        (self.injected + self.joined - self.stored() - self.leaked).abs()
+        (self.injected + self.joined + self.drawn - self.stored() - self.leaked).abs()
             / self.injected.max(f64::MIN_POSITIVE)
     }
 
@@ -446,6 +458,14 @@ impl Simulation {
             })
             .collect();
         let injected: f64 = sources.iter().map(|s| s.1).sum::<f64>() * dt;
+        let mut is_source = vec![false; n];
+        for &(node, _) in &sources {
+            is_source[node as usize] = true;
+        }
+        // Fluid lag: no node pressure below the pore pressure (Newton only). Ahead of
+        // the fluid the opening tip fills with pore fluid drained from the formation
+        // (the drained lag of Garagash & Detournay) instead of sucking itself shut.
+        let floor = self.input.pore_pressure;
         let scale_v = injected
             .max(1e-3 * stored_volume(&net, &w_old))
             .max(f64::MIN_POSITIVE);
@@ -454,6 +474,9 @@ impl Simulation {
         let mut leak_slope = vec![0.0; net.elements.len()];
         let newton =
             self.settings.scheme == CouplingScheme::Newton && self.solver.implicit().is_some();
+        if newton {
+            p.iter_mut().for_each(|v| *v = v.max(floor));
+        }
         // Picard: storage estimate of a pressurised crack of the network's size.
         let e_prime = 1.0 / self.model.rock.elasticity.plane_strain_compliance()[0][0];
         let half: f64 = 0.5 * net.elements.iter().map(|e| e.length).sum::<f64>();
@@ -498,7 +521,21 @@ impl Simulation {
                 sources: &sources,
             };
             let r = flow.residual(&p);
-            let rnorm: f64 = r.iter().map(|x| x.abs()).sum();
+            // At a lag node (held at the floor) a positive residual is pore fluid drawn
+            // in; only a negative one (fluid to spare) is an error there.
+            let at_floor = |i: usize| newton && p[i] <= floor && !is_source[i];
+            let rnorm: f64 = r
+                .iter()
+                .enumerate()
+                .map(|(i, x)| {
+                    if at_floor(i) {
+                        x.min(0.0).abs()
+                    } else {
+                        x.abs()
+                    }
+                })
+                .sum();
+            let drawn: f64 = (0..n).filter(|&i| at_floor(i)).map(|i| r[i].max(0.0)).sum();
             balance = rnorm / scale_v;
             self.times.flow += clock.elapsed().as_secs_f64();
             if !newton {
@@ -510,6 +547,7 @@ impl Simulation {
                     return Ok(Attempt {
                         p,
                         leaked,
+                        drawn: 0.0,
                         iterations: it,
                         mechanics_iterations: mech_its,
                     });
@@ -525,7 +563,11 @@ impl Simulation {
                     && change > 1e-9
                 {
                     alpha *= 0.5;
-                    p = p_acc.iter().zip(dp).map(|(a, d)| a + alpha * d).collect();
+                    p = p_acc
+                        .iter()
+                        .zip(dp)
+                        .map(|(a, d)| (a + alpha * d).max(floor))
+                        .collect();
                     continue;
                 }
             }
@@ -537,6 +579,7 @@ impl Simulation {
                 return Ok(Attempt {
                     p,
                     leaked,
+                    drawn,
                     iterations: it,
                     mechanics_iterations: mech_its,
                 });
@@ -559,7 +602,7 @@ impl Simulation {
                 unreachable!("the implicit solver has just factorised")
             };
             let clock = Instant::now();
-            let mut dp = newton_step(&flow, &p, &w, c, &leak_slope, &r);
+            let mut dp = newton_step(&flow, &p, &w, c, &leak_slope, &r, floor, &is_source);
             self.times.flow += clock.elapsed().as_secs_f64();
             // Trust region: a shut network has almost no storage, and its first Newton
             // corrections overshoot by orders of magnitude (measured: 1e11 Pa from a
@@ -582,7 +625,7 @@ impl Simulation {
             accepted = Some((p.clone(), rnorm, dp.clone()));
             alpha = 1.0;
             for (pi, d) in p.iter_mut().zip(&dp) {
-                *pi += d;
+                *pi = (*pi + d).max(floor);
             }
         }
         Err(CouplingError::NotConverged {
@@ -662,6 +705,7 @@ impl Simulation {
             *self.leaked_by_interface.entry(el.interface).or_insert(0.0) += attempt.leaked[e];
         }
         self.leaked += attempt.leaked.iter().sum::<f64>();
+        self.drawn += attempt.drawn;
         self.time += dt;
         commit(&self.model, &mut self.state, self.time);
         let broken = over.len().min(self.settings.max_breaks_per_step);
@@ -723,6 +767,8 @@ fn newton_step(
     c: &faer::Mat<f64>,
     leak_slope: &[f64],
     r: &[f64],
+    floor: f64,
+    is_source: &[bool],
 ) -> Vec<f64> {
     let net = flow.network;
     let n = net.node_count();
@@ -760,6 +806,20 @@ fn newton_step(
             }
         }
     }
+    // Lag nodes (primal–dual active set on p ≥ floor): a node whose Newton-predicted
+    // pressure p − R/J_ii is below the floor is held there: its row becomes
+    // dp_i = floor − p_i.
+    let held: Vec<bool> = (0..n)
+        .map(|i| {
+            let d = jac[(i, i)];
+            !is_source[i] && d > 0.0 && r[i] > d * (p[i] - floor)
+        })
+        .collect();
+    for i in (0..n).filter(|&i| held[i]) {
+        for col in 0..n {
+            jac[(i, col)] = if col == i { 1.0 } else { 0.0 };
+        }
+    }
     let mut rhs = faer::Mat::<f64>::zeros(n, 1);
     for row in 0..n {
         let scale = (0..n).map(|col| jac[(row, col)].abs()).fold(0.0, f64::max);
@@ -767,7 +827,11 @@ fn newton_step(
         for col in 0..n {
             jac[(row, col)] *= scale;
         }
-        rhs[(row, 0)] = -r[row] * scale;
+        rhs[(row, 0)] = if held[row] {
+            floor - p[row]
+        } else {
+            -r[row] * scale
+        };
     }
     let lu = jac.partial_piv_lu();
     let x = lu.solve(&rhs);

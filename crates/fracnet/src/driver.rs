@@ -341,7 +341,7 @@ impl ScenarioRun {
         Record {
             time_s: self.sim.time,
             injected_m3: self.sim.injected * h,
-            stored_m3: (self.sim.stored() - self.sim.joined) * h,
+            stored_m3: self.sim.stored_pumped() * h,
             leaked_m3: self.sim.leaked * h,
             wellbore_pressure_pa: p,
             net_pressure_pa: p - smallest_compression(&self.scenario),

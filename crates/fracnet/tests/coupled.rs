@@ -87,3 +87,46 @@ fn pumped_flaw_grows_with_volume_balance() {
         "the fracture must grow"
     );
 }
+
+/// A small flaw pumped with strong Carter leak-off (C_L = 1.1e-4 m/s^0.5, 0.01 Pa·s, the
+/// `examples/kgd.rs leakoff` case, h = 0.5 m, zero pore pressure under 5 MPa): its new tip
+/// elements cannot be fed as fast as they open. Without a floor Newton drove their nodes
+/// to −4…−12 MPa and the step at 2.1 s could not converge at any Δt; with the drained lag
+/// they sit at the pore pressure and draw pore fluid, and the run goes on.
+/// - every step to 4 s converges;
+/// - no fracture node is below the pore pressure;
+/// - pore fluid was drawn into the lag, and the balance counting it holds to 1e-6.
+#[test]
+fn leaking_fracture_keeps_a_drained_lag_at_its_tips() {
+    use fracnet::verify::hydraulic::{kgd_leakoff_case, kgd_simulation};
+    let case = kgd_leakoff_case(0.5, 1.1e-4, 0.01);
+    let mut sim = kgd_simulation(&case).unwrap();
+    let initial = sim.network.elements.len();
+    let mut dt: f64 = 0.05;
+    while sim.time < 4.0 - 1e-9 {
+        let t = sim.time;
+        let rep = sim
+            .advance(dt.min(4.0 - sim.time))
+            .unwrap_or_else(|e| panic!("step at {t} s: {e}"));
+        dt = rep.next_dt;
+        let lowest = sim.pressure.values().copied().fold(f64::INFINITY, f64::min);
+        assert!(
+            lowest >= sim.input.pore_pressure,
+            "node pressure {lowest:.3e} Pa below the pore pressure at {t} s"
+        );
+        let bal = sim.balance_error();
+        assert!(bal <= 1e-6, "volume balance {bal:.3e} at {t} s");
+    }
+    assert!(
+        sim.network.elements.len() > initial,
+        "the fracture must grow"
+    );
+    assert!(sim.drawn > 0.0, "the lag must have drawn pore fluid");
+    println!(
+        "elements {} (from {initial}), drawn {:.3e} m², injected {:.3e} m², leaked {:.3e} m²",
+        sim.network.elements.len(),
+        sim.drawn,
+        sim.injected,
+        sim.leaked
+    );
+}
