@@ -5,16 +5,21 @@
 //! blocks), r = f_ext − f_int(u). The solver iterates
 //!
 //! 1. r = f_ext − f_int(u) (the same force routine as dynamic relaxation);
-//! 2. regimes at u; if they differ from those of the cached factor, refill K's values on
-//!    the fixed sparsity pattern and refactor (the symbolic analysis with its
-//!    fill-reducing ordering is computed once per model);
-//! 3. u += K⁻¹ r,
+//! 2. regimes at u; if they differ from those of the cached factor in more than
+//!    `REUSE_OUTDATED_SPRINGS` springs, refill K's values on the fixed sparsity pattern
+//!    and refactor (the symbolic analysis with its fill-reducing ordering is computed once
+//!    per model);
+//! 3. u += K⁻¹ r — or, when springs slide or the kept factor is out of date in a few
+//!    springs, u += J⁻¹ r by GMRES on the exact tangent J with the factor as
+//!    preconditioner (refactored if GMRES does not converge). Measured on
+//!    `scenarios/smoke.toml`: 358 → 156 factorisations and 53 → 35 s, the same steps and
+//!    iterations; with 12 springs allowed the run took another path (43 steps, 75 s);
 //!
 //! until ‖r‖ ≤ tol · ‖r(u = 0)‖: an active-set (semi-smooth Newton) loop on the contact
-//! and failure states. A bonded system converges in one step; the factor is reused across
-//! load changes while no spring changes regime. Sliding friction enters as a known force
-//! (its dependence on the normal force is left out of K to keep it symmetric), so sliding
-//! contacts converge linearly.
+//! and failure states, with a backtracking line search and the sliding-reversal cut
+//! (`slip_reversal_step`). A bonded system converges in one step; the factor is reused
+//! across load changes while no spring changes regime. K itself stays symmetric (the
+//! friction force's dependence on the normal gap is only in the exact tangent product).
 
 use super::{
     residual, spring_kinematics, spring_law, Loads, MechError, MechModel, MechState, Regime,
@@ -94,6 +99,19 @@ impl ImplicitSolver {
         model: &MechModel,
         state: &MechState,
     ) -> Result<bool, MechError> {
+        Ok(self.refresh(model, state, 0)?.0)
+    }
+
+    /// Like [`Self::refactor_if_stale`], but keeps a factor that differs from the tangent
+    /// at `state` in at most `reuse` springs (same stiffness epoch). Returns whether it
+    /// factorised, how many springs the kept factor has out of date, and the regimes at
+    /// `state`.
+    fn refresh(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+        reuse: usize,
+    ) -> Result<(bool, usize, Vec<Regime>), MechError> {
         self.ensure_pattern(model)?;
         let regimes = Self::regimes(model, state);
         let band: Vec<f64> = (0..model.springs.len())
@@ -111,16 +129,19 @@ impl ImplicitSolver {
                 _ => 0.0,
             })
             .collect();
-        let fresh = self.factor.as_ref().is_some_and(|f| {
-            f.regimes == regimes
-                && f.epoch == state.stiffness_epoch
-                && f.band_stiffness
-                    .iter()
-                    .zip(&band)
-                    .all(|(a, b)| (a - b).abs() <= BAND_STIFFNESS_CHANGE * a.abs().max(b.abs()))
+        let outdated = self.factor.as_ref().and_then(|f| {
+            (f.epoch == state.stiffness_epoch).then(|| {
+                (0..regimes.len())
+                    .filter(|&s| {
+                        let (a, b) = (f.band_stiffness[s], band[s]);
+                        f.regimes[s] != regimes[s]
+                            || (a - b).abs() > BAND_STIFFNESS_CHANGE * a.abs().max(b.abs())
+                    })
+                    .count()
+            })
         });
-        if fresh {
-            return Ok(false);
+        if let Some(count) = outdated.filter(|&c| c <= reuse) {
+            return Ok((false, count, regimes));
         }
         let pattern = self.pattern.as_ref().unwrap();
         let values = stiffness_values(model, state, &regimes, pattern);
@@ -135,13 +156,13 @@ impl ImplicitSolver {
             Llt::try_new_with_symbolic(pattern.llt_symbolic.clone(), k.as_ref(), faer::Side::Lower)
                 .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
         self.factor = Some(Factor {
-            regimes,
+            regimes: regimes.clone(),
             epoch: state.stiffness_epoch,
             band_stiffness: band,
             llt,
         });
         self.total_factorizations += 1;
-        Ok(true)
+        Ok((true, 0, regimes))
     }
 
     /// Solves for equilibrium; see the module documentation.
@@ -176,41 +197,55 @@ impl ImplicitSolver {
             if it == model.settings.implicit_max_iterations {
                 break;
             }
-            if self.refactor_if_stale(model, state)? {
-                factorizations += 1;
-            }
+            let (mut fresh, mut outdated, regimes) =
+                self.refresh(model, state, REUSE_OUTDATED_SPRINGS)?;
             let pattern = self.pattern.as_ref().unwrap();
-            let (eq, neq) = (&pattern.eq, pattern.neq);
+            let (eq, neq) = (pattern.eq.clone(), pattern.neq);
+            let eq = &eq;
             let mut rhs = faer::Col::<f64>::zeros(neq);
             for i in 0..n {
                 if eq[i] != usize::MAX {
                     rhs[eq[i]] = r[i];
                 }
             }
-            let factor = self.factor.as_ref().unwrap();
-            let llt = &factor.llt;
-            let sliding = factor.regimes.contains(&Regime::Slip);
-            let du: Vec<f64> = if sliding {
-                // K leaves out the friction force's dependence on the normal gap, and with
-                // it Newton's quadratic convergence; with many sliding springs the plain
-                // iteration u += K⁻¹ r cycles (measured: a 3-cycle at ‖r‖ ≈ 0.1 of the
-                // load on a pumped flaw with four sliding springs). GMRES on the true
-                // Jacobian (products by finite differences of the residual) with K as
-                // preconditioner gives the Newton correction.
-                let (k, solves) = newton_krylov(model, state, &r, eq, neq, llt);
-                self.total_solves += solves;
-                k
-            } else {
-                self.total_solves += 1;
-                let x = llt.solve(&rhs);
-                (0..neq).map(|i| x[i]).collect()
-            };
+            let sliding = regimes.contains(&Regime::Slip);
+            let mut du: Option<Vec<f64>> = None;
+            while du.is_none() {
+                if fresh {
+                    factorizations += 1;
+                }
+                let llt = &self.factor.as_ref().unwrap().llt;
+                du = if sliding || outdated > 0 {
+                    // K leaves out the friction force's dependence on the normal gap,
+                    // and with it Newton's quadratic convergence; with many sliding
+                    // springs the plain iteration u += K⁻¹ r cycles (measured: a 3-cycle
+                    // at ‖r‖ ≈ 0.1 of the load on a pumped flaw with four sliding
+                    // springs). GMRES on the exact tangent with K as preconditioner gives
+                    // the Newton correction.
+                    // A factor kept out of date (`REUSE_OUTDATED_SPRINGS`) preconditions
+                    // the same iteration; refactored when GMRES does not converge with it.
+                    let (k, solves) = newton_krylov(model, state, &r, eq, neq, llt);
+                    self.total_solves += solves;
+                    if k.relative_residual > KRYLOV_TOLERANCE && outdated > 0 {
+                        self.refactor_if_stale(model, state)?;
+                        (fresh, outdated) = (true, 0);
+                        None
+                    } else {
+                        Some(k.x)
+                    }
+                } else {
+                    self.total_solves += 1;
+                    let x = llt.solve(&rhs);
+                    Some((0..neq).map(|i| x[i]).collect())
+                };
+            }
+            let du = du.unwrap();
             // Backtracking line search on ‖r‖: a full step is taken when it reduces the
             // residual; otherwise the step is halved (up to 6 times). Piecewise-linear
             // contact laws can make full Newton steps cycle between two regime sets.
             let base = state.u.clone();
             // A sliding spring is not carried through its stick cone (`slip_reversal_step`).
-            let mut alpha = slip_reversal_step(model, state, &factor.regimes, eq, &du);
+            let mut alpha = slip_reversal_step(model, state, &regimes, eq, &du);
             for attempt in 0..7 {
                 for i in 0..n {
                     state.u[i] = if eq[i] != usize::MAX {
@@ -293,6 +328,11 @@ fn slip_reversal_step(
     alpha
 }
 
+/// Springs whose stiffness may be out of date in a kept factor during an equilibrium
+/// iteration (GMRES on the exact tangent, the kept factor as preconditioner, converges in
+/// about one iteration per changed stiffness entry); more, and the tangent is refactored.
+const REUSE_OUTDATED_SPRINGS: usize = 4;
+
 /// GMRES iterations allowed per Newton correction, and the relative residual they aim for.
 const KRYLOV_ITERATIONS: usize = 30;
 const KRYLOV_TOLERANCE: f64 = 1e-4;
@@ -311,7 +351,7 @@ fn newton_krylov(
     eq: &[usize],
     neq: usize,
     llt: &Llt<usize, f64>,
-) -> (Vec<f64>, usize) {
+) -> (super::krylov::Krylov, usize) {
     let n = r0.len();
     let mut b = vec![0.0; neq];
     for i in 0..n {
@@ -329,7 +369,7 @@ fn newton_krylov(
         (0..neq).map(|i| x[i]).collect::<Vec<f64>>()
     };
     let k = super::krylov::gmres(apply, precondition, &b, KRYLOV_TOLERANCE, KRYLOV_ITERATIONS);
-    (k.x, solves)
+    (k, solves)
 }
 
 impl ImplicitSolver {
