@@ -162,25 +162,20 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
                     }
                 }
                 records.push(rec);
-                if r.sim.time >= next_frame * (1.0 - 1e-9) || r.finished() {
-                    while next_frame <= r.sim.time * (1.0 + 1e-9) {
-                        next_frame += s.output_interval;
+                // Frames at every output interval; the tables and summary with them, and
+                // also every TABLES_EVERY_S of wall time between frames (long steps), so a
+                // run that is killed leaves its record up to the last minute.
+                let frame_due = r.sim.time >= next_frame * (1.0 - 1e-9) || r.finished();
+                if frame_due || last_write.elapsed().as_secs_f64() >= TABLES_EVERY_S {
+                    let mut res = Ok(());
+                    if frame_due {
+                        while next_frame <= r.sim.time * (1.0 + 1e-9) {
+                            next_frame += s.output_interval;
+                        }
+                        res = out_files.frame(&r, &mut frame_times);
                     }
                     let wall = start.elapsed().as_secs_f64();
-                    let res = out_files
-                        .frame(&r, &mut frame_times)
-                        .and_then(|_| out_files.progress(&r, &records, wall));
-                    if let Err(e) = res {
-                        stop = Some(e);
-                        break;
-                    }
-                    last_write = Instant::now();
-                } else if last_write.elapsed().as_secs_f64() >= TABLES_EVERY_S {
-                    // Long steps: keep the tables and summary current between frames too,
-                    // so a run that is killed leaves its record up to the last minute.
-                    let wall = start.elapsed().as_secs_f64();
-                    let res = out_files.progress(&r, &records, wall);
-                    if let Err(e) = res {
+                    if let Err(e) = res.and_then(|_| out_files.progress(&r, &records, wall)) {
                         stop = Some(e);
                         break;
                     }

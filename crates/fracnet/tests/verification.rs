@@ -117,7 +117,8 @@ fn cohesive_zones_agree_between_solvers() {
 /// The M-vertex case (implicit mechanics, Newton coupling, h = 0.5 and 0.25 m): every
 /// check gated — half-length (5 %), inlet opening (10 %), inlet net pressure (15 %) over
 /// the last half at h = 0.25 m, volume balance (1e-6) at both sizes, the errors falling
-/// with h (measured: 2.7 %, 2.1 %, 2.5 %; ratio 0.19; about 11 minutes on 2 cores).
+/// with h (measured with the drained lag: 4.65 %, 1.67 %, 1.75 %; ratio 0.23; about 6
+/// minutes on 2 cores).
 #[test]
 fn kgd_viscosity() {
     check_case("kgd_viscosity");

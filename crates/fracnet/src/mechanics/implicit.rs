@@ -32,7 +32,8 @@ use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 /// The sparsity pattern and its symbolic factorisation, made once per model.
 struct Pattern {
     /// Equation index of each degree of freedom (`usize::MAX` for fixed ones).
-    eq: Vec<usize>,
+    /// Shared so that a solve can hold it while it refactors.
+    eq: std::sync::Arc<[usize]>,
     neq: usize,
     symbolic: SymbolicSparseColMat<usize>,
     argsort: Argsort<usize>,
@@ -200,14 +201,8 @@ impl ImplicitSolver {
             let (mut fresh, mut outdated, regimes) =
                 self.refresh(model, state, REUSE_OUTDATED_SPRINGS)?;
             let pattern = self.pattern.as_ref().unwrap();
-            let (eq, neq) = (pattern.eq.clone(), pattern.neq);
-            let eq = &eq;
-            let mut rhs = faer::Col::<f64>::zeros(neq);
-            for i in 0..n {
-                if eq[i] != usize::MAX {
-                    rhs[eq[i]] = r[i];
-                }
-            }
+            let (eq, neq) = (std::sync::Arc::clone(&pattern.eq), pattern.neq);
+            let eq = &eq[..];
             let sliding = regimes.contains(&Regime::Slip);
             let mut du: Option<Vec<f64>> = None;
             while du.is_none() {
@@ -235,6 +230,12 @@ impl ImplicitSolver {
                     }
                 } else {
                     self.total_solves += 1;
+                    let mut rhs = faer::Col::<f64>::zeros(neq);
+                    for i in 0..n {
+                        if eq[i] != usize::MAX {
+                            rhs[eq[i]] = r[i];
+                        }
+                    }
                     let x = llt.solve(&rhs);
                     Some((0..neq).map(|i| x[i]).collect())
                 };
@@ -317,11 +318,10 @@ fn slip_reversal_step(
         if *r != Regime::Slip {
             continue;
         }
-        let sp = &model.springs[s];
         let slip = state.springs[s].slip;
         let t0 = spring_kinematics(model, state, &state.u, s).1 - slip;
         let t1 = spring_kinematics(model, state, &moved, s).1 - slip;
-        if t0 * t1 < 0.0 && sp.ks > 0.0 {
+        if t0 * t1 < 0.0 {
             alpha = alpha.min(t0 / (t0 - t1));
         }
     }
@@ -550,7 +550,7 @@ fn build_pattern(model: &MechModel) -> Result<Pattern, MechError> {
     let llt_symbolic = SymbolicLlt::try_new(symbolic.as_ref(), faer::Side::Lower)
         .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
     Ok(Pattern {
-        eq,
+        eq: eq.into(),
         neq: next,
         symbolic,
         argsort,
