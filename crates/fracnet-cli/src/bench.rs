@@ -77,3 +77,120 @@ pub fn run(sizes: &[usize], dr_max_triangles: usize) -> ExitCode {
     }
     ExitCode::SUCCESS
 }
+
+/// Counts of a coupled run, for `fracnet bench --coupled`.
+struct CoupledFigures {
+    simulated_s: f64,
+    wall_s: f64,
+    steps: usize,
+    coupled_iterations: usize,
+    mechanics_iterations: usize,
+    cuts: usize,
+    factorizations: usize,
+    triangles: usize,
+}
+
+impl CoupledFigures {
+    fn print(&self, name: &str, pumping_s: f64) {
+        let per = self.wall_s / self.simulated_s.max(1e-12);
+        println!(
+            "{name:<28} {:>9} {:>9.3} {:>9.1} {:>7} {:>9} {:>10} {:>6} {:>8} {:>10.1} {:>12.0}",
+            self.triangles,
+            self.simulated_s,
+            self.wall_s,
+            self.steps,
+            self.coupled_iterations,
+            self.mechanics_iterations,
+            self.cuts,
+            self.factorizations,
+            per,
+            per * pumping_s
+        );
+    }
+}
+
+/// `fracnet bench --coupled`: the kgd_viscosity case at h = 0.5 m (50 s of pumping, to
+/// its end) and the built-in Table 3 scenario (three clusters, 60 s of pumping) for at
+/// most `budget_s` of wall time, with their counts; the last column extrapolates the
+/// wall time of the whole pumping time at the measured rate.
+pub fn coupled(budget_s: f64) -> ExitCode {
+    use fracnet::driver::ScenarioRun;
+    use fracnet::scenario::Scenario;
+    use fracnet::verify::hydraulic::{kgd_viscosity_case, run_kgd};
+    println!(
+        "machine: {} logical cores; wall-clock seconds of one run each",
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    );
+    println!(
+        "{:<28} {:>9} {:>9} {:>9} {:>7} {:>9} {:>10} {:>6} {:>8} {:>10} {:>12}",
+        "case",
+        "triangles",
+        "sim s",
+        "wall s",
+        "steps",
+        "coupled",
+        "mechanics",
+        "cuts",
+        "factors",
+        "wall/sim",
+        "wall, whole"
+    );
+    let case = kgd_viscosity_case(0.5);
+    let t = Instant::now();
+    let kgd = match run_kgd(&case, |_| {}) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("fracnet bench: kgd_viscosity: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let f = CoupledFigures {
+        simulated_s: case.end_time,
+        wall_s: t.elapsed().as_secs_f64(),
+        steps: kgd.steps,
+        coupled_iterations: kgd.coupled_iterations,
+        mechanics_iterations: kgd.mechanics_iterations,
+        cuts: kgd.cuts,
+        factorizations: kgd.factorizations,
+        triangles: kgd.triangles,
+    };
+    f.print("kgd_viscosity h = 0.5 m", case.end_time);
+
+    let scenario = Scenario::default_scenario();
+    let t = Instant::now();
+    let mut run = match ScenarioRun::new(&scenario) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("fracnet bench: Table 3: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let setup = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    while !run.finished() && t.elapsed().as_secs_f64() < budget_s {
+        if let Err(e) = run.step() {
+            eprintln!("fracnet bench: Table 3 stopped: {e}");
+            break;
+        }
+    }
+    let c = run.counters;
+    let f = CoupledFigures {
+        simulated_s: run.sim.time,
+        wall_s: t.elapsed().as_secs_f64(),
+        steps: c.time_steps,
+        coupled_iterations: c.picard_iterations,
+        mechanics_iterations: c.mechanics_iterations,
+        cuts: c.cuts,
+        factorizations: run
+            .sim
+            .solver
+            .implicit()
+            .map_or(0, |s| s.total_factorizations),
+        triangles: run.sim.model.mesh.triangles.len(),
+    };
+    f.print("Table 3 (built-in default)", scenario.end_time);
+    println!("(Table 3 set-up, mesh and initial equilibrium: {setup:.1} s)");
+    ExitCode::SUCCESS
+}

@@ -34,7 +34,8 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
         /// Run only these cases (repeatable): patch, sneddon, tensile_strength,
-        /// shear_slip, force_fd, kgd_viscosity, carter_leakoff.
+        /// shear_slip, force_fd, kgd_viscosity, carter_leakoff, leakoff_dominated,
+        /// mass_balance (the balance checks of the coupled cases, which run for it).
         #[arg(long = "case", value_name = "NAME")]
         cases: Vec<String>,
     },
@@ -71,11 +72,20 @@ enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
-    /// Time whole solves of the Sneddon case with each solver (one run each).
+    /// Time whole solves of the Sneddon case with each solver (one run each), or with
+    /// --coupled the coupled kgd_viscosity case (h = 0.5 m) and the Table 3 default.
     ///
-    /// Example:
+    /// Examples:
     ///   fracnet bench --elements-per-half-length 16 32
+    ///   fracnet bench --coupled --budget-seconds 300
     Bench {
+        /// Time the coupled cases instead of the Sneddon solves.
+        #[arg(long)]
+        coupled: bool,
+        /// Wall-time budget of the Table 3 run in --coupled, s (it stops there and the
+        /// whole pumping time is extrapolated from the rate reached).
+        #[arg(long, default_value_t = 300.0)]
+        budget_seconds: f64,
         /// Element counts along the crack half-length (sets the mesh size).
         #[arg(long = "elements-per-half-length", num_args = 1.., default_values_t = [16usize, 32])]
         sizes: Vec<usize>,
@@ -96,16 +106,21 @@ fn main() -> ExitCode {
         } => run::run(scenario.as_deref(), &out, quiet),
         Command::Check { scenario } => run::check(&scenario),
         Command::Bench {
+            coupled: true,
+            budget_seconds,
+            ..
+        } => bench::coupled(budget_seconds),
+        Command::Bench {
             sizes,
             dr_max_triangles,
+            ..
         } => bench::run(&sizes, dr_max_triangles),
     }
 }
 
 fn verify(json: Option<PathBuf>, cases: Vec<String>) -> ExitCode {
     let names: Vec<String> = if cases.is_empty() {
-        fracnet::verify::CASES
-            .iter()
+        fracnet::verify::default_cases()
             .map(|s| s.to_string())
             .collect()
     } else {

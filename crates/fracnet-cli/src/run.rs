@@ -138,7 +138,19 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
     let mut stop: Option<String> = None;
     while !r.finished() {
         match r.step() {
-            Ok((_, rec)) => {
+            Ok((rep, rec)) => {
+                if !quiet {
+                    for (dt, why) in &rep.cut_reasons {
+                        let msg = format!(
+                            "step from t = {:.4} s cut (Δt {dt:.3e} s): {why}",
+                            rec.time_s - rep.dt
+                        );
+                        match &bar {
+                            Some(b) => b.println(msg),
+                            None => eprintln!("{msg}"),
+                        }
+                    }
+                }
                 let line = format!(
                     "t {:8.3} s  pumped {:8.3} m³  p_w {:7.3} MPa  net {:6.3} MPa  half-length {:6.2} m  step {} ({} iterations)",
                     rec.time_s,
@@ -278,7 +290,9 @@ impl Outputs {
             .map_err(|e| format!("timeseries.csv: {e}"))?;
         self.write("timeseries.csv", &ts)?;
         let pr = tables::profile_csv(&r.profiles()).map_err(|e| format!("profile.csv: {e}"))?;
-        self.write("profile.csv", &pr)
+        self.write("profile.csv", &pr)?;
+        fracnet::output::plots::write_histories(&self.dir.join("plots"), &r.scenario, records)
+            .map_err(|e| e.to_string())
     }
 
     /// Tables and a `running` summary of the run so far.

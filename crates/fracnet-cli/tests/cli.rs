@@ -119,6 +119,13 @@ fn bad_scenarios_are_refused_with_file_line_key() {
         "missing field",
     );
     refused(
+        "unknown_reference",
+        "vtk = true",
+        "vtk = true\ncompare = [\"pkn\", \"sneddon\"]",
+        "output.compare",
+        "unknown reference solution 'sneddon'",
+    );
+    refused(
         "wrong_type",
         "seed = 42",
         "seed = \"forty-two\"",
@@ -333,4 +340,8 @@ fn run_writes_the_contract_files_of_a_coupled_case() {
     assert!(profile.starts_with("cluster,s_m,x_m,y_m,pressure_pa,width_m"));
     assert!(profile.lines().count() > 3);
     assert!(Path::new(&dir).join("vtk/fracnet.pvd").exists());
+    for chart in ["half_length", "wellbore_width", "net_pressure"] {
+        let png = std::fs::read(Path::new(&dir).join(format!("plots/{chart}.png"))).unwrap();
+        assert_eq!(&png[1..4], b"PNG", "{chart}.png is not a PNG");
+    }
 }

@@ -77,7 +77,7 @@ impl Default for CouplingSettings {
             scheme: CouplingScheme::Newton,
             relaxation: 0.5,
             tolerance: 1e-6,
-            balance_tolerance: 1e-9,
+            balance_tolerance: 1e-8,
             max_iterations: 400,
             max_breaks_per_step: 4,
             min_dt: 1e-4,
@@ -130,7 +130,7 @@ pub struct HydraulicInput {
 }
 
 /// Figures of one accepted step.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct StepReport {
     /// Length of the accepted step, s.
     pub dt: f64,
@@ -142,6 +142,8 @@ pub struct StepReport {
     pub mechanics_iterations: usize,
     /// Attempts rejected (no convergence).
     pub cuts: usize,
+    /// Why each rejected attempt failed, with its Δt.
+    pub cut_reasons: Vec<(f64, String)>,
     /// Interfaces that broke (at most `max_breaks_per_step`).
     pub broken: usize,
     /// Interfaces that were over their strength.
@@ -662,6 +664,7 @@ impl Simulation {
                 }
                 Err(e) => {
                     report.cuts += 1;
+                    report.cut_reasons.push((dt, e.to_string()));
                     self.state = start_state.clone();
                     if dt * 0.5 < self.settings.min_dt {
                         return Err(CouplingError::StepTooSmall {
@@ -684,7 +687,10 @@ impl Simulation {
             // nothing broke and the iteration was easy.
             report.next_dt = if over.len() > self.settings.max_breaks_per_step {
                 (0.5 * dt).max(self.settings.min_dt)
-            } else if over.is_empty() && report.cuts == 0 && attempt.iterations <= 8 {
+            } else if 2 * over.len() < self.settings.max_breaks_per_step
+                && report.cuts == 0
+                && attempt.iterations <= 8
+            {
                 (1.5 * dt).min(self.settings.max_dt)
             } else {
                 dt

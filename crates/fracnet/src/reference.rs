@@ -102,6 +102,46 @@ impl Kgd {
     }
 }
 
+/// Constant-height (PKN) fracture fed at a constant one-wing rate q, Newtonian fluid, no
+/// leak-off: x_f the half-length, w0 the largest opening at the wellbore, p0 the wellbore
+/// net pressure. A map-view plane-strain model is not PKN; these are for comparison only.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pkn {
+    /// Plane-strain modulus E', Pa.
+    pub e_prime: f64,
+    /// Fluid viscosity μ, Pa·s.
+    pub viscosity: f64,
+    /// One-wing rate q, m³/s.
+    pub wing_rate: f64,
+    /// Fracture height h, m.
+    pub height: f64,
+}
+
+impl Pkn {
+    fn scales(&self, t: f64) -> (f64, f64, f64) {
+        let (e, m, q, h) = (self.e_prime, self.viscosity, self.wing_rate, self.height);
+        (
+            (q.powi(3) * e / (m * h.powi(4))).powf(0.2) * t.powf(0.8),
+            (q * q * m / (e * h)).powf(0.2) * t.powf(0.2),
+            (e.powi(4) * m * q * q / h.powi(6)).powf(0.2) * t.powf(0.2),
+        )
+    }
+
+    /// Nordgren's exact similarity solution at time t: x_f = 0.5786 (q³E'/(μh⁴))^(1/5)
+    /// t^(4/5), w0 = 2.922 (q²μ/(E'h))^(1/5) t^(1/5), p0 = 1.461 (E'⁴μq²/h⁶)^(1/5) t^(1/5).
+    pub fn nordgren(&self, t: f64) -> (f64, f64, f64) {
+        let (l, w, p) = self.scales(t);
+        (0.5786 * l, 2.922 * w, 1.461 * p)
+    }
+
+    /// The Perkins–Kern width with a volume balance (the dissertation's eq. 3.1–3.3, net of
+    /// σ_h): 0.524, 3.04 and 1.52 in place of Nordgren's constants.
+    pub fn perkins_kern(&self, t: f64) -> (f64, f64, f64) {
+        let (l, w, p) = self.scales(t);
+        (0.524 * l, 3.04 * w, 1.52 * p)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -143,6 +183,30 @@ mod tests {
         let (l, w0, _) = kgd.viscosity_vertex(t);
         let volume = w0 * l * 1.478_348; // 2 ∫_0^1 (1 − ξ²)^(2/3) dξ = √π Γ(5/3)/Γ(13/6)
         assert!((volume - kgd.rate * t).abs() / volume < 0.03, "{volume}");
+    }
+
+    #[test]
+    fn pkn_solutions_conserve_volume() {
+        // One wing holds q t. Perkins–Kern: elliptical section (π/4) and a (1 − x/x_f)^(1/4)
+        // profile (mean 4/5), so q t = (π/5) h w0 x_f to the constants' 3 digits; Nordgren's
+        // shape factor is 0.5915 (q t = 0.5915 · 1.6907 h w0 x_f with its constants).
+        let pkn = Pkn {
+            e_prime: 2e10 / 0.96,
+            viscosity: 0.3,
+            wing_rate: 0.05,
+            height: 6.0,
+        };
+        let t = 30.0;
+        let (l, w, _) = pkn.perkins_kern(t);
+        let v = std::f64::consts::PI / 5.0 * pkn.height * w * l;
+        assert!((v - pkn.wing_rate * t).abs() / v < 2e-3, "{v}");
+        // The dissertation's length is 9.4 % below Nordgren's, its width 4.0 % above.
+        let (ln, wn, pn) = pkn.nordgren(t);
+        let (lp, wp, pp) = pkn.perkins_kern(t);
+        assert!((lp / ln - 0.9056).abs() < 1e-3 && (wp / wn - 1.0404).abs() < 1e-3);
+        assert!((pp / pn - 1.0404).abs() < 1e-3);
+        // Net pressure and width of a plane-strain ellipse of height h: p = E' w0 / (2h).
+        assert!((pp - pkn.e_prime * wp / (2.0 * pkn.height)).abs() / pp < 2e-3);
     }
 
     #[test]

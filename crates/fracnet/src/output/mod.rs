@@ -42,5 +42,6 @@ mod tests {
     }
 }
 
+pub mod plots;
 pub mod tables;
 pub mod vtk;

@@ -225,6 +225,7 @@ struct RawOutput {
     maps: Option<Vec<String>>,
     vtk: Option<bool>,
     effective_width: Option<Quantity>,
+    compare: Option<Vec<String>>,
 }
 
 // ---------------------------------------------------------------- resolved (SI)
@@ -319,7 +320,14 @@ pub struct Scenario {
     pub vtk: bool,
     /// Propped-width threshold, m.
     pub effective_width: f64,
+    /// Analytical solutions drawn beside the run's histories (`COMPARE_NAMES`).
+    pub compare: Vec<String>,
 }
+
+/// Reference solutions `[output] compare` accepts: `pkn` (Nordgren's exact solution and the
+/// dissertation's Perkins–Kern curves, eq. 3.1–3.3) and `kgd` (plane-strain M- and
+/// K-vertices), each for the first schedule step's rate shared by its clusters.
+pub const COMPARE_NAMES: [&str; 2] = ["pkn", "kgd"];
 
 /// Map names `[output] maps` accepts.
 pub const MAP_NAMES: [&str; 5] = [
@@ -1017,6 +1025,18 @@ impl Resolver<'_> {
                 );
             }
         }
+        let compare = out.compare.clone().unwrap_or_default();
+        for c in &compare {
+            if !COMPARE_NAMES.contains(&c.as_str()) {
+                self.err(
+                    "output.compare",
+                    format!(
+                        "unknown reference solution '{c}' (known: {})",
+                        COMPARE_NAMES.join(", ")
+                    ),
+                );
+            }
+        }
         let effective_width = match &out.effective_width {
             Some(q) => self.q("output.effective_width", q, D::Length, R::NonNegative),
             None => 318e-6,
@@ -1059,6 +1079,7 @@ impl Resolver<'_> {
             maps,
             vtk: out.vtk.unwrap_or(true),
             effective_width,
+            compare,
         }
     }
 }

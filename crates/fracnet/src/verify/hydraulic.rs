@@ -90,6 +90,8 @@ pub struct KgdRun {
     pub coupled_iterations: usize,
     pub mechanics_iterations: usize,
     pub cuts: usize,
+    /// Sparse factorisations of the implicit solver.
+    pub factorizations: usize,
     /// Final (x − centre, pressure − σ0, mean opening) at each fracture vertex, by x.
     pub profile: Vec<[f64; 3]>,
 }
@@ -266,6 +268,7 @@ pub fn run_kgd(
         coupled_iterations: 0,
         mechanics_iterations: 0,
         cuts: 0,
+        factorizations: 0,
         profile: Vec::new(),
     };
     let mut dt = case.end_time / 1000.0;
@@ -281,6 +284,7 @@ pub fn run_kgd(
         dt = rep.next_dt;
     }
     run.profile = fracture_profile(&sim, 0.5 * case.domain, case.confining_stress);
+    run.factorizations = sim.solver.implicit().map_or(0, |s| s.total_factorizations);
     Ok(run)
 }
 
@@ -398,13 +402,7 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
             }
         }
         errs.push(e);
-        let worst_balance = run.samples.iter().map(|s| s.balance).fold(0.0, f64::max);
-        out.push(Check::at_most(
-            "mass_balance",
-            format!("kgd_viscosity, h = {h} m: max |injected − stored − leaked| / injected"),
-            1e-6,
-            worst_balance,
-        ));
+        out.push(balance_check(case_name, &case, &run));
     }
     if errs.len() == 2 {
         let sum = |e: &[f64; 3]| e.iter().sum::<f64>();
@@ -416,6 +414,67 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
         ));
     }
     Ok(out)
+}
+
+/// The `leakoff_dominated` inputs: h = 0.5 m, C_L = 3e-4 m/s^0.5 on the path, μ = 0.01
+/// Pa·s, 200 s of pumping: ℓ → Q0 √t / (π C') = 7.5 m at the end, with 91 % of the fluid
+/// leaked.
+pub fn leakoff_dominated_case() -> KgdCase {
+    KgdCase {
+        end_time: 200.0,
+        ..kgd_leakoff_case(0.5, 3e-4, 0.01)
+    }
+}
+
+/// `leakoff_dominated`: the large-time half-length against Q0 √t / (π C') within the
+/// issue's 10 % at the end of pumping (the front advances by whole elements of 0.5 m, 6.7 %
+/// of the 7.5 m; measured −6.7 %); the fluid efficiency (stored / injected) at the end
+/// must be ≤ 0.15, or the case would not be in the leak-off-dominated regime the limit
+/// describes (measured 0.089); volume balance ≤ 1e-6 at every step (`mass_balance`).
+pub fn leakoff_dominated() -> Result<Vec<Check>, VerifyError> {
+    let case_name = "leakoff_dominated";
+    let case = leakoff_dominated_case();
+    let run = run_kgd(&case, |_| {})?;
+    let cl = case.carter.unwrap_or(0.0);
+    let last = run.samples.last().copied();
+    let mut out = Vec::new();
+    if let Some(s) = last {
+        let limit = case.rate * s.time_s.sqrt() / (std::f64::consts::PI * 2.0 * cl);
+        out.push(Check::relative(
+            case_name,
+            format!(
+                "half-length at {:.0} s vs Q0 √t / (π C'), C_L = {cl:e} m/s^0.5, h = {} m",
+                s.time_s, case.element_size
+            ),
+            limit,
+            s.half_length_m,
+            limit,
+            0.10,
+        ));
+        out.push(Check::at_most(
+            case_name,
+            format!("fluid efficiency at {:.0} s (leak-off dominated)", s.time_s),
+            0.15,
+            1.0 - s.leaked_m2 / s.injected_m2,
+        ));
+    }
+    out.push(balance_check(case_name, &case, &run));
+    Ok(out)
+}
+
+/// The `mass_balance` check of a coupled run: the largest |injected − stored − leaked| /
+/// injected over its steps, ≤ 1e-6.
+fn balance_check(case_name: &str, case: &KgdCase, run: &KgdRun) -> Check {
+    let worst = run.samples.iter().map(|s| s.balance).fold(0.0, f64::max);
+    Check::at_most(
+        "mass_balance",
+        format!(
+            "{case_name}, h = {} m: max |injected − stored − leaked| / injected",
+            case.element_size
+        ),
+        1e-6,
+        worst,
+    )
 }
 
 /// 𝒦 of a strength-only case from the apparent toughness K ≈ 2 T0 √h (measured on the

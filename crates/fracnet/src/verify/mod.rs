@@ -9,6 +9,8 @@
 //! | `shear_slip` | weak plane under normal stress, shear raised until it slips | 5 % (the same reasons) |
 //! | `force_fd` | forces vs finite-difference derivative of the stored energy; K vs force increments | 1e-6 relative (central differences of a piecewise-quadratic energy are exact up to round-off) |
 //! | `kgd_viscosity` | fluid-driven plane-strain fracture on a prescribed straight path vs the M-vertex, h = 0.5 and 0.25 m (implicit mechanics, Newton coupling) | the issue's: half-length 5 %, inlet opening 10 %, inlet net pressure 15 % over the last half with ≥ 30 elements per wing; volume balance 1e-6 (`mass_balance`); errors must fall with h |
+//! | `leakoff_dominated` | the KGD path with Carter leak-off C_L = 3e-4 m/s^0.5 and μ = 0.01 Pa·s, h = 0.5 m, 200 s | the 10 % on the large-time half-length vs Q0 √t / (π C') (the front moves by whole 0.5 m elements: 6.7 % of the 7.5 m; measured −6.7 %); fluid efficiency ≤ 0.15 so that the limit applies (measured 0.089) |
+//! | `mass_balance` | every coupled case's volume balance at every step (its checks come with `kgd_viscosity` and `leakoff_dominated`; `--case mass_balance` runs those and keeps only them) | 1e-6 (the issue's; measured ≤ 5e-9 with the per-step balance tolerance of 1e-8) |
 //! | `carter_leakoff` | uniform-width fracture, elements opening as the front passes, leak-off through the stepper's routines, vs Carter's ℓ(t) at β = 0.87 and 4.3 | 1e-3 (front tracking on 4000 steps, 2 cm cells; measured 6e-5 and 3e-4) |
 
 pub mod hydraulic;
@@ -101,8 +103,8 @@ pub enum VerifyError {
     Coupling(#[from] crate::coupling::CouplingError),
 }
 
-/// Names of all cases, in the order `run_all` runs them.
-pub const CASES: [&str; 7] = [
+/// Names of all cases, in the order a full `fracnet verify` runs them.
+pub const CASES: [&str; 9] = [
     "patch",
     "sneddon",
     "tensile_strength",
@@ -110,7 +112,18 @@ pub const CASES: [&str; 7] = [
     "force_fd",
     "kgd_viscosity",
     "carter_leakoff",
+    "leakoff_dominated",
+    "mass_balance",
 ];
+
+/// The coupled cases, each of which also reports its `mass_balance` checks.
+pub const COUPLED_CASES: [&str; 2] = ["kgd_viscosity", "leakoff_dominated"];
+
+/// The cases a full `fracnet verify` runs: all but `mass_balance`, whose checks come with
+/// every coupled case.
+pub fn default_cases() -> impl Iterator<Item = &'static str> {
+    CASES.into_iter().filter(|&c| c != "mass_balance")
+}
 
 /// Runs the named case with every solver.
 pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
@@ -132,6 +145,20 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
                 out.extend(hydraulic::carter_leakoff())
             }
             "carter_leakoff" => {}
+            "leakoff_dominated" if kind == SolverKind::Implicit => {
+                out.extend(hydraulic::leakoff_dominated()?)
+            }
+            "leakoff_dominated" => {}
+            "mass_balance" if kind == SolverKind::Implicit => {
+                for c in COUPLED_CASES {
+                    out.extend(
+                        run_case(c)?
+                            .into_iter()
+                            .filter(|k| k.case == "mass_balance"),
+                    );
+                }
+            }
+            "mass_balance" => {}
             other => panic!("unknown verification case {other}"),
         }
     }

@@ -1,0 +1,353 @@
+//! PNG charts: a run's histories (half-length, wellbore width, wellbore net pressure
+//! against time), optionally beside analytical reference curves.
+//!
+//! Text is drawn with the DejaVu Sans font carried in `assets/` (no system font lookup), so
+//! the charts render the same on every machine.
+
+use crate::driver::Record;
+use crate::scenario::Scenario;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// The vendored font's bytes (licence beside it in `assets/`).
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+static FONT_REGISTERED: std::sync::Once = std::sync::Once::new();
+
+fn register_font() {
+    FONT_REGISTERED.call_once(|| {
+        // The bytes are a valid TrueType font (the unit test draws with it); were they
+        // not, the text would be missing from the charts, nothing else.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// Why a chart could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("drawing {0}: {1}")]
+    Draw(String, String),
+    #[error("writing {0}: {1}")]
+    Io(String, std::io::Error),
+}
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Line {
+    /// The computed result: solid, thick.
+    Computed,
+    /// A reference solution: thinner, dashed.
+    Reference,
+}
+
+/// One named line of a chart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub line: Line,
+}
+
+/// Where a chart's legend sits (the corner its curves leave free).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Corner {
+    UpperLeft,
+    UpperRight,
+    LowerRight,
+}
+
+/// A line chart: title, axis labels with their units, and the series.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    pub legend: Corner,
+}
+
+const PALETTE: [RGBColor; 5] = [
+    RGBColor(0, 90, 181),
+    RGBColor(220, 50, 32),
+    RGBColor(0, 140, 70),
+    RGBColor(120, 60, 160),
+    RGBColor(200, 130, 0),
+];
+
+/// Writes `chart` as a PNG of `size` pixels to `path` atomically (drawn to a temporary
+/// sibling, then renamed).
+pub fn write_chart(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), PlotError> {
+    register_font();
+    let name = path.display().to_string();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| PlotError::Io(name.clone(), e))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}.png",
+        path.file_stem()
+            .map(|s| s.to_string_lossy())
+            .unwrap_or_default(),
+        std::process::id()
+    ));
+    draw(&tmp, chart, size).map_err(|e| PlotError::Draw(name.clone(), e))?;
+    std::fs::rename(&tmp, path).map_err(|e| PlotError::Io(name, e))
+}
+
+fn bounds(chart: &Chart) -> ((f64, f64), (f64, f64)) {
+    let pts = chart
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64, 0.0f64);
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !x0.is_finite() {
+        (x0, x1) = (0.0, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    if y1 <= y0 {
+        y1 = y0 + 1.0;
+    }
+    ((x0, x1), (y0, y1 + 0.05 * (y1 - y0)))
+}
+
+fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let ((x0, x1), (y0, y1)) = bounds(chart);
+    let mut ctx = ChartBuilder::on(&root)
+        .caption(&chart.title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(44)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(&e))?;
+    ctx.configure_mesh()
+        .x_desc(&chart.x_label)
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(&e))?;
+    // The y quantity and unit, written along the top of the axis (the font backend draws
+    // no rotated text).
+    root.draw(&Text::new(
+        chart.y_label.clone(),
+        (10, 10),
+        ("sans-serif", 15).into_font(),
+    ))
+    .map_err(|e| err(&e))?;
+    for (i, s) in chart.series.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        let anno = match s.line {
+            Line::Computed => ctx
+                .draw_series(LineSeries::new(pts, color.stroke_width(3)))
+                .map_err(|e| err(&e))?,
+            Line::Reference => ctx
+                .draw_series(DashedLineSeries::new(pts, 9, 6, color.stroke_width(2)))
+                .map_err(|e| err(&e))?,
+        };
+        let width = if s.line == Line::Computed { 3 } else { 2 };
+        anno.label(&s.label).legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(width))
+        });
+    }
+    ctx.configure_series_labels()
+        .position(match chart.legend {
+            Corner::UpperLeft => SeriesLabelPosition::UpperLeft,
+            Corner::UpperRight => SeriesLabelPosition::UpperRight,
+            Corner::LowerRight => SeriesLabelPosition::LowerRight,
+        })
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .draw()
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Plane-strain modulus across a fracture opening against the smallest far-field
+/// compression of `s`: E' = 1 / (a · S' a), a = (c², s², cs) of that direction's unit
+/// normal, S' the rock's plane-strain compliance (isotropic: E / (1 − ν²)), Pa.
+pub fn opening_modulus(s: &Scenario) -> f64 {
+    let major = 0.5 * (2.0 * s.sxy).atan2(s.sxx - s.syy);
+    let (sn, cs) = (major + std::f64::consts::FRAC_PI_2).sin_cos();
+    let a = [cs * cs, sn * sn, cs * sn];
+    let c = s.elasticity.plane_strain_compliance();
+    let mut e = 0.0;
+    for i in 0..3 {
+        for j in 0..3 {
+            e += a[i] * c[i][j] * a[j];
+        }
+    }
+    1.0 / e
+}
+
+/// The three history charts of a run (file name, chart): half-length, wellbore width and
+/// wellbore net pressure (over the smallest far-field compression) against time, with the
+/// scenario's `[output] compare` references for the first schedule step (its rate shared
+/// equally by its clusters, each a two-winged fracture of height = the thickness).
+pub fn history_charts(s: &Scenario, records: &[Record]) -> Vec<(&'static str, Chart)> {
+    let computed = |f: &dyn Fn(&Record) -> f64| Series {
+        label: "fracnet".into(),
+        points: records.iter().map(|r| (r.time_s, f(r))).collect(),
+        line: Line::Computed,
+    };
+    let mut charts = [
+        (
+            "half_length.png",
+            "Fracture half-length",
+            "half-length, m",
+            Corner::UpperLeft,
+        ),
+        (
+            "wellbore_width.png",
+            "Wellbore fracture width",
+            "width, mm",
+            Corner::LowerRight,
+        ),
+        (
+            "net_pressure.png",
+            "Wellbore net pressure",
+            "net pressure, MPa",
+            Corner::UpperRight,
+        ),
+    ]
+    .map(|(file, title, y_label, legend)| {
+        (
+            file,
+            Chart {
+                title: format!("{title} — {}", s.name),
+                x_label: "time, s".into(),
+                y_label: y_label.into(),
+                series: Vec::new(),
+                legend,
+            },
+        )
+    });
+    charts[0].1.series.push(computed(&|r| r.half_length_m));
+    charts[1]
+        .1
+        .series
+        .push(computed(&|r| r.wellbore_width_m * 1e3));
+    charts[2]
+        .1
+        .series
+        .push(computed(&|r| r.net_pressure_pa * 1e-6));
+    if let Some(step) = s.schedule.first() {
+        let n = step.clusters.len().max(1) as f64;
+        let times: Vec<f64> = (1..=200)
+            .map(|i| step.duration * i as f64 / 200.0)
+            .collect();
+        let e_prime = opening_modulus(s);
+        // (label, (half-length, wellbore width, net pressure) at each of `times`).
+        let mut refs: Vec<(String, Vec<Triple>)> = Vec::new();
+        let at = |f: &dyn Fn(f64) -> (f64, f64, f64)| times.iter().map(|&t| f(t)).collect();
+        if s.compare.iter().any(|c| c == "pkn") {
+            let pkn = crate::reference::Pkn {
+                e_prime,
+                viscosity: s.viscosity,
+                wing_rate: step.rate / (2.0 * n),
+                height: s.thickness,
+            };
+            refs.push(("PKN, Nordgren (exact)".into(), at(&|t| pkn.nordgren(t))));
+            refs.push((
+                "PKN, 0.524 / 3.04 / 1.52".into(),
+                at(&|t| pkn.perkins_kern(t)),
+            ));
+        }
+        if s.compare.iter().any(|c| c == "kgd") {
+            let kgd = crate::reference::Kgd {
+                e_prime,
+                viscosity: s.viscosity,
+                rate: step.rate / (n * s.thickness),
+                toughness: s.fracture_toughness.unwrap_or(0.0),
+            };
+            refs.push(("KGD, M-vertex".into(), at(&|t| kgd.viscosity_vertex(t))));
+            if kgd.toughness > 0.0 {
+                refs.push(("KGD, K-vertex".into(), at(&|t| kgd.toughness_vertex(t))));
+            }
+        }
+        for (label, values) in &refs {
+            for (k, scale) in [1.0, 1e3, 1e-6].into_iter().enumerate() {
+                let pick = |v: &(f64, f64, f64)| [v.0, v.1, v.2][k] * scale;
+                charts[k].1.series.push(Series {
+                    label: label.clone(),
+                    points: times
+                        .iter()
+                        .zip(values.iter())
+                        .map(|(&t, v)| (t, pick(v)))
+                        .collect(),
+                    line: Line::Reference,
+                });
+            }
+        }
+    }
+    charts.into()
+}
+
+/// Half-length, wellbore width and net pressure of a reference solution at one time.
+type Triple = (f64, f64, f64);
+
+/// Writes the history charts of a run into `dir` (800 × 520 px each).
+pub fn write_histories(dir: &Path, s: &Scenario, records: &[Record]) -> Result<(), PlotError> {
+    for (file, chart) in history_charts(s, records) {
+        write_chart(&dir.join(file), &chart, (800, 520))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_chart_is_written_as_png_atomically() {
+        let dir = std::env::temp_dir().join(format!("fracnet-plot-{}", std::process::id()));
+        let path = dir.join("h.png");
+        let chart = Chart {
+            title: "test".into(),
+            x_label: "time, s".into(),
+            y_label: "length, m".into(),
+            series: vec![
+                Series {
+                    label: "computed".into(),
+                    points: (0..20).map(|i| (i as f64, (i as f64).sqrt())).collect(),
+                    line: Line::Computed,
+                },
+                Series {
+                    label: "reference".into(),
+                    points: vec![(0.0, 0.0), (19.0, 4.0), (20.0, f64::NAN)],
+                    line: Line::Reference,
+                },
+            ],
+            legend: Corner::LowerRight,
+        };
+        write_chart(&path, &chart, (640, 420)).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        assert_eq!(
+            std::fs::read_dir(&dir).unwrap().count(),
+            1,
+            "no temporary left"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
