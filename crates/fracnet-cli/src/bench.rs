@@ -5,13 +5,18 @@ use fracnet::verify::sneddon_model;
 use std::process::ExitCode;
 use std::time::Instant;
 
-pub fn run(sizes: &[usize], dr_max_triangles: usize) -> ExitCode {
+/// The machine line every table starts with.
+fn print_machine() {
     println!(
-        "machine: {} logical cores; times are wall-clock seconds of one run",
+        "machine: {} logical cores; times are wall-clock seconds of one run each",
         std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1)
     );
+}
+
+pub fn run(sizes: &[usize], dr_max_triangles: usize) -> ExitCode {
+    print_machine();
     println!(
         "{:>6} {:>10} {:>10} {:>12} {:>12} {:>12} {:>12} {:>12} {:>9}",
         "a/h",
@@ -117,12 +122,7 @@ pub fn coupled(budget_s: f64) -> ExitCode {
     use fracnet::driver::ScenarioRun;
     use fracnet::scenario::Scenario;
     use fracnet::verify::hydraulic::{kgd_viscosity_case, run_kgd};
-    println!(
-        "machine: {} logical cores; wall-clock seconds of one run each",
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    );
+    print_machine();
     println!(
         "{:<28} {:>9} {:>9} {:>9} {:>7} {:>9} {:>10} {:>6} {:>8} {:>10} {:>12}",
         "case",

@@ -575,8 +575,13 @@ impl Simulation {
             }
             // Converged; or stalled at round-off (the Newton correction below 1e-9 of
             // the pressure while the balance is within ROUNDOFF_BALANCE).
+            // Or, on the last iteration allowed, stalled within STALL_BALANCE with a
+            // small correction.
             if (balance <= self.settings.balance_tolerance && change <= self.settings.tolerance)
                 || (change <= 1e-9 && balance <= ROUNDOFF_BALANCE)
+                || (it == max_iterations
+                    && change <= self.settings.tolerance
+                    && balance <= STALL_BALANCE)
             {
                 return Ok(Attempt {
                     p,
@@ -854,6 +859,15 @@ const NEWTON_MAX_ITERATIONS: usize = 25;
 /// solved to 1e-10 of its load, which bounds how far the balance can be driven. The run's
 /// balance error is at most the largest step's.
 const ROUNDOFF_BALANCE: f64 = 1e-7;
+
+/// Node-balance residual (relative to the step's volume) accepted from a Newton attempt
+/// that has used all its iterations with a correction below the pressure tolerance: the
+/// residual stalls at the mechanics' round-off, measured 1.5e-8 (M-vertex case) and 2.5e-6
+/// (the validation case at Δt = 2e-3 s, where the step's volume is 1e-3 of the stored
+/// one); cutting such a step only repeats the stall at smaller Δt. Each accepted step adds
+/// at most this fraction of its own volume to the run's balance error, so the run stays
+/// within 1e-6 of the pumped volume however many steps stall.
+const STALL_BALANCE: f64 = 1e-6;
 
 /// Iterates kept by Anderson acceleration of the Picard map.
 const ANDERSON_DEPTH: usize = 5;
