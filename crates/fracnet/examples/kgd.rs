@@ -2,15 +2,26 @@
 //! `cargo run --release -p fracnet --example kgd -- [element_size_m] [end_time_s]` (the
 //! viscosity-dominated case against the M-vertex), or
 //! `... --example kgd -- leakoff [element_size_m] [end_time_s] [C_L] [viscosity_Pa_s]`
-//! (against the leak-off-dominated length Q0 √t / (π C')).
-use fracnet::verify::hydraulic::{kgd_leakoff_case, kgd_viscosity_case, run_kgd};
+//! (against the leak-off-dominated length Q0 √t / (π C')), or
+//! `... --example kgd -- toughness [element_size_m] [end_time_s] [K_Ic_Pa_m05] [T0_Pa]`
+//! (cohesive law, against the K-vertex).
+use fracnet::verify::hydraulic::{
+    kgd_leakoff_case, kgd_toughness_case, kgd_viscosity_case, run_kgd,
+};
 
 fn main() {
     let raw: Vec<String> = std::env::args().skip(1).collect();
     let leakoff = raw.first().is_some_and(|a| a == "leakoff");
+    let toughness = raw.first().is_some_and(|a| a == "toughness");
     let args: Vec<f64> = raw.iter().filter_map(|a| a.parse().ok()).collect();
     let h = args.first().copied().unwrap_or(0.5);
-    let mut case = if leakoff {
+    let mut case = if toughness {
+        kgd_toughness_case(
+            h,
+            args.get(2).copied().unwrap_or(3e6),
+            args.get(3).copied().unwrap_or(1.5e6),
+        )
+    } else if leakoff {
         kgd_leakoff_case(
             h,
             args.get(2).copied().unwrap_or(1.1e-4),
@@ -27,10 +38,16 @@ fn main() {
         if let Some(cl) = case.carter {
             let l = case.rate * t.sqrt() / (std::f64::consts::PI * 2.0 * cl);
             (l, f64::NAN, f64::NAN)
+        } else if case.toughness.is_some() {
+            kgd.toughness_vertex(t)
         } else {
             kgd.viscosity_vertex(t)
         }
     };
+    println!(
+        "dimensionless toughness 𝒦 = {:.2}",
+        kgd.dimensionless_toughness()
+    );
     let start = std::time::Instant::now();
     println!("time_s  half_length_m (ref)  inlet_width_mm (ref)  inlet_p_MPa (ref)  balance  efficiency  elements  wall_s");
     let run = run_kgd(&case, |s| {

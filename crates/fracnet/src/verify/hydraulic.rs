@@ -321,6 +321,19 @@ pub fn kgd_leakoff_case(h: f64, carter: f64, viscosity: f64) -> KgdCase {
     }
 }
 
+/// The toughness-dominated case at element size `h`: the viscosity case's rock and rate,
+/// water (μ = 1e-3 Pa·s), the cohesive law with K_Ic = `toughness` (G_c = K_Ic² (1 − ν²) /
+/// E) and onset strength `strength` on the path: 𝒦 = 5.0 at K_Ic = 3 MPa·m^0.5, and the
+/// K-vertex ℓ = 0.932 (E' Q0 t / K')^(2/3) reaches 13.4 m at 50 s.
+pub fn kgd_toughness_case(h: f64, toughness: f64, strength: f64) -> KgdCase {
+    KgdCase {
+        viscosity: 1e-3,
+        toughness: Some(toughness),
+        tensile_strength: strength,
+        ..kgd_viscosity_case(h)
+    }
+}
+
 /// Errors of a run against a reference over the samples of the last half of the run
 /// with the fracture at least `min_elements` long each side: the largest relative
 /// errors of half-length, inlet opening and inlet net pressure.
