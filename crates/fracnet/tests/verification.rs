@@ -117,8 +117,8 @@ fn cohesive_zones_agree_between_solvers() {
 /// The M-vertex case (implicit mechanics, Newton coupling, h = 0.5 and 0.25 m): every
 /// check gated — half-length (5 %), inlet opening (10 %), inlet net pressure (15 %) over
 /// the last half at h = 0.25 m, volume balance (1e-6) at both sizes, the errors falling
-/// with h (measured with the drained lag and the 1e-8 step balance: 3.9 %, 2.2 %, 2.5 %;
-/// ratio 0.25; about 6 minutes on 2 cores).
+/// with h (measured with the drained lag, the 1e-8 step balance and the stagnation cut: 2.5 %,
+/// 2.5 %, 3.0 %; ratio 0.24; about 4 minutes on 2 cores).
 #[test]
 fn kgd_viscosity() {
     check_case("kgd_viscosity");
@@ -129,9 +129,9 @@ fn carter_leakoff() {
     check_case("carter_leakoff");
 }
 
-/// Leak-off-dominated KGD (h = 0.5 m, 200 s of pumping, 70 s of wall time): half-length at the end
+/// Leak-off-dominated KGD (h = 0.5 m, 200 s of pumping, about 1 minute of wall time): half-length at the end
 /// within 10 % of Q0 √t / (π C') (measured −6.7 %, the front moving by whole elements),
-/// fluid efficiency ≤ 0.15 (0.089), volume balance 1e-6.
+/// fluid efficiency ≤ 0.15 (0.08), volume balance 1e-6.
 #[test]
 fn leakoff_dominated() {
     check_case("leakoff_dominated");
