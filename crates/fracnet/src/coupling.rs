@@ -495,8 +495,6 @@ impl Simulation {
         // Newton line search: the last accepted iterate, its residual norm, the step.
         let mut accepted: Option<(Vec<f64>, f64, Vec<f64>)> = None;
         let mut alpha = 1.0;
-        // Smallest balance residual up to each iteration.
-        let mut best: Vec<f64> = Vec::new();
         let mut compliance: Option<(usize, faer::Mat<f64>)> = None;
         // Newton converges in well under NEWTON_MAX_ITERATIONS when it converges at all; a
         // failing attempt is cut sooner (measured on the h = 0.5 m M-vertex case: failed
@@ -558,26 +556,6 @@ impl Simulation {
                 }
                 p = anderson.next(&p, &p_new, self.settings.relaxation);
                 continue;
-            }
-            // A Newton attempt that has stopped making progress is ended early.
-            best.push(best.last().map_or(balance, |b: &f64| b.min(balance)));
-            if it > STAGNATION_START
-                && best[it - 1] > STAGNATION_PROGRESS * best[it - 1 - STAGNATION_WINDOW]
-            {
-                if change <= self.settings.tolerance && balance <= STALL_BALANCE {
-                    return Ok(Attempt {
-                        p,
-                        leaked,
-                        drawn,
-                        iterations: it,
-                        mechanics_iterations: mech_its,
-                    });
-                }
-                return Err(CouplingError::NotConverged {
-                    iterations: it,
-                    change,
-                    balance,
-                });
             }
             // Newton with backtracking on Σ|R|.
             if let Some((p_acc, r_acc, dp)) = &accepted {
@@ -881,16 +859,6 @@ const NEWTON_MAX_ITERATIONS: usize = 25;
 /// solved to 1e-10 of its load, which bounds how far the balance can be driven. The run's
 /// balance error is at most the largest step's.
 const ROUNDOFF_BALANCE: f64 = 1e-7;
-
-/// A Newton attempt past STAGNATION_START iterations whose smallest balance residual has
-/// not halved over the last STAGNATION_WINDOW is cut there instead of at
-/// NEWTON_MAX_ITERATIONS. Measured on a trace of the M-vertex case at h = 0.5 m (219
-/// attempts): the 177 that converged took at most 17 iterations and none of them meets
-/// the rule, so the accepted steps are the same; the 42 that failed spent 1050 iterations,
-/// of which the rule saves 553.
-const STAGNATION_START: usize = 10;
-const STAGNATION_WINDOW: usize = 8;
-const STAGNATION_PROGRESS: f64 = 0.5;
 
 /// Node-balance residual (relative to the step's volume) accepted from a Newton attempt
 /// that has used all its iterations with a correction below the pressure tolerance: the

@@ -117,8 +117,8 @@ fn cohesive_zones_agree_between_solvers() {
 /// The M-vertex case (implicit mechanics, Newton coupling, h = 0.5 and 0.25 m): every
 /// check gated — half-length (5 %), inlet opening (10 %), inlet net pressure (15 %) over
 /// the last half at h = 0.25 m, volume balance (1e-6) at both sizes, the errors falling
-/// with h (measured with the drained lag, the 1e-8 step balance and the stagnation cut: 2.5 %,
-/// 2.5 %, 3.0 %; ratio 0.24; about 4 minutes on 2 cores).
+/// with h (measured with the drained lag and the 1e-8 step balance: 3.9 %, 2.2 %, 2.5 %;
+/// ratio 0.25; about 5–6 minutes on 2 cores).
 #[test]
 fn kgd_viscosity() {
     check_case("kgd_viscosity");
