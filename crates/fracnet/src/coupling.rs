@@ -468,9 +468,10 @@ impl Simulation {
         // the fluid the opening tip fills with pore fluid drained from the formation
         // (the drained lag of Garagash & Detournay) instead of sucking itself shut.
         let floor = self.input.pore_pressure;
-        let scale_v = injected
-            .max(1e-3 * stored_volume(&net, &w_old))
-            .max(f64::MIN_POSITIVE);
+        let stored0 = stored_volume(&net, &w_old);
+        let scale_v = injected.max(1e-3 * stored0).max(f64::MIN_POSITIVE);
+        // The volume a stalled attempt's residual is measured against (`STALL_BALANCE`).
+        let stall_scale = injected.max(1e-2 * stored0).max(f64::MIN_POSITIVE);
         let (t0, t1) = (self.time, self.time + dt);
         let mut leaked = vec![0.0; net.elements.len()];
         let mut leak_slope = vec![0.0; net.elements.len()];
@@ -581,7 +582,7 @@ impl Simulation {
                 || (change <= 1e-9 && balance <= ROUNDOFF_BALANCE)
                 || (it == max_iterations
                     && change <= self.settings.tolerance
-                    && balance <= STALL_BALANCE)
+                    && rnorm <= STALL_BALANCE * stall_scale)
             {
                 return Ok(Attempt {
                     p,
@@ -860,13 +861,14 @@ const NEWTON_MAX_ITERATIONS: usize = 25;
 /// balance error is at most the largest step's.
 const ROUNDOFF_BALANCE: f64 = 1e-7;
 
-/// Node-balance residual (relative to the step's volume) accepted from a Newton attempt
-/// that has used all its iterations with a correction below the pressure tolerance: the
-/// residual stalls at the mechanics' round-off, measured 1.5e-8 (M-vertex case) and 2.5e-6
-/// (the validation case at Δt = 2e-3 s, where the step's volume is 1e-3 of the stored
-/// one); cutting such a step only repeats the stall at smaller Δt. Each accepted step adds
-/// at most this fraction of its own volume to the run's balance error, so the run stays
-/// within 1e-6 of the pumped volume however many steps stall.
+/// Node-balance residual accepted from a Newton attempt that has used all its iterations
+/// with a correction below the pressure tolerance, relative to the step's injected volume
+/// or 1e-2 of the stored one when larger: the residual stalls at the mechanics' round-off,
+/// measured 1.5e-8 of the step's volume (M-vertex case), 2.5e-9 and 4e-9 of the stored
+/// volume (the validation case at Δt ≈ 2e-3 s and below, where it stopped at 17.6 s and
+/// 9.1 s); cutting such a step only repeats the stall at smaller Δt. Each accepted step
+/// adds at most this fraction of that volume to the run's balance error, which
+/// summary.json reports.
 const STALL_BALANCE: f64 = 1e-6;
 
 /// Iterates kept by Anderson acceleration of the Picard map.

@@ -131,7 +131,7 @@ fn carter_leakoff() {
 
 /// Leak-off-dominated KGD (h = 0.5 m, 200 s of pumping, about 1 minute of wall time): half-length at the end
 /// within 10 % of Q0 √t / (π C') (measured −6.7 %, the front moving by whole elements),
-/// fluid efficiency ≤ 0.15 (0.08), volume balance 1e-6.
+/// fluid efficiency ≤ 0.15 (0.09), volume balance 1e-6.
 #[test]
 fn leakoff_dominated() {
     check_case("leakoff_dominated");

@@ -430,7 +430,7 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
 }
 
 /// The `leakoff_dominated` inputs: h = 0.5 m, C_L = 3e-4 m/s^0.5 on the path, μ = 0.01
-/// Pa·s, 200 s of pumping: ℓ → Q0 √t / (π C') = 7.5 m at the end, with 92 % of the fluid
+/// Pa·s, 200 s of pumping: ℓ → Q0 √t / (π C') = 7.5 m at the end, with 91 % of the fluid
 /// leaked.
 pub fn leakoff_dominated_case() -> KgdCase {
     KgdCase {
@@ -443,7 +443,7 @@ pub fn leakoff_dominated_case() -> KgdCase {
 /// issue's 10 % at the end of pumping (the front advances by whole elements of 0.5 m, 6.7 %
 /// of the 7.5 m; measured −6.7 %); the fluid efficiency (stored / injected) at the end
 /// must be ≤ 0.15, or the case would not be in the leak-off-dominated regime the limit
-/// describes (measured 0.08); volume balance ≤ 1e-6 at every step (`mass_balance`).
+/// describes (measured 0.09); volume balance ≤ 1e-6 at every step (`mass_balance`).
 pub fn leakoff_dominated() -> Result<Vec<Check>, VerifyError> {
     let case_name = "leakoff_dominated";
     let case = leakoff_dominated_case();
