@@ -183,11 +183,7 @@ pub fn coupled(budget_s: f64) -> ExitCode {
         coupled_iterations: c.picard_iterations,
         mechanics_iterations: c.mechanics_iterations,
         cuts: c.cuts,
-        factorizations: run
-            .sim
-            .solver
-            .implicit()
-            .map_or(0, |s| s.total_factorizations),
+        factorizations: run.sim.solver.factorizations(),
         triangles: run.sim.model.mesh.triangles.len(),
     };
     f.print("Table 3 (built-in default)", scenario.end_time);

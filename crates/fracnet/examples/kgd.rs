@@ -36,7 +36,7 @@ fn main() {
     let kgd = case.reference();
     let reference = |t: f64| {
         if let Some(cl) = case.carter {
-            let l = case.rate * t.sqrt() / (std::f64::consts::PI * 2.0 * cl);
+            let l = fracnet::reference::leakoff_dominated_half_length(case.rate, cl, t);
             (l, f64::NAN, f64::NAN)
         } else if case.toughness.is_some() {
             kgd.toughness_vertex(t)

@@ -598,7 +598,7 @@ impl Simulation {
             }
             self.times.mechanics += clock.elapsed().as_secs_f64();
             let clock = Instant::now();
-            let factorizations = self.solver.implicit().map_or(0, |s| s.total_factorizations);
+            let factorizations = self.solver.factorizations();
             if compliance
                 .as_ref()
                 .is_none_or(|(f, _)| *f != factorizations)

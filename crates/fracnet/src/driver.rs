@@ -161,6 +161,23 @@ pub fn smallest_compression(s: &Scenario) -> f64 {
     centre - radius
 }
 
+/// Plane-strain modulus across a fracture opening against the smallest far-field
+/// compression of `s`: E' = 1 / (a · S' a), a = (c², s², cs) of that direction's unit
+/// normal, S' the rock's plane-strain compliance (isotropic: E / (1 − ν²)), Pa.
+pub fn opening_modulus(s: &Scenario) -> f64 {
+    let major = 0.5 * (2.0 * s.sxy).atan2(s.sxx - s.syy);
+    let (sn, cs) = (major + std::f64::consts::FRAC_PI_2).sin_cos();
+    let a = [cs * cs, sn * sn, cs * sn];
+    let c = s.elasticity.plane_strain_compliance();
+    let mut e = 0.0;
+    for i in 0..3 {
+        for j in 0..3 {
+            e += a[i] * c[i][j] * a[j];
+        }
+    }
+    1.0 / e
+}
+
 /// Numerical floor of the hydraulic width when the scenario gives none, m: shut and barely
 /// open elements keep w³ ≥ (10 µm)³ (the material floor √(12 k) of shale, ~nm, would leave
 /// the pressure of shut elements undetermined to round-off).

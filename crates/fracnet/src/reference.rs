@@ -47,6 +47,13 @@ pub fn carter_half_length(total_rate: f64, width: f64, coefficient: f64, t: f64)
         * (erfcx(beta) + 2.0 * beta / std::f64::consts::PI.sqrt() - 1.0)
 }
 
+/// Large-time half-length of a KGD fracture fed at total rate Q0 (per unit height) whose
+/// fluid almost all leaks off through Carter's 2 C_L / √(t − τ): ℓ → Q0 √t / (π C'),
+/// C' = 2 C_L, m.
+pub fn leakoff_dominated_half_length(total_rate: f64, coefficient: f64, t: f64) -> f64 {
+    total_rate * t.sqrt() / (std::f64::consts::PI * 2.0 * coefficient)
+}
+
 /// The KGD similarity solutions for a Newtonian fluid at constant total rate Q0 (per unit
 /// height, both wings), no leak-off; ℓ is the half-length, w0 the inlet opening, p0 the
 /// inlet net pressure. μ' = 12 μ, K' = √(32/π) K_Ic.
@@ -157,7 +164,7 @@ mod tests {
         // Leak-off dominated (large β): ℓ → Q0 √t / (2π C).
         let c = 1e-2;
         let l = carter_half_length(q0, w, c, 1e4);
-        let lim = q0 * 1e4f64.sqrt() / (2.0 * std::f64::consts::PI * c);
+        let lim = leakoff_dominated_half_length(q0, c, 1e4);
         assert!((l - lim).abs() / lim < 0.01, "{l} vs {lim}");
         assert!((erfcx(0.0) - 1.0).abs() < 2e-7);
     }

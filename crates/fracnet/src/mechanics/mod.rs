@@ -849,6 +849,11 @@ impl Solver {
 
     /// The implicit solver, when it is the one in use (it can supply the tangent
     /// compliance the coupling's Newton iteration needs).
+    /// Sparse factorisations so far (0 for dynamic relaxation).
+    pub fn factorizations(&self) -> usize {
+        self.implicit().map_or(0, |s| s.total_factorizations)
+    }
+
     pub fn implicit(&self) -> Option<&implicit::ImplicitSolver> {
         match self {
             Solver::Implicit(s) => Some(s),

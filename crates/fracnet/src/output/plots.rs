@@ -4,7 +4,7 @@
 //! Text is drawn with the DejaVu Sans font carried in `assets/` (no system font lookup), so
 //! the charts render the same on every machine.
 
-use crate::driver::Record;
+use crate::driver::{opening_modulus, Record};
 use crate::scenario::Scenario;
 use plotters::prelude::*;
 use std::path::Path;
@@ -183,83 +183,66 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
     Ok(())
 }
 
-/// Plane-strain modulus across a fracture opening against the smallest far-field
-/// compression of `s`: E' = 1 / (a · S' a), a = (c², s², cs) of that direction's unit
-/// normal, S' the rock's plane-strain compliance (isotropic: E / (1 − ν²)), Pa.
-pub fn opening_modulus(s: &Scenario) -> f64 {
-    let major = 0.5 * (2.0 * s.sxy).atan2(s.sxx - s.syy);
-    let (sn, cs) = (major + std::f64::consts::FRAC_PI_2).sin_cos();
-    let a = [cs * cs, sn * sn, cs * sn];
-    let c = s.elasticity.plane_strain_compliance();
-    let mut e = 0.0;
-    for i in 0..3 {
-        for j in 0..3 {
-            e += a[i] * c[i][j] * a[j];
-        }
-    }
-    1.0 / e
+/// One history chart: its file, title, y label, legend corner, display scale of the SI
+/// value, and the value in a record.
+struct History {
+    file: &'static str,
+    title: &'static str,
+    y_label: &'static str,
+    legend: Corner,
+    scale: f64,
+    of: fn(&Record) -> f64,
 }
+
+/// The history charts, in the order the references give their three quantities.
+const HISTORIES: [History; 3] = [
+    History {
+        file: "half_length.png",
+        title: "Fracture half-length",
+        y_label: "half-length, m",
+        legend: Corner::UpperLeft,
+        scale: 1.0,
+        of: |r| r.half_length_m,
+    },
+    History {
+        file: "wellbore_width.png",
+        title: "Wellbore fracture width",
+        y_label: "width, mm",
+        legend: Corner::LowerRight,
+        scale: 1e3,
+        of: |r| r.wellbore_width_m,
+    },
+    History {
+        file: "net_pressure.png",
+        title: "Wellbore net pressure",
+        y_label: "net pressure, MPa",
+        legend: Corner::UpperRight,
+        scale: 1e-6,
+        of: |r| r.net_pressure_pa,
+    },
+];
+
+/// A reference solution's (t, [half-length, wellbore width, net pressure]) in SI units.
+type Curve = Vec<(f64, [f64; 3])>;
 
 /// The three history charts of a run (file name, chart): half-length, wellbore width and
 /// wellbore net pressure (over the smallest far-field compression) against time, with the
 /// scenario's `[output] compare` references for the first schedule step (its rate shared
 /// equally by its clusters, each a two-winged fracture of height = the thickness).
 pub fn history_charts(s: &Scenario, records: &[Record]) -> Vec<(&'static str, Chart)> {
-    let computed = |f: &dyn Fn(&Record) -> f64| Series {
-        label: "fracnet".into(),
-        points: records.iter().map(|r| (r.time_s, f(r))).collect(),
-        line: Line::Computed,
-    };
-    let mut charts = [
-        (
-            "half_length.png",
-            "Fracture half-length",
-            "half-length, m",
-            Corner::UpperLeft,
-        ),
-        (
-            "wellbore_width.png",
-            "Wellbore fracture width",
-            "width, mm",
-            Corner::LowerRight,
-        ),
-        (
-            "net_pressure.png",
-            "Wellbore net pressure",
-            "net pressure, MPa",
-            Corner::UpperRight,
-        ),
-    ]
-    .map(|(file, title, y_label, legend)| {
-        (
-            file,
-            Chart {
-                title: format!("{title} — {}", s.name),
-                x_label: "time, s".into(),
-                y_label: y_label.into(),
-                series: Vec::new(),
-                legend,
-            },
-        )
-    });
-    charts[0].1.series.push(computed(&|r| r.half_length_m));
-    charts[1]
-        .1
-        .series
-        .push(computed(&|r| r.wellbore_width_m * 1e3));
-    charts[2]
-        .1
-        .series
-        .push(computed(&|r| r.net_pressure_pa * 1e-6));
+    let mut refs: Vec<(&str, Curve)> = Vec::new();
     if let Some(step) = s.schedule.first() {
         let n = step.clusters.len().max(1) as f64;
-        let times: Vec<f64> = (1..=200)
-            .map(|i| step.duration * i as f64 / 200.0)
-            .collect();
+        let at = |f: &dyn Fn(f64) -> (f64, f64, f64)| {
+            (1..=200)
+                .map(|i| {
+                    let t = step.duration * i as f64 / 200.0;
+                    let (l, w, p) = f(t);
+                    (t, [l, w, p])
+                })
+                .collect()
+        };
         let e_prime = opening_modulus(s);
-        // (label, (half-length, wellbore width, net pressure) at each of `times`).
-        let mut refs: Vec<(String, Vec<Triple>)> = Vec::new();
-        let at = |f: &dyn Fn(f64) -> (f64, f64, f64)| times.iter().map(|&t| f(t)).collect();
         if s.compare.iter().any(|c| c == "pkn") {
             let pkn = crate::reference::Pkn {
                 e_prime,
@@ -267,11 +250,8 @@ pub fn history_charts(s: &Scenario, records: &[Record]) -> Vec<(&'static str, Ch
                 wing_rate: step.rate / (2.0 * n),
                 height: s.thickness,
             };
-            refs.push(("PKN, Nordgren (exact)".into(), at(&|t| pkn.nordgren(t))));
-            refs.push((
-                "PKN, 0.524 / 3.04 / 1.52".into(),
-                at(&|t| pkn.perkins_kern(t)),
-            ));
+            refs.push(("PKN, Nordgren (exact)", at(&|t| pkn.nordgren(t))));
+            refs.push(("PKN, 0.524 / 3.04 / 1.52", at(&|t| pkn.perkins_kern(t))));
         }
         if s.compare.iter().any(|c| c == "kgd") {
             let kgd = crate::reference::Kgd {
@@ -280,31 +260,41 @@ pub fn history_charts(s: &Scenario, records: &[Record]) -> Vec<(&'static str, Ch
                 rate: step.rate / (n * s.thickness),
                 toughness: s.fracture_toughness.unwrap_or(0.0),
             };
-            refs.push(("KGD, M-vertex".into(), at(&|t| kgd.viscosity_vertex(t))));
+            refs.push(("KGD, M-vertex", at(&|t| kgd.viscosity_vertex(t))));
             if kgd.toughness > 0.0 {
-                refs.push(("KGD, K-vertex".into(), at(&|t| kgd.toughness_vertex(t))));
-            }
-        }
-        for (label, values) in &refs {
-            for (k, scale) in [1.0, 1e3, 1e-6].into_iter().enumerate() {
-                let pick = |v: &(f64, f64, f64)| [v.0, v.1, v.2][k] * scale;
-                charts[k].1.series.push(Series {
-                    label: label.clone(),
-                    points: times
-                        .iter()
-                        .zip(values.iter())
-                        .map(|(&t, v)| (t, pick(v)))
-                        .collect(),
-                    line: Line::Reference,
-                });
+                refs.push(("KGD, K-vertex", at(&|t| kgd.toughness_vertex(t))));
             }
         }
     }
-    charts.into()
+    HISTORIES
+        .iter()
+        .enumerate()
+        .map(|(k, h)| {
+            let scale = h.scale;
+            let mut series = vec![Series {
+                label: "fracnet".into(),
+                points: records
+                    .iter()
+                    .map(|r| (r.time_s, (h.of)(r) * scale))
+                    .collect(),
+                line: Line::Computed,
+            }];
+            series.extend(refs.iter().map(|(label, values)| Series {
+                label: label.to_string(),
+                points: values.iter().map(|(t, v)| (*t, v[k] * scale)).collect(),
+                line: Line::Reference,
+            }));
+            let chart = Chart {
+                title: format!("{} — {}", h.title, s.name),
+                x_label: "time, s".into(),
+                y_label: h.y_label.into(),
+                series,
+                legend: h.legend,
+            };
+            (h.file, chart)
+        })
+        .collect()
 }
-
-/// Half-length, wellbore width and net pressure of a reference solution at one time.
-type Triple = (f64, f64, f64);
 
 /// Writes the history charts of a run into `dir` (800 × 520 px each).
 pub fn write_histories(dir: &Path, s: &Scenario, records: &[Record]) -> Result<(), PlotError> {

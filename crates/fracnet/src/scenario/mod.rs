@@ -549,6 +549,17 @@ impl Resolver<'_> {
         table_line
     }
 
+    /// Records an error at `path` for each of `names` not in `known` ("unknown WHAT 'x'
+    /// (known: …)").
+    fn known_names(&mut self, path: &str, names: &[String], known: &[&str], what: &str) {
+        for n in names.iter().filter(|n| !known.contains(&n.as_str())) {
+            self.err(
+                path,
+                format!("unknown {what} '{n}' (known: {})", known.join(", ")),
+            );
+        }
+    }
+
     fn err(&mut self, path: &str, message: String) {
         let (table, index, key) = split_path(path);
         let line = self.locate(table, index, key);
@@ -1017,26 +1028,14 @@ impl Resolver<'_> {
             .maps
             .clone()
             .unwrap_or_else(|| MAP_NAMES.iter().map(|s| s.to_string()).collect());
-        for m in &maps {
-            if !MAP_NAMES.contains(&m.as_str()) {
-                self.err(
-                    "output.maps",
-                    format!("unknown map '{m}' (known: {})", MAP_NAMES.join(", ")),
-                );
-            }
-        }
+        self.known_names("output.maps", &maps, &MAP_NAMES, "map");
         let compare = out.compare.clone().unwrap_or_default();
-        for c in &compare {
-            if !COMPARE_NAMES.contains(&c.as_str()) {
-                self.err(
-                    "output.compare",
-                    format!(
-                        "unknown reference solution '{c}' (known: {})",
-                        COMPARE_NAMES.join(", ")
-                    ),
-                );
-            }
-        }
+        self.known_names(
+            "output.compare",
+            &compare,
+            &COMPARE_NAMES,
+            "reference solution",
+        );
         let effective_width = match &out.effective_width {
             Some(q) => self.q("output.effective_width", q, D::Length, R::NonNegative),
             None => 318e-6,

@@ -284,7 +284,7 @@ pub fn run_kgd(
         dt = rep.next_dt;
     }
     run.profile = fracture_profile(&sim, 0.5 * case.domain, case.confining_stress);
-    run.factorizations = sim.solver.implicit().map_or(0, |s| s.total_factorizations);
+    run.factorizations = sim.solver.factorizations();
     Ok(run)
 }
 
@@ -452,7 +452,7 @@ pub fn leakoff_dominated() -> Result<Vec<Check>, VerifyError> {
     let last = run.samples.last().copied();
     let mut out = Vec::new();
     if let Some(s) = last {
-        let limit = case.rate * s.time_s.sqrt() / (std::f64::consts::PI * 2.0 * cl);
+        let limit = crate::reference::leakoff_dominated_half_length(case.rate, cl, s.time_s);
         out.push(Check::relative(
             case_name,
             format!(
