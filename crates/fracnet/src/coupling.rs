@@ -390,57 +390,37 @@ impl Simulation {
     }
 
     /// ∂w/∂p: the hydraulic width of each element end (2e + j) per unit pressure at each
-    /// flow node, from the mechanics' current factor. `None` when the solver has no
-    /// factor (dynamic relaxation).
-    fn compliance(&self) -> Option<faer::Mat<f64>> {
-        let implicit = self.solver.implicit()?;
+    /// flow node, with the mechanics' Newton tangent at the current state (condensed onto
+    /// the network's springs: the consistent load of a unit pressure at an element end is
+    /// l/3 along the normal direction of its own spring and l/6 along the other's).
+    /// `None` with dynamic relaxation (no factor).
+    fn compliance(&mut self) -> Result<Option<faer::Mat<f64>>, MechError> {
+        let Some(implicit) = self.solver.implicit_mut() else {
+            return Ok(None);
+        };
         let net = &self.network;
-        let n = net.node_count();
-        let ndof = self.model.dof_count();
-        let mut out = faer::Mat::<f64>::zeros(2 * net.elements.len(), n);
-        // Elements touching each node, with the end (0: P, 1: Q) at the node.
-        let mut touching: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
-        for (e, el) in net.elements.iter().enumerate() {
+        let mut loads: Vec<Vec<(usize, f64)>> = vec![Vec::new(); net.node_count()];
+        let mut probes = Vec::with_capacity(2 * net.elements.len());
+        for el in &net.elements {
+            let k = el.interface as usize;
+            let length = self.model.mesh.interfaces[k].length;
             for (j, &node) in el.nodes.iter().enumerate() {
-                touching[node as usize].push((e, j));
+                for g in 0..2 {
+                    let share = length * if g == j { 1.0 / 3.0 } else { 1.0 / 6.0 };
+                    loads[node as usize].push((2 * k + g, share));
+                }
+                probes.push(2 * k + j);
             }
         }
-        const BLOCK: usize = 32;
-        for start in (0..n).step_by(BLOCK) {
-            let cols = BLOCK.min(n - start);
-            let mut b = faer::Mat::<f64>::zeros(ndof, cols);
-            for c in 0..cols {
-                for &(e, j) in &touching[start + c] {
-                    let itf = &self.model.mesh.interfaces[net.elements[e].interface as usize];
-                    // Consistent load of a unit pressure at end j: l/3 on its own node
-                    // pair, l/6 on the other.
-                    for (g, [na, nb]) in itf.nodes.iter().enumerate() {
-                        let share = itf.length * if g == j { 1.0 / 3.0 } else { 1.0 / 6.0 };
-                        for i in 0..2 {
-                            b[(2 * *na as usize + i, c)] -= share * itf.normal[i];
-                            b[(2 * *nb as usize + i, c)] += share * itf.normal[i];
-                        }
-                    }
-                }
-            }
-            let x = implicit.solve_true_tangent(&self.model, &self.state, b.as_ref())?;
-            for (e, el) in net.elements.iter().enumerate() {
-                let k = el.interface as usize;
-                for j in 0..2 {
-                    let s = 2 * k + j;
-                    let sp = &self.model.springs[s];
-                    let g = spring_kinematics(&self.model, &self.state, &self.state.u, s).0;
-                    let dw = hydraulic_width(g, self.input.min_width).1;
-                    let [a, bn] = sp.nodes.map(|v| v as usize);
-                    for c in 0..cols {
-                        out[(2 * e + j, start + c)] = dw
-                            * (sp.normal[0] * (x[(2 * bn, c)] - x[(2 * a, c)])
-                                + sp.normal[1] * (x[(2 * bn + 1, c)] - x[(2 * a + 1, c)]));
-                    }
-                }
+        let mut c = implicit.normal_compliance(&self.model, &self.state, &loads, &probes)?;
+        for (row, &s) in probes.iter().enumerate() {
+            let g = spring_kinematics(&self.model, &self.state, &self.state.u, s).0;
+            let dw = hydraulic_width(g, self.input.min_width).1;
+            for col in 0..c.ncols() {
+                c[(row, col)] *= dw;
             }
         }
-        Some(out)
+        Ok(Some(c))
     }
 
     /// Solves the step's fixed point on the current network from the current state.
@@ -496,7 +476,6 @@ impl Simulation {
         // Newton line search: the last accepted iterate, its residual norm, the step.
         let mut accepted: Option<(Vec<f64>, f64, Vec<f64>)> = None;
         let mut alpha = 1.0;
-        let mut compliance: Option<(usize, faer::Mat<f64>)> = None;
         // Newton converges in well under NEWTON_MAX_ITERATIONS when it converges at all; a
         // failing attempt is cut sooner (measured on the h = 0.5 m M-vertex case: failed
         // attempts of 400 iterations cost 100 s each).
@@ -593,21 +572,10 @@ impl Simulation {
                 });
             }
             let clock = Instant::now();
-            if let Some(s) = self.solver.implicit_mut() {
-                s.refactor_if_stale(&self.model, &self.state)?;
-            }
-            self.times.mechanics += clock.elapsed().as_secs_f64();
-            let clock = Instant::now();
-            let factorizations = self.solver.factorizations();
-            if compliance
-                .as_ref()
-                .is_none_or(|(f, _)| *f != factorizations)
-            {
-                compliance = self.compliance().map(|c| (factorizations, c));
-            }
+            let compliance = self.compliance()?;
             self.times.compliance += clock.elapsed().as_secs_f64();
-            let Some((_, c)) = &compliance else {
-                unreachable!("the implicit solver has just factorised")
+            let Some(c) = &compliance else {
+                unreachable!("Newton runs with the implicit solver only")
             };
             let clock = Instant::now();
             let mut dp = newton_step(&flow, &p, &w, c, &leak_slope, &r, floor, &is_source);

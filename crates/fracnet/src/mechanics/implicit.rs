@@ -1,169 +1,447 @@
-//! Implicit quasi-static solver.
+//! Implicit quasi-static solver: one sparse factor of the bonded mesh, the nonlinearity
+//! condensed onto the springs that can change.
 //!
-//! With every spring's regime frozen (bonded, open, sticking, sliding) the FDEM system is
-//! linear and symmetric positive definite: K Δu = r with K = Σ_e A Bᵀ D B + Σ_s (spring
-//! blocks), r = f_ext − f_int(u). The solver iterates
+//! The triangles are linear and a bonded spring is linear, so the internal force is
 //!
-//! 1. r = f_ext − f_int(u) (the same force routine as dynamic relaxation);
-//! 2. regimes at u; if they differ from those of the cached factor in more than
-//!    `REUSE_OUTDATED_SPRINGS` springs, refill K's values on the fixed sparsity pattern
-//!    and refactor (the symbolic analysis with its fill-reducing ordering is computed once
-//!    per model);
-//! 3. u += K⁻¹ r — or, when springs slide or the kept factor is out of date in a few
-//!    springs, u += J⁻¹ r by GMRES on the exact tangent J with the factor as
-//!    preconditioner (refactored if GMRES does not converge). Measured on
-//!    `scenarios/smoke.toml`: 358 → 156 factorisations and 53 → 35 s, the same steps and
-//!    iterations; with 12 springs allowed the run took another path (43 steps, 75 s);
+//! ```text
+//!   f_int(u) = K₀ u + c₀ + V φ(q),   q = Vᵀ u + offsets
+//! ```
 //!
-//! until ‖r‖ ≤ tol · ‖r(u = 0)‖: an active-set (semi-smooth Newton) loop on the contact
-//! and failure states, with a backtracking line search and the sliding-reversal cut
-//! (`slip_reversal_step`). A bonded system converges in one step; the factor is reused
-//! across load changes while no spring changes regime. K itself stays symmetric (the
-//! friction force's dependence on the normal gap is only in the exact tangent product).
+//! where K₀ is the stiffness of the fully bonded mesh, c₀ its initial-stress force, V the
+//! normal and shear directions (δ·n, δ·t of the two nodes) of the *slot* springs — the
+//! broken and cohesive ones, the only ones whose law is not the bonded one — and
+//! φ_s(q_s) = F_s(q_s) − diag(k_n, k_s) q_s the departure of a slot's law from the bonded
+//! law, a 2-vector per slot. K₀ is factorised once per model (sparse Cholesky); the
+//! Green's matrix G = Vᵀ K₀⁻¹ V of the slots is kept and grown by one back-substitution
+//! per new direction when interfaces break. Equilibrium then reduces to 2m equations in
+//! the slots' elongations (m slots):
+//!
+//! ```text
+//!   H(q) = q − q_lin + G φ(q) = 0,   q_lin = Vᵀ u_lin,  u_lin = u + K₀⁻¹ (r(u) + V φ(q(u)))
+//! ```
+//!
+//! solved by Newton on the dense (I + G Φ') with a backtracking line search; the mesh
+//! displacement follows as u = u_lin − K₀⁻¹ V φ(q). So a solve costs two sparse
+//! back-substitutions whatever the regime changes, where refactoring the whole stiffness
+//! for every change of contact state cost 52 factorisations per time step on the Table 3
+//! case. The true residual of the reconstructed u is checked, and the solve repeated
+//! from it when round-off leaves it above the tolerance.
+//!
+//! The same factor gives the tangent solves the coupling needs: J = K₀ + V Φ' Vᵀ, with
+//! Φ' each slot's tangent less the bonded one (Woodbury), and [`ImplicitSolver::normal_compliance`]
+//! the normal elongations of slots under unit normal loads on slots, entirely in the
+//! condensed space.
+//!
+//! The Newton matrix departs from the exact tangent in two documented places
+//! ([`newton_tangent`]): a closing spring keeps at least the open residual stiffness, and
+//! a sliding spring keeps 1e-3 k_s in shear, so that blocks bounded by sliding faces keep
+//! a stiffness.
 
 use super::{
-    residual, spring_kinematics, spring_law, Loads, MechError, MechModel, MechState, Regime,
-    SolveReport, SolveStart, SolverKind,
+    residual, spring_kinematics, spring_law, spring_tangent, Loads, MechError, MechModel,
+    MechState, Regime, SolveReport, SolveStart, SolverKind,
 };
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
+use faer::sparse::{Pair, SparseColMat, SymbolicSparseColMat};
+use faer::Mat;
+use std::collections::HashMap;
 
-/// The sparsity pattern and its symbolic factorisation, made once per model.
-struct Pattern {
+/// The factor of the bonded stiffness K₀ over the free degrees of freedom.
+struct Base {
     /// Equation index of each degree of freedom (`usize::MAX` for fixed ones).
-    /// Shared so that a solve can hold it while it refactors.
-    eq: std::sync::Arc<[usize]>,
+    eq: Vec<usize>,
     neq: usize,
-    symbolic: SymbolicSparseColMat<usize>,
-    argsort: Argsort<usize>,
-    llt_symbolic: SymbolicLlt<usize>,
-    /// Number of triplet slots the value loop must fill.
-    slots: usize,
-    /// Identity of the model the pattern belongs to (DOF count and spring count).
+    llt: Llt<usize, f64>,
+    /// Identity of the model the factor belongs to (DOF count and spring count).
     key: (usize, usize),
 }
 
-/// A numeric factor and the spring states it was made for.
-struct Factor {
-    regimes: Vec<Regime>,
-    epoch: u64,
-    /// Contact stiffness of each sticking or sliding spring inside the contact band (0
-    /// for the others), N/m per m.
-    band_stiffness: Vec<f64>,
-    llt: Llt<usize, f64>,
+/// The slot springs and their Green's matrix.
+struct Slots {
+    springs: Vec<usize>,
+    /// Slot position of each slot spring.
+    index: HashMap<usize, usize>,
+    /// G = Vᵀ K₀⁻¹ V, 2m × 2m: rows and columns 2i (normal) and 2i + 1 (shear) of slot i.
+    green: Mat<f64>,
 }
 
-/// Relative change of a contact-band spring's stiffness that makes the factor stale.
-/// Inside the C¹ band the stiffness rises linearly with the overlap; a factor kept while
-/// it changes turns Newton into a linearly converging iteration (measured on a
-/// pressurised flaw under 0.5 MPa closure: contraction 0.47 per iteration in the coupled
-/// loop), while refactoring for every small change costs a factorisation per iteration.
-const BAND_STIFFNESS_CHANGE: f64 = 0.1;
+impl Default for Slots {
+    fn default() -> Self {
+        Self {
+            springs: Vec::new(),
+            index: HashMap::new(),
+            green: Mat::zeros(0, 0),
+        }
+    }
+}
 
-/// Sparse-Cholesky solver with a cached factor.
+/// Sparse-Cholesky solver of the bonded mesh with the slots condensed; see the module
+/// documentation.
 #[derive(Default)]
 pub struct ImplicitSolver {
-    pattern: Option<Pattern>,
-    factor: Option<Factor>,
-    /// Factorisations over all solves.
+    base: Option<Base>,
+    slots: Slots,
+    /// Factorisations over all solves (one per model).
     pub total_factorizations: usize,
-    /// Linear solves over all solves.
+    /// Sparse back-substitutions (columns) over all solves.
     pub total_solves: usize,
 }
 
+/// Rounds of (condensed Newton, reconstruction, true residual) a solve may take.
+const ROUNDS: usize = 4;
+
+/// Slots whose directions are back-substituted together.
+const SLOT_BLOCK: usize = 64;
+
+/// Shear stiffness kept in the fallback Newton matrix for sliding springs, as a fraction
+/// of k_s. The true shear tangent of a sliding spring is zero; with zero, blocks bounded
+/// by sliding faces have no stiffness in the correction and run away. Not the default:
+/// the modified Newton iteration converges only linearly (contraction ≈ 1/3 measured on
+/// scenarios/smoke.toml, 20–38 iterations per solve, and the coupled Newton that used
+/// its compliance stalled at a balance residual of 6 times the step's volume).
+const SLIP_STIFFNESS_FRACTION: f64 = 1e-3;
+
+/// Tasks the sparse factorisation and the dense algebra split their work into, whatever
+/// the number of threads: with faer's default (one task per thread of the pool) the
+/// round-off, and so every displacement's last bits, changed between one and two threads
+/// (measured: 136 366 of 136 536 values differed on the a/48 Sneddon mesh); with a fixed
+/// split the result is the same bit for bit (`tests/reproducible.rs`).
+const FACTOR_TASKS: usize = 2;
+
+/// Degrees of freedom [2a, 2a+1, 2b, 2b+1] of spring `s` and the coefficients of its
+/// normal and shear directions on them (elongation = direction · u).
+fn directions(model: &MechModel, s: usize) -> ([usize; 4], [[f64; 4]; 2]) {
+    let sp = &model.springs[s];
+    let [a, b] = sp.nodes.map(|x| x as usize);
+    let (n, t) = (sp.normal, sp.tangent());
+    (
+        [2 * a, 2 * a + 1, 2 * b, 2 * b + 1],
+        [[-n[0], -n[1], n[0], n[1]], [-t[0], -t[1], t[0], t[1]]],
+    )
+}
+
+/// Whether spring `s` follows a law other than the bonded one (broken or cohesive).
+fn departs(state: &MechState, s: usize) -> bool {
+    state.springs[s].broken || state.springs[s].cohesive.is_some()
+}
+
+/// The tangent of spring `s`'s law at (g, sh) used in Newton corrections: the exact one
+/// ([`spring_tangent`], with the friction force's dependence on the normal gap) except
+/// that a closed broken spring keeps at least the open residual stiffness in its normal
+/// direction (the contact band's tangent vanishes at g = 0⁻), and, with `slip_stiffness`,
+/// a sliding one keeps `SLIP_STIFFNESS_FRACTION` k_s in shear (the fallback when the
+/// exact tangent is singular).
+pub fn newton_tangent(
+    model: &MechModel,
+    state: &MechState,
+    s: usize,
+    (g, sh): (f64, f64),
+    slip_stiffness: bool,
+) -> [[f64; 2]; 2] {
+    let mut m = spring_tangent(model, state, s, g, sh);
+    let sp = &model.springs[s];
+    if state.springs[s].broken && g < 0.0 {
+        let eps = model.settings.open_stiffness_fraction;
+        m[0][0] = m[0][0].max(eps * sp.kn);
+        if slip_stiffness && spring_law(model, state, s, g, sh).2 == Regime::Slip {
+            m[1][1] += SLIP_STIFFNESS_FRACTION * sp.ks;
+        }
+    }
+    m
+}
+
 impl ImplicitSolver {
-    fn ensure_pattern(&mut self, model: &MechModel) -> Result<(), MechError> {
+    fn ensure_base(&mut self, model: &MechModel) -> Result<(), MechError> {
         let key = (model.dof_count(), model.springs.len());
-        if self.pattern.as_ref().is_none_or(|p| p.key != key) {
-            self.factor = None;
-            self.pattern = Some(build_pattern(model)?);
+        if self.base.as_ref().is_none_or(|b| b.key != key) {
+            self.slots = Slots::default();
+            self.base = Some(factor_bonded(model)?);
+            self.total_factorizations += 1;
         }
         Ok(())
     }
 
-    /// Regimes of all springs at `state.u`.
-    fn regimes(model: &MechModel, state: &MechState) -> Vec<Regime> {
-        (0..model.springs.len())
-            .map(|s| {
-                let (g, sh) = spring_kinematics(model, state, &state.u, s);
-                spring_law(model, state, s, g, sh).2
-            })
-            .collect()
+    /// K₀⁻¹ B for B over all degrees of freedom (columns), the result over all of them
+    /// (zero at fixed ones).
+    fn base_solve(&mut self, b: faer::MatRef<'_, f64>) -> Mat<f64> {
+        let base = self.base.as_ref().expect("base factor");
+        self.total_solves += b.ncols();
+        let mut rhs = Mat::<f64>::zeros(base.neq, b.ncols());
+        for j in 0..b.ncols() {
+            for (i, &e) in base.eq.iter().enumerate() {
+                if e != usize::MAX {
+                    rhs[(e, j)] = b[(i, j)];
+                }
+            }
+        }
+        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+        let x = base.llt.solve(&rhs);
+        let mut out = Mat::<f64>::zeros(b.nrows(), b.ncols());
+        for j in 0..b.ncols() {
+            for (i, &e) in base.eq.iter().enumerate() {
+                if e != usize::MAX {
+                    out[(i, j)] = x[(e, j)];
+                }
+            }
+        }
+        out
     }
 
-    /// Makes the cached factor the tangent at `state` unless it already is (same
-    /// regimes and stiffness epoch, contact-band stiffnesses within
-    /// `BAND_STIFFNESS_CHANGE`). Returns whether it factorised.
-    pub fn refactor_if_stale(
+    /// K₀⁻¹ r for one vector.
+    fn base_solve_vec(&mut self, r: &[f64]) -> Vec<f64> {
+        let x = self.base_solve(faer::ColRef::from_slice(r).as_mat());
+        (0..r.len()).map(|i| x[(i, 0)]).collect()
+    }
+
+    /// Makes every spring that departs from the bonded law, and every spring of `extra`,
+    /// a slot (new columns of G by block back-substitution).
+    fn ensure_slots(
         &mut self,
         model: &MechModel,
         state: &MechState,
-    ) -> Result<bool, MechError> {
-        Ok(self.refresh(model, state, 0)?.0)
-    }
-
-    /// Like [`Self::refactor_if_stale`], but keeps a factor that differs from the tangent
-    /// at `state` in at most `reuse` springs (same stiffness epoch). Returns whether it
-    /// factorised, how many springs the kept factor has out of date, and the regimes at
-    /// `state`.
-    fn refresh(
-        &mut self,
-        model: &MechModel,
-        state: &MechState,
-        reuse: usize,
-    ) -> Result<(bool, usize, Vec<Regime>), MechError> {
-        self.ensure_pattern(model)?;
-        let regimes = Self::regimes(model, state);
-        let band: Vec<f64> = (0..model.springs.len())
-            .map(|s| match regimes[s] {
-                Regime::Stick | Regime::Slip => {
-                    let sp = &model.springs[s];
-                    let (g, _) = spring_kinematics(model, state, &state.u, s);
-                    let b = super::contact_band(model, sp);
-                    if g >= -b {
-                        super::contact_stiffness(sp.kn, g, b)
-                    } else {
-                        0.0
+        extra: &[usize],
+    ) -> Result<(), MechError> {
+        self.ensure_base(model)?;
+        let mut new: Vec<usize> = (0..model.springs.len())
+            .filter(|&s| departs(state, s))
+            .chain(extra.iter().copied())
+            .filter(|s| !self.slots.index.contains_key(s))
+            .collect();
+        new.sort_unstable();
+        new.dedup();
+        if new.is_empty() {
+            return Ok(());
+        }
+        let old = self.slots.springs.len();
+        let total = old + new.len();
+        let mut green = Mat::<f64>::zeros(2 * total, 2 * total);
+        for j in 0..2 * old {
+            for i in 0..2 * old {
+                green[(i, j)] = self.slots.green[(i, j)];
+            }
+        }
+        for (k, &s) in new.iter().enumerate() {
+            self.slots.index.insert(s, old + k);
+            self.slots.springs.push(s);
+        }
+        let ndof = model.dof_count();
+        let dirs: Vec<([usize; 4], [[f64; 4]; 2])> = self
+            .slots
+            .springs
+            .iter()
+            .map(|&s| directions(model, s))
+            .collect();
+        for chunk in (old..total).collect::<Vec<_>>().chunks(SLOT_BLOCK) {
+            let mut b = Mat::<f64>::zeros(ndof, 2 * chunk.len());
+            for (c, &slot) in chunk.iter().enumerate() {
+                let (dofs, v) = &dirs[slot];
+                for d in 0..2 {
+                    for (i, &dof) in dofs.iter().enumerate() {
+                        b[(dof, 2 * c + d)] += v[d][i];
                     }
                 }
-                _ => 0.0,
-            })
-            .collect();
-        let outdated = self.factor.as_ref().and_then(|f| {
-            (f.epoch == state.stiffness_epoch).then(|| {
-                (0..regimes.len())
-                    .filter(|&s| {
-                        let (a, b) = (f.band_stiffness[s], band[s]);
-                        f.regimes[s] != regimes[s]
-                            || (a - b).abs() > BAND_STIFFNESS_CHANGE * a.abs().max(b.abs())
-                    })
-                    .count()
-            })
-        });
-        if let Some(count) = outdated.filter(|&c| c <= reuse) {
-            return Ok((false, count, regimes));
+            }
+            let z = self.base_solve(b.as_ref());
+            for (c, &slot) in chunk.iter().enumerate() {
+                for d in 0..2 {
+                    let col = 2 * slot + d;
+                    for (row_slot, (dofs, v)) in dirs.iter().enumerate() {
+                        for e in 0..2 {
+                            let value: f64 =
+                                (0..4).map(|i| v[e][i] * z[(dofs[i], 2 * c + d)]).sum();
+                            green[(2 * row_slot + e, col)] = value;
+                            if row_slot < old {
+                                green[(col, 2 * row_slot + e)] = value;
+                            }
+                        }
+                    }
+                }
+            }
         }
-        let pattern = self.pattern.as_ref().unwrap();
-        let values = stiffness_values(model, state, &regimes, pattern);
-        let k = SparseColMat::<usize, f64>::new_from_argsort(
-            pattern.symbolic.clone(),
-            &pattern.argsort,
-            &values,
-        )
-        .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
-        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        let llt =
-            Llt::try_new_with_symbolic(pattern.llt_symbolic.clone(), k.as_ref(), faer::Side::Lower)
-                .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
-        self.factor = Some(Factor {
-            regimes: regimes.clone(),
-            epoch: state.stiffness_epoch,
-            band_stiffness: band,
-            llt,
-        });
-        self.total_factorizations += 1;
-        Ok((true, 0, regimes))
+        // The new block is filled column by column; make it exactly symmetric.
+        for j in 2 * old..2 * total {
+            for i in 2 * old..j {
+                let v = 0.5 * (green[(i, j)] + green[(j, i)]);
+                green[(i, j)] = v;
+                green[(j, i)] = v;
+            }
+        }
+        self.slots.green = green;
+        Ok(())
+    }
+
+    /// Elongations (g, s) of the slots at `u`, interleaved.
+    fn coordinates(&self, model: &MechModel, state: &MechState, u: &[f64]) -> Vec<f64> {
+        let mut q = Vec::with_capacity(2 * self.slots.springs.len());
+        for &s in &self.slots.springs {
+            let (g, sh) = spring_kinematics(model, state, u, s);
+            q.push(g);
+            q.push(sh);
+        }
+        q
+    }
+
+    /// φ(q): each slot's force less the bonded law's, interleaved (F_n, F_s), N/m.
+    fn departure(&self, model: &MechModel, state: &MechState, q: &[f64]) -> Vec<f64> {
+        let mut phi = Vec::with_capacity(q.len());
+        for (i, &s) in self.slots.springs.iter().enumerate() {
+            let sp = &model.springs[s];
+            let (g, sh) = (q[2 * i], q[2 * i + 1]);
+            let (fnn, fs, _) = spring_law(model, state, s, g, sh);
+            phi.push(fnn - sp.kn * g);
+            phi.push(fs - sp.ks * sh);
+        }
+        phi
+    }
+
+    /// V x over all degrees of freedom, for x interleaved per slot.
+    fn spread(&self, model: &MechModel, x: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; model.dof_count()];
+        for (i, &s) in self.slots.springs.iter().enumerate() {
+            let (dofs, v) = directions(model, s);
+            for (k, &dof) in dofs.iter().enumerate() {
+                out[dof] += v[0][k] * x[2 * i] + v[1][k] * x[2 * i + 1];
+            }
+        }
+        out
+    }
+
+    /// G x.
+    fn green_times(&self, x: &[f64]) -> Vec<f64> {
+        let g = &self.slots.green;
+        let mut out = vec![0.0; x.len()];
+        for (j, &xj) in x.iter().enumerate() {
+            if xj != 0.0 {
+                let col = g.col(j);
+                for (o, gij) in out.iter_mut().zip(col.iter()) {
+                    *o += gij * xj;
+                }
+            }
+        }
+        out
+    }
+
+    /// The dense Newton matrix I + G Φ'(q), Φ' the slots' [`newton_tangent`] less the
+    /// bonded stiffness.
+    fn newton_matrix(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        q: &[f64],
+        slip_stiffness: bool,
+    ) -> Mat<f64> {
+        let m2 = q.len();
+        let g = &self.slots.green;
+        let mut a = Mat::<f64>::identity(m2, m2);
+        for (i, &s) in self.slots.springs.iter().enumerate() {
+            let sp = &model.springs[s];
+            let mut d = newton_tangent(model, state, s, (q[2 * i], q[2 * i + 1]), slip_stiffness);
+            d[0][0] -= sp.kn;
+            d[1][1] -= sp.ks;
+            for c in 0..2 {
+                let (w0, w1) = (d[0][c], d[1][c]);
+                if w0 == 0.0 && w1 == 0.0 {
+                    continue;
+                }
+                for r in 0..m2 {
+                    a[(r, 2 * i + c)] += g[(r, 2 * i)] * w0 + g[(r, 2 * i + 1)] * w1;
+                }
+            }
+        }
+        a
+    }
+
+    /// The force residual of the displacement a condensed iterate q stands for,
+    /// u(q) = u_lin − K₀⁻¹ V φ(q): its slots' elongations are q − H, so its residual is
+    /// V (φ(q) − φ(q − H)). Returns (‖that‖₂, H, φ(q)).
+    fn condensed_residual(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        q: &[f64],
+        q_lin: &[f64],
+    ) -> (f64, Vec<f64>, Vec<f64>) {
+        let phi = self.departure(model, state, q);
+        let gphi = self.green_times(&phi);
+        let h: Vec<f64> = (0..q.len()).map(|i| q[i] - q_lin[i] + gphi[i]).collect();
+        let actual: Vec<f64> = q.iter().zip(&h).map(|(a, b)| a - b).collect();
+        let phi_actual = self.departure(model, state, &actual);
+        let diff: Vec<f64> = phi.iter().zip(&phi_actual).map(|(a, b)| a - b).collect();
+        let r = self.spread(model, &diff);
+        (super::norm2(&r), h, phi)
+    }
+
+    /// Newton on H(q) = 0 from `q` with a backtracking line search on the condensed
+    /// residual; returns the iterate with residual ≤ `target` (and the iterations), or
+    /// the last one when `max_iterations` run out.
+    fn condensed_newton(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        mut q: Vec<f64>,
+        q_lin: &[f64],
+        target: f64,
+        max_iterations: usize,
+    ) -> (Vec<f64>, Vec<f64>, usize, f64) {
+        let (mut rn, mut h, mut phi) = self.condensed_residual(model, state, &q, q_lin);
+        for it in 0..max_iterations {
+            if rn <= target || q.is_empty() {
+                return (q, phi, it, rn);
+            }
+            let Some(dq) = [false, true]
+                .into_iter()
+                .map(|stiff| {
+                    let a = self.newton_matrix(model, state, &q, stiff);
+                    dense_solve(a, &h)
+                })
+                .find(|dq| dq.iter().all(|d| d.is_finite()))
+            else {
+                return (q, phi, it, rn);
+            };
+            let mut alpha = self.slip_reversal_step(model, state, &q, &dq);
+            let base = q.clone();
+            for attempt in 0..7 {
+                q = base.iter().zip(&dq).map(|(b, d)| b + alpha * d).collect();
+                let trial = self.condensed_residual(model, state, &q, q_lin);
+                if trial.0 < (1.0 - 1e-4 * alpha) * rn || trial.0 <= target || attempt == 6 {
+                    (rn, h, phi) = trial;
+                    break;
+                }
+                alpha *= 0.5;
+            }
+        }
+        (q, phi, max_iterations, rn)
+    }
+
+    /// Longest fraction of the correction `dq` that takes no sliding slot past the centre
+    /// of its stick cone. A sliding spring's tangent has (almost) no shear stiffness, so
+    /// the correction can carry it through the cone (width 2 μ|F_n|/k_s, 1e-7 m for a
+    /// shut flaw under 40 MPa) into sliding the other way: measured on the pumped Table 3
+    /// flaws, the friction force of one spring flipped ±4e5 N/m on every iteration and the
+    /// residual 2-cycled at 1e-2 of the load for 100 iterations. Stopped at the centre, the
+    /// spring is next iterated as sticking, with its true stiffness.
+    fn slip_reversal_step(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        q: &[f64],
+        dq: &[f64],
+    ) -> f64 {
+        let mut alpha = 1.0f64;
+        for (i, &s) in self.slots.springs.iter().enumerate() {
+            let (g, sh) = (q[2 * i], q[2 * i + 1]);
+            if spring_law(model, state, s, g, sh).2 != Regime::Slip {
+                continue;
+            }
+            let slip = state.springs[s].slip;
+            let t0 = sh - slip;
+            let t1 = sh + dq[2 * i + 1] - slip;
+            if t0 * t1 < 0.0 {
+                alpha = alpha.min(t0 / (t0 - t1));
+            }
+        }
+        alpha
     }
 
     /// Solves for equilibrium; see the module documentation.
@@ -176,12 +454,12 @@ impl ImplicitSolver {
         let n = model.dof_count();
         let start = SolveStart::new(model, state, loads, model.settings.implicit_tolerance);
         let (f_ext, target, reference) = (&start.f_ext, start.target, start.reference);
+        let factorizations_before = self.total_factorizations;
+        self.ensure_slots(model, state, &[])?;
         let mut r = vec![0.0; n];
-        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        self.ensure_pattern(model)?;
-        let mut factorizations = 0;
+        let mut iterations = 0;
         let mut rel = f64::INFINITY;
-        for it in 0..=model.settings.implicit_max_iterations {
+        for _round in 0..=ROUNDS {
             let rn = residual(model, state, &state.u, f_ext, &mut r);
             rel = rn / reference;
             if !rn.is_finite() {
@@ -189,286 +467,164 @@ impl ImplicitSolver {
                 return Err(MechError::NonFinite {
                     dof,
                     node: dof / 2,
-                    iterations: it,
+                    iterations,
                 });
             }
             if rn <= target {
-                return Ok(start.report(it, rn, factorizations));
+                let factorizations = self.total_factorizations - factorizations_before;
+                return Ok(start.report(iterations, rn, factorizations));
             }
-            if it == model.settings.implicit_max_iterations {
+            if iterations >= model.settings.implicit_max_iterations {
                 break;
             }
-            let (mut fresh, mut outdated, regimes) =
-                self.refresh(model, state, REUSE_OUTDATED_SPRINGS)?;
-            let pattern = self.pattern.as_ref().unwrap();
-            let (eq, neq) = (std::sync::Arc::clone(&pattern.eq), pattern.neq);
-            let eq = &eq[..];
-            let sliding = regimes.contains(&Regime::Slip);
-            let mut du: Option<Vec<f64>> = None;
-            while du.is_none() {
-                if fresh {
-                    factorizations += 1;
-                }
-                let llt = &self.factor.as_ref().unwrap().llt;
-                du = if sliding || outdated > 0 {
-                    // K leaves out the friction force's dependence on the normal gap,
-                    // and with it Newton's quadratic convergence; with many sliding
-                    // springs the plain iteration u += K⁻¹ r cycles (measured: a 3-cycle
-                    // at ‖r‖ ≈ 0.1 of the load on a pumped flaw with four sliding
-                    // springs). GMRES on the exact tangent with K as preconditioner gives
-                    // the Newton correction.
-                    // A factor kept out of date (`REUSE_OUTDATED_SPRINGS`) preconditions
-                    // the same iteration; refactored when GMRES does not converge with it.
-                    let (k, solves) = newton_krylov(model, state, &r, eq, neq, llt);
-                    self.total_solves += solves;
-                    if k.relative_residual > KRYLOV_TOLERANCE && outdated > 0 {
-                        self.refactor_if_stale(model, state)?;
-                        (fresh, outdated) = (true, 0);
-                        None
-                    } else {
-                        Some(k.x)
-                    }
-                } else {
-                    self.total_solves += 1;
-                    let mut rhs = faer::Col::<f64>::zeros(neq);
-                    for i in 0..n {
-                        if eq[i] != usize::MAX {
-                            rhs[eq[i]] = r[i];
-                        }
-                    }
-                    let x = llt.solve(&rhs);
-                    Some((0..neq).map(|i| x[i]).collect())
-                };
-            }
-            let du = du.unwrap();
-            // Backtracking line search on ‖r‖: a full step is taken when it reduces the
-            // residual; otherwise the step is halved (up to 6 times). Piecewise-linear
-            // contact laws can make full Newton steps cycle between two regime sets.
-            let base = state.u.clone();
-            // A sliding spring is not carried through its stick cone (`slip_reversal_step`).
-            let mut alpha = slip_reversal_step(model, state, &regimes, eq, &du);
-            for attempt in 0..7 {
-                for i in 0..n {
-                    state.u[i] = if eq[i] != usize::MAX {
-                        base[i] + alpha * du[eq[i]]
-                    } else {
-                        base[i]
-                    };
-                }
-                if attempt == 6 {
-                    break;
-                }
-                let trial = residual(model, state, &state.u, f_ext, &mut r);
-                if trial < (1.0 - 1e-4 * alpha) * rn || trial <= target {
-                    break;
-                }
-                alpha *= 0.5;
+            // The bonded mesh's response to the residual with the slots' departures
+            // held at their current values.
+            let q0 = self.coordinates(model, state, &state.u);
+            let phi0 = self.departure(model, state, &q0);
+            let spread0 = self.spread(model, &phi0);
+            let rhs: Vec<f64> = r.iter().zip(&spread0).map(|(a, b)| a + b).collect();
+            let du = self.base_solve_vec(&rhs);
+            let u_lin: Vec<f64> = state.u.iter().zip(&du).map(|(a, b)| a + b).collect();
+            let q_lin = self.coordinates(model, state, &u_lin);
+            let (_, phi, its, _) = self.condensed_newton(
+                model,
+                state,
+                q0,
+                &q_lin,
+                0.5 * target,
+                model.settings.implicit_max_iterations - iterations,
+            );
+            iterations += its.max(1);
+            let back = self.base_solve_vec(&self.spread(model, &phi));
+            for i in 0..n {
+                state.u[i] = u_lin[i] - back[i];
             }
         }
         Err(MechError::NotConverged {
             solver: SolverKind::Implicit,
-            iterations: model.settings.implicit_max_iterations,
+            iterations,
             residual: rel,
         })
     }
-}
 
-/// J v on the free DOFs (`eq` maps DOFs to equations), with two full-size buffers.
-fn free_tangent_product(
-    model: &MechModel,
-    state: &MechState,
-    eq: &[usize],
-    v: &[f64],
-    out: &mut [f64],
-    (vf, jv): &mut (Vec<f64>, Vec<f64>),
-) {
-    for (i, &e) in eq.iter().enumerate() {
-        vf[i] = if e != usize::MAX { v[e] } else { 0.0 };
+    /// Makes sure the factor and the slots of `state` exist (the slots grow when
+    /// interfaces break). Returns whether it factorised.
+    pub fn refactor_if_stale(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+    ) -> Result<bool, MechError> {
+        let before = self.total_factorizations;
+        self.ensure_slots(model, state, &[])?;
+        Ok(self.total_factorizations > before)
     }
-    super::tangent_product(model, state, &state.u, vf, jv);
-    for (i, &e) in eq.iter().enumerate() {
-        if e != usize::MAX {
-            out[e] = jv[i];
-        }
-    }
-}
 
-/// Longest fraction of the Newton correction `du` (free DOFs) that takes no sliding spring
-/// past the centre of its stick cone. A sliding spring's tangent has no shear stiffness,
-/// so the correction can carry it through the cone (width 2 μ|F_n|/k_s, 1e-7 m for a
-/// shut flaw under 40 MPa) into sliding the other way: measured on the pumped Table 3
-/// flaws, the friction force of one spring flipped ±4e5 N/m on every iteration and the
-/// residual 2-cycled at 1e-2 of the load for 100 iterations. Stopped at the centre, the
-/// spring is next iterated as sticking, with its true stiffness.
-fn slip_reversal_step(
-    model: &MechModel,
-    state: &MechState,
-    regimes: &[Regime],
-    eq: &[usize],
-    du: &[f64],
-) -> f64 {
-    let mut moved = state.u.clone();
-    for (i, &e) in eq.iter().enumerate() {
-        if e != usize::MAX {
-            moved[i] += du[e];
-        }
-    }
-    let mut alpha = 1.0f64;
-    for (s, r) in regimes.iter().enumerate() {
-        if *r != Regime::Slip {
-            continue;
-        }
-        let slip = state.springs[s].slip;
-        let t0 = spring_kinematics(model, state, &state.u, s).1 - slip;
-        let t1 = spring_kinematics(model, state, &moved, s).1 - slip;
-        if t0 * t1 < 0.0 {
-            alpha = alpha.min(t0 / (t0 - t1));
-        }
-    }
-    alpha
-}
-
-/// Springs whose stiffness may be out of date in a kept factor during an equilibrium
-/// iteration (GMRES on the exact tangent, the kept factor as preconditioner, converges in
-/// about one iteration per changed stiffness entry); more, and the tangent is refactored.
-const REUSE_OUTDATED_SPRINGS: usize = 4;
-
-/// GMRES iterations allowed per Newton correction, and the relative residual they aim for.
-const KRYLOV_ITERATIONS: usize = 30;
-const KRYLOV_TOLERANCE: f64 = 1e-4;
-
-/// The Newton correction J du = r (restricted to free DOFs) by GMRES with the factor of K
-/// as right preconditioner and the exact tangent product J v (`tangent_product`: K plus
-/// the friction–normal coupling of sliding springs). Finite differences of the residual
-/// were tried first: with a step √ε_mach ‖u‖ they straddle the kinks of barely closed or
-/// barely sliding springs (gaps of 1e-11 m against a step of 1e-10 m) and Newton then
-/// crept at 0.7 % per iteration (measured on a pumped flaw at ‖r‖ = 7e-9 of the load).
-/// Returns the correction and the number of factor solves.
-fn newton_krylov(
-    model: &MechModel,
-    state: &MechState,
-    r0: &[f64],
-    eq: &[usize],
-    neq: usize,
-    llt: &Llt<usize, f64>,
-) -> (super::krylov::Krylov, usize) {
-    let n = r0.len();
-    let mut b = vec![0.0; neq];
-    for i in 0..n {
-        if eq[i] != usize::MAX {
-            b[eq[i]] = r0[i];
-        }
-    }
-    let mut buffers = (vec![0.0; n], vec![0.0; n]);
-    let mut solves = 0;
-    let apply =
-        |v: &[f64], out: &mut [f64]| free_tangent_product(model, state, eq, v, out, &mut buffers);
-    let precondition = |v: &[f64]| {
-        solves += 1;
-        let x = llt.solve(faer::Col::<f64>::from_fn(neq, |i| v[i]));
-        (0..neq).map(|i| x[i]).collect::<Vec<f64>>()
-    };
-    let k = super::krylov::gmres(apply, precondition, &b, KRYLOV_TOLERANCE, KRYLOV_ITERATIONS);
-    (k, solves)
-}
-
-impl ImplicitSolver {
-    /// Solves J X = B with the true tangent J at `state` (`tangent_product`): the factor's
-    /// solution when no spring slides (then K is J up to the contact-band refresh rule),
-    /// otherwise each column by GMRES preconditioned with the factor. Same conventions as
-    /// [`Self::solve_tangent`].
-    pub fn solve_true_tangent(
-        &self,
+    /// Solves J X = B with the Newton tangent J = K₀ + V Φ' Vᵀ at `state` (Woodbury:
+    /// Vᵀ X = (I + G Φ')⁻¹ Vᵀ K₀⁻¹ B, X = K₀⁻¹ (B − V Φ' Vᵀ X)). B and X run over all
+    /// degrees of freedom: rows of fixed ones are ignored in B and zero in X.
+    pub fn solve_tangent(
+        &mut self,
         model: &MechModel,
         state: &MechState,
         b: faer::MatRef<'_, f64>,
-    ) -> Option<faer::Mat<f64>> {
-        let factor = self.factor.as_ref()?;
-        if !factor.regimes.contains(&Regime::Slip) {
-            return self.solve_tangent(b);
+    ) -> Result<Mat<f64>, MechError> {
+        self.ensure_slots(model, state, &[])?;
+        let y = self.base_solve(b);
+        let m2 = 2 * self.slots.springs.len();
+        if m2 == 0 {
+            return Ok(y);
         }
-        let pattern = self.pattern.as_ref()?;
-        let (eq, neq, n) = (&pattern.eq, pattern.neq, b.nrows());
-        let mut out = faer::Mat::<f64>::zeros(n, b.ncols());
-        let mut buffers = (vec![0.0; n], vec![0.0; n]);
+        let q = self.coordinates(model, state, &state.u);
+        let a = self.newton_matrix(model, state, &q, false);
+        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+        let lu = a.partial_piv_lu();
+        let mut vy = Mat::<f64>::zeros(m2, b.ncols());
+        for (i, &s) in self.slots.springs.iter().enumerate() {
+            let (dofs, v) = directions(model, s);
+            for j in 0..b.ncols() {
+                for d in 0..2 {
+                    vy[(2 * i + d, j)] = (0..4).map(|k| v[d][k] * y[(dofs[k], j)]).sum();
+                }
+            }
+        }
+        let c = lu.solve(&vy);
+        let mut correction = Mat::<f64>::zeros(b.nrows(), b.ncols());
         for j in 0..b.ncols() {
-            let mut rhs = vec![0.0; neq];
-            for i in 0..n {
-                if eq[i] != usize::MAX {
-                    rhs[eq[i]] = b[(i, j)];
+            let mut phi_c = vec![0.0; m2];
+            for (i, &s) in self.slots.springs.iter().enumerate() {
+                let sp = &model.springs[s];
+                let mut d = newton_tangent(model, state, s, (q[2 * i], q[2 * i + 1]), false);
+                d[0][0] -= sp.kn;
+                d[1][1] -= sp.ks;
+                for r in 0..2 {
+                    phi_c[2 * i + r] = d[r][0] * c[(2 * i, j)] + d[r][1] * c[(2 * i + 1, j)];
                 }
             }
-            let apply = |v: &[f64], o: &mut [f64]| {
-                free_tangent_product(model, state, eq, v, o, &mut buffers)
-            };
-            let precondition = |v: &[f64]| {
-                let x = factor.llt.solve(faer::Col::<f64>::from_fn(neq, |i| v[i]));
-                (0..neq).map(|i| x[i]).collect::<Vec<f64>>()
-            };
-            let k = super::krylov::gmres(
-                apply,
-                precondition,
-                &rhs,
-                KRYLOV_TOLERANCE,
-                KRYLOV_ITERATIONS,
-            );
-            for i in 0..n {
-                if eq[i] != usize::MAX {
-                    out[(i, j)] = k.x[eq[i]];
-                }
+            let spread = self.spread(model, &phi_c);
+            for (i, v) in spread.into_iter().enumerate() {
+                correction[(i, j)] = v;
             }
         }
-        Some(out)
+        let back = self.base_solve(correction.as_ref());
+        Ok(Mat::<f64>::from_fn(b.nrows(), b.ncols(), |i, j| {
+            y[(i, j)] - back[(i, j)]
+        }))
     }
 
-    /// Solves K X = B with the factor of the last solve (the tangent at its final
-    /// regimes, contact-band stiffnesses to `BAND_STIFFNESS_CHANGE`).
-    /// B and X run over all degrees of freedom: rows of fixed ones are ignored in B and
-    /// zero in X. `None` before the first factorisation.
-    pub fn solve_tangent(&self, b: faer::MatRef<'_, f64>) -> Option<faer::Mat<f64>> {
-        let pattern = self.pattern.as_ref()?;
-        let llt = &self.factor.as_ref()?.llt;
-        let eq = &pattern.eq;
-        let mut rhs = faer::Mat::<f64>::zeros(pattern.neq, b.ncols());
-        for j in 0..b.ncols() {
-            for (i, &e) in eq.iter().enumerate() {
-                if e != usize::MAX {
-                    rhs[(e, j)] = b[(i, j)];
-                }
-            }
-        }
+    /// Normal elongations of the springs `probes` under the loads `loads` (column c:
+    /// forces Σ w · (normal direction of spring s) for (s, w) in `loads[c]`, N/m per unit
+    /// value), with the Newton tangent at `state`: entry (p, c) = n_pᵀ J⁻¹ b_c, m per
+    /// unit value. All in the condensed space (the springs become slots):
+    /// Vᵀ J⁻¹ V β = (I + G Φ')⁻¹ G β.
+    pub fn normal_compliance(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+        loads: &[Vec<(usize, f64)>],
+        probes: &[usize],
+    ) -> Result<Mat<f64>, MechError> {
+        let mut extra: Vec<usize> = loads.iter().flatten().map(|&(s, _)| s).collect();
+        extra.extend_from_slice(probes);
+        self.ensure_slots(model, state, &extra)?;
+        let m2 = 2 * self.slots.springs.len();
+        let q = self.coordinates(model, state, &state.u);
+        let a = self.newton_matrix(model, state, &q, false);
         faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        let x = llt.solve(&rhs);
-        let mut out = faer::Mat::<f64>::zeros(b.nrows(), b.ncols());
-        for j in 0..b.ncols() {
-            for (i, &e) in eq.iter().enumerate() {
-                if e != usize::MAX {
-                    out[(i, j)] = x[(e, j)];
+        let lu = a.partial_piv_lu();
+        let g = &self.slots.green;
+        let mut gb = Mat::<f64>::zeros(m2, loads.len());
+        for (c, load) in loads.iter().enumerate() {
+            for &(s, w) in load {
+                let col = 2 * self.slots.index[&s];
+                for r in 0..m2 {
+                    gb[(r, c)] += w * g[(r, col)];
                 }
             }
         }
-        Some(out)
+        let y = lu.solve(&gb);
+        Ok(Mat::<f64>::from_fn(probes.len(), loads.len(), |p, c| {
+            y[(2 * self.slots.index[&probes[p]], c)]
+        }))
+    }
+
+    /// Springs currently condensed (slots).
+    pub fn slot_count(&self) -> usize {
+        self.slots.springs.len()
     }
 }
 
-/// Tasks the sparse factorisation splits its work into, whatever the number of threads:
-/// with faer's default (one task per thread of the pool) the round-off, and so every
-/// displacement's last bits, changed between one and two threads (measured: 136 366 of
-/// 136 536 values differed on the a/48 Sneddon mesh); with a fixed split the result is the
-/// same bit for bit (`tests/reproducible.rs`).
-const FACTOR_TASKS: usize = 2;
+/// −A⁻¹ h by dense LU with partial pivoting (non-finite entries when A is singular).
+fn dense_solve(a: Mat<f64>, h: &[f64]) -> Vec<f64> {
+    faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+    let lu = a.partial_piv_lu();
+    let rhs = Mat::<f64>::from_fn(h.len(), 1, |i, _| -h[i]);
+    let x = lu.solve(&rhs);
+    (0..h.len()).map(|i| x[(i, 0)]).collect()
+}
 
-/// Shear stiffness kept in K for sliding springs, as a fraction of k_s.
-const SLIP_STIFFNESS_FRACTION: f64 = 1e-3;
-
-/// Calls `emit(row, col, value)` for every lower-triangle entry of K in a fixed order;
-/// `regimes` gives the spring stiffness (None: unit values for the pattern only).
-fn for_each_entry(
-    model: &MechModel,
-    eq: &[usize],
-    springs: Option<(&MechState, &[Regime])>,
-    mut emit: impl FnMut(usize, usize, f64),
-) {
+/// Calls `emit(row, col, value)` for every lower-triangle entry of the bonded stiffness
+/// K₀ in a fixed order.
+fn for_each_entry(model: &MechModel, eq: &[usize], mut emit: impl FnMut(usize, usize, f64)) {
     let mut put = |i: usize, j: usize, v: f64| {
         let (ri, rj) = (eq[i], eq[j]);
         if ri == usize::MAX || rj == usize::MAX {
@@ -488,48 +644,22 @@ fn for_each_entry(
             }
         }
     }
-    let eps = model.settings.open_stiffness_fraction;
     for (s, sp) in model.springs.iter().enumerate() {
-        let contact_kn = |st: &MechState| {
-            let (g, _) = spring_kinematics(model, st, &st.u, s);
-            super::contact_stiffness(sp.kn, g, super::contact_band(model, sp)).max(eps * sp.kn)
-        };
-        let (kn, ks) = match springs.map(|(st, r)| (st, r[s])) {
-            None | Some((_, Regime::Bonded)) => (sp.kn, sp.ks),
-            Some((st, Regime::Stick)) => (contact_kn(st), sp.ks),
-            Some((_, Regime::Open)) => (eps * sp.kn, eps * sp.ks),
-            // Sliding: the friction force is known from the normal force, so the true
-            // shear tangent is zero. K keeps 1e-3 k_s: with zero, blocks bounded by
-            // sliding faces have no stiffness and run away; with the full k_s (500× the
-            // elements' stiffness) the iteration contracts by only ~0.2 % per step; at
-            // 1e-3 k_s the contraction factor is about k/(k + K_elements) ≈ 1/3.
-            Some((st, Regime::Slip)) => (contact_kn(st), SLIP_STIFFNESS_FRACTION * sp.ks),
-            Some((st, Regime::Cohesive | Regime::Softening)) => {
-                // The zone is linear within a solve: secant stiffness in tension, the
-                // contact penalty in compression.
-                let (g, _) = spring_kinematics(model, st, &st.u, s);
-                let cz = st.springs[s]
-                    .cohesive
-                    .as_deref()
-                    .expect("cohesive regime has a zone");
-                let ratio = cz.normal(sp.kn, g).1.max(eps);
-                (if g > 0.0 { ratio * sp.kn } else { sp.kn }, ratio * sp.ks)
-            }
-        };
-        let (nv, tv) = (sp.normal, sp.tangent());
-        let m = |i: usize, j: usize| kn * nv[i] * nv[j] + ks * tv[i] * tv[j];
-        let [a, b] = sp.nodes.map(|x| x as usize);
-        let dofs = [2 * a, 2 * a + 1, 2 * b, 2 * b + 1];
+        let (dofs, v) = directions(model, s);
         for r in 0..4 {
             for c in 0..=r {
-                let sign = if (r < 2) == (c < 2) { 1.0 } else { -1.0 };
-                put(dofs[r], dofs[c], sign * m(r % 2, c % 2));
+                put(
+                    dofs[r],
+                    dofs[c],
+                    sp.kn * v[0][r] * v[0][c] + sp.ks * v[1][r] * v[1][c],
+                );
             }
         }
     }
 }
 
-fn build_pattern(model: &MechModel) -> Result<Pattern, MechError> {
+/// Factorises the bonded stiffness K₀ (pattern, fill-reducing ordering, numeric factor).
+fn factor_bonded(model: &MechModel) -> Result<Base, MechError> {
     let n = model.dof_count();
     let mut eq = vec![0usize; n];
     let mut next = 0;
@@ -542,53 +672,65 @@ fn build_pattern(model: &MechModel) -> Result<Pattern, MechError> {
         }
     }
     let mut pairs = Vec::new();
-    for_each_entry(model, &eq, None, |r, c, _| {
-        pairs.push(Pair { row: r, col: c })
+    let mut values = Vec::new();
+    for_each_entry(model, &eq, |r, c, v| {
+        pairs.push(Pair { row: r, col: c });
+        values.push(v);
     });
-    let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(next, next, &pairs)
-        .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
-    let llt_symbolic = SymbolicLlt::try_new(symbolic.as_ref(), faer::Side::Lower)
-        .map_err(|e| MechError::Factorization(format!("{e:?}")))?;
-    Ok(Pattern {
-        eq: eq.into(),
+    let err = |e: &dyn std::fmt::Debug| MechError::Factorization(format!("{e:?}"));
+    let (symbolic, argsort) =
+        SymbolicSparseColMat::try_new_from_indices(next, next, &pairs).map_err(|e| err(&e))?;
+    let llt_symbolic =
+        SymbolicLlt::try_new(symbolic.as_ref(), faer::Side::Lower).map_err(|e| err(&e))?;
+    let k = SparseColMat::<usize, f64>::new_from_argsort(symbolic, &argsort, &values)
+        .map_err(|e| err(&e))?;
+    faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+    let llt = Llt::try_new_with_symbolic(llt_symbolic, k.as_ref(), faer::Side::Lower)
+        .map_err(|e| err(&e))?;
+    Ok(Base {
+        eq,
         neq: next,
-        symbolic,
-        argsort,
-        llt_symbolic,
-        slots: pairs.len(),
+        llt,
         key: (model.dof_count(), model.springs.len()),
     })
 }
 
-fn stiffness_values(
-    model: &MechModel,
-    state: &MechState,
-    regimes: &[Regime],
-    pattern: &Pattern,
-) -> Vec<f64> {
-    let mut values = Vec::with_capacity(pattern.slots);
-    for_each_entry(model, &pattern.eq, Some((state, regimes)), |_, _, v| {
-        values.push(v)
-    });
-    values
-}
-
-/// Assembled stiffness as a dense matrix over all degrees of freedom, fixed ones
-/// included: for checking the tangent on small models only.
-pub fn dense_stiffness_for_check(
-    model: &MechModel,
-    state: &MechState,
-    regimes: &[Regime],
-) -> Vec<Vec<f64>> {
+/// The Newton tangent K₀ + Σ_slots V Φ' Vᵀ as a dense matrix over all degrees of freedom,
+/// fixed ones included, with the exact spring tangents ([`spring_tangent`]) when `exact`:
+/// for checking on small models only.
+pub fn dense_tangent_for_check(model: &MechModel, state: &MechState, exact: bool) -> Vec<Vec<f64>> {
     let n = model.dof_count();
     let eq: Vec<usize> = (0..n).collect();
     let mut k = vec![vec![0.0; n]; n];
-    for_each_entry(model, &eq, Some((state, regimes)), |r, c, v| {
+    for_each_entry(model, &eq, |r, c, v| {
         k[r][c] += v;
         if r != c {
             k[c][r] += v;
         }
     });
+    for s in (0..model.springs.len()).filter(|&s| departs(state, s)) {
+        let sp = &model.springs[s];
+        let (g, sh) = spring_kinematics(model, state, &state.u, s);
+        let mut d = if exact {
+            spring_tangent(model, state, s, g, sh)
+        } else {
+            newton_tangent(model, state, s, (g, sh), false)
+        };
+        d[0][0] -= sp.kn;
+        d[1][1] -= sp.ks;
+        let (dofs, v) = directions(model, s);
+        for r in 0..4 {
+            for c in 0..4 {
+                let mut val = 0.0;
+                for a in 0..2 {
+                    for b in 0..2 {
+                        val += v[a][r] * d[a][b] * v[b][c];
+                    }
+                }
+                k[dofs[r]][dofs[c]] += val;
+            }
+        }
+    }
     k
 }
 
@@ -620,31 +762,95 @@ mod tests {
         let push = 10.0 * cone - state.springs[s].s_offset;
         state.u[2 * b] += push * t[0];
         state.u[2 * b + 1] += push * t[1];
-        let regimes = ImplicitSolver::regimes(&model, &state);
-        assert_eq!(regimes[s], Regime::Slip);
-        // A correction that moves node b back by 30 cone half-widths: to −20.
-        let pattern = build_pattern(&model).unwrap();
-        let mut du = vec![0.0; pattern.neq];
-        for (i, d) in [-30.0 * cone * t[0], -30.0 * cone * t[1]]
-            .into_iter()
-            .enumerate()
-        {
-            let e = pattern.eq[2 * b + i];
-            assert_ne!(e, usize::MAX, "node b must be free");
-            du[e] = d;
-        }
-        let alpha = slip_reversal_step(&model, &state, &regimes, &pattern.eq, &du);
-        assert!((alpha - 1.0 / 3.0).abs() < 1e-9, "alpha {alpha}");
-        let mut moved = state.clone();
-        for i in 0..2 {
-            moved.u[2 * b + i] += alpha * du[pattern.eq[2 * b + i]];
-        }
-        assert_eq!(ImplicitSolver::regimes(&model, &moved)[s], Regime::Stick);
-        // Moving further into the slide is not cut.
-        du.iter_mut().for_each(|d| *d = -*d);
+        let mut solver = ImplicitSolver::default();
+        solver.ensure_slots(&model, &state, &[]).unwrap();
+        let slot = solver.slots.index[&s];
+        let q = solver.coordinates(&model, &state, &state.u);
         assert_eq!(
-            slip_reversal_step(&model, &state, &regimes, &pattern.eq, &du),
-            1.0
+            spring_law(&model, &state, s, q[2 * slot], q[2 * slot + 1]).2,
+            Regime::Slip
         );
+        // A correction that moves node b back by 30 cone half-widths: to −20.
+        let mut dq = vec![0.0; q.len()];
+        dq[2 * slot + 1] = -30.0 * cone;
+        let alpha = solver.slip_reversal_step(&model, &state, &q, &dq);
+        assert!((alpha - 1.0 / 3.0).abs() < 1e-9, "alpha {alpha}");
+        let (g, sh) = (q[2 * slot], q[2 * slot + 1] + alpha * dq[2 * slot + 1]);
+        assert_eq!(spring_law(&model, &state, s, g, sh).2, Regime::Stick);
+        // Moving further into the slide is not cut.
+        dq.iter_mut().for_each(|d| *d = -*d);
+        assert_eq!(solver.slip_reversal_step(&model, &state, &q, &dq), 1.0);
+    }
+
+    /// The condensed tangent solve (Woodbury on the bonded factor) agrees with a dense
+    /// solve of the same tangent to round-off, and the condensed compliance with it.
+    /// Tolerance 1e-8 relative: the dense LU and the sparse Cholesky round differently,
+    /// and the penalty springs make K ill-conditioned (≈ 1e6).
+    #[test]
+    fn condensed_tangent_matches_a_dense_solve() {
+        let model = crate::mechanics::test_model(4.0, 4.0, 5, 10e6, 5e6);
+        let mut state = MechState::initial(&model);
+        let cut = state.precut_where(&model, |k| k % 7 == 0);
+        assert!(cut.len() >= 3);
+        // Open some, shut others, slide one.
+        for (j, &k) in cut.iter().enumerate() {
+            let itf = &model.mesh.interfaces[k];
+            let [_, nb] = itf.nodes[0];
+            let push = if j % 2 == 0 { 1e-4 } else { -1e-5 };
+            state.u[2 * nb as usize] += push * itf.normal[0];
+            state.u[2 * nb as usize + 1] += push * itf.normal[1];
+        }
+        let mut solver = ImplicitSolver::default();
+        let n = model.dof_count();
+        let mut b = Mat::<f64>::zeros(n, 2);
+        for i in 0..n {
+            if !model.fixed.contains(&i) {
+                b[(i, 0)] = ((i * 37) % 11) as f64 - 5.0;
+                b[(i, 1)] = ((i * 13) % 7) as f64 - 3.0;
+            }
+        }
+        let x = solver.solve_tangent(&model, &state, b.as_ref()).unwrap();
+        let k = dense_tangent_for_check(&model, &state, false);
+        let free: Vec<usize> = (0..n).filter(|i| !model.fixed.contains(i)).collect();
+        let kd = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| k[free[i]][free[j]]);
+        let bd = Mat::<f64>::from_fn(free.len(), 2, |i, j| b[(free[i], j)]);
+        let xd = kd.partial_piv_lu().solve(&bd);
+        let mut err: f64 = 0.0;
+        let mut mag: f64 = 0.0;
+        for j in 0..2 {
+            for (fi, &i) in free.iter().enumerate() {
+                err = err.max((x[(i, j)] - xd[(fi, j)]).abs());
+                mag = mag.max(xd[(fi, j)].abs());
+            }
+        }
+        assert!(err <= 1e-8 * mag, "tangent solve: error {err:e} of {mag:e}");
+        // Compliance: unit normal load on the first cut spring, opening of all cut ones.
+        let probes: Vec<usize> = cut.iter().map(|&k| 2 * k).collect();
+        let c = solver
+            .normal_compliance(&model, &state, &[vec![(probes[0], 1.0)]], &probes)
+            .unwrap();
+        let (dofs, v) = directions(&model, probes[0]);
+        let mut bl = Mat::<f64>::zeros(free.len(), 1);
+        for (k, &dof) in dofs.iter().enumerate() {
+            if let Some(fi) = free.iter().position(|&f| f == dof) {
+                bl[(fi, 0)] += v[0][k];
+            }
+        }
+        let xl = kd.partial_piv_lu().solve(&bl);
+        for (p, &s) in probes.iter().enumerate() {
+            let (dofs, v) = directions(&model, s);
+            let expect: f64 = (0..4)
+                .filter_map(|k| {
+                    free.iter()
+                        .position(|&f| f == dofs[k])
+                        .map(|fi| v[0][k] * xl[(fi, 0)])
+                })
+                .sum();
+            assert!(
+                (c[(p, 0)] - expect).abs() <= 1e-8 * c[(0, 0)].abs(),
+                "compliance {p}: {} vs {expect}",
+                c[(p, 0)]
+            );
+        }
     }
 }

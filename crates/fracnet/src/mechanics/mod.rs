@@ -29,7 +29,6 @@
 
 pub mod dynamic_relaxation;
 pub mod implicit;
-pub mod krylov;
 pub mod model;
 
 pub use model::{InterfaceStrength, MechModel, Rock, Spring};

@@ -704,13 +704,7 @@ pub fn force_fd() -> Result<Vec<Check>, VerifyError> {
     )];
     // Tangent: K v = (f_int(u + v) − f_int(u − v)) / 2 for a step that keeps every regime
     // (central, so exact for the quadratic force of the contact smoothing band too).
-    let regimes: Vec<_> = (0..model.springs.len())
-        .map(|s| {
-            let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
-            crate::mechanics::spring_law(&model, &state, s, g, sh).2
-        })
-        .collect();
-    let k = crate::mechanics::implicit::dense_stiffness_for_check(&model, &state, &regimes);
+    let k = crate::mechanics::implicit::dense_tangent_for_check(&model, &state, true);
     let v: Vec<f64> = (0..n)
         .map(|_| 1e-4 * scale * (rng.random::<f64>() - 0.5))
         .collect();
