@@ -33,8 +33,8 @@ use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure_with_fluid, commit, spring_kinematics, Loads, MechError,
-    MechModel, MechState, Overstress, Solver,
+    apply_failure, check_failure_with_fluid, commit, natural_friction_regime, spring_kinematics,
+    Loads, MechError, MechModel, MechState, Overstress, Regime, Solver,
 };
 use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
@@ -484,12 +484,20 @@ impl Simulation {
         } else {
             self.settings.max_iterations
         };
+        // Friction cycling (`hold_cycling_friction`): regimes seen and flips per spring,
+        // springs held a second time, springs let go.
+        let mut friction_seen: BTreeMap<usize, (Regime, usize)> = BTreeMap::new();
+        let mut reheld = std::collections::BTreeSet::new();
+        let mut released = std::collections::BTreeSet::new();
         for it in 1..=max_iterations {
             let loads = self.loads(&p);
             let clock = Instant::now();
             let solved = self.solver.solve(&self.model, &mut self.state, &loads);
             self.times.mechanics += clock.elapsed().as_secs_f64();
             mech_its += solved?.iterations;
+            if newton {
+                self.hold_cycling_friction(&mut friction_seen, &released);
+            }
             let clock = Instant::now();
             let w = self.widths();
             self.leaked_in_step(&p, t0, t1, &mut leaked, &mut leak_slope);
@@ -563,13 +571,42 @@ impl Simulation {
                     && change <= self.settings.tolerance
                     && rnorm <= STALL_BALANCE * stall_scale)
             {
-                return Ok(Attempt {
-                    p,
-                    leaked,
-                    drawn,
-                    iterations: it,
-                    mechanics_iterations: mech_its,
-                });
+                // Held springs must agree with their own law at the solution; one that
+                // does not is held in the other regime once, then let go.
+                let disagree: Vec<(usize, Regime)> = self
+                    .state
+                    .held_friction
+                    .iter()
+                    .filter_map(|(&s, &held)| {
+                        let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
+                        natural_friction_regime(&self.model, &self.state, s, g, sh)
+                            .filter(|&r| r != held)
+                            .map(|r| (s, r))
+                    })
+                    .collect();
+                if disagree.is_empty() || it == max_iterations {
+                    if disagree.is_empty() {
+                        self.state.held_friction.clear();
+                        return Ok(Attempt {
+                            p,
+                            leaked,
+                            drawn,
+                            iterations: it,
+                            mechanics_iterations: mech_its,
+                        });
+                    }
+                    break;
+                }
+                for (s, natural) in disagree {
+                    if reheld.insert(s) {
+                        self.state.held_friction.insert(s, natural);
+                    } else {
+                        self.state.held_friction.remove(&s);
+                        released.insert(s);
+                    }
+                }
+                accepted = None;
+                continue;
             }
             let clock = Instant::now();
             let compliance = self.compliance()?;
@@ -609,6 +646,34 @@ impl Simulation {
             change,
             balance,
         })
+    }
+
+    /// Holds the friction regime of closed broken springs that flip between stick and
+    /// slip from one coupled iteration to the next (`FLIPS_TO_HOLD` flips): the pressure
+    /// Newton otherwise cycles across their kink (measured on the built-in Table 3 case at
+    /// t = 0.144 s: three springs at a fracture junction went slip → stick → slip on
+    /// alternate iterations, the balance stalled at 0.3 of the step's volume down to
+    /// Δt = 1e-6 s and the run stopped). Held, the law is smooth in the step's unknowns;
+    /// the converged state is then checked against each spring's own law (`attempt`).
+    fn hold_cycling_friction(
+        &mut self,
+        seen: &mut BTreeMap<usize, (Regime, usize)>,
+        released: &std::collections::BTreeSet<usize>,
+    ) {
+        for s in (0..self.model.springs.len()).filter(|&s| self.state.springs[s].broken) {
+            let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
+            let regime = crate::mechanics::spring_law(&self.model, &self.state, s, g, sh).2;
+            if !matches!(regime, Regime::Stick | Regime::Slip) {
+                continue;
+            }
+            let entry = seen.entry(s).or_insert((regime, 0));
+            if entry.0 != regime {
+                *entry = (regime, entry.1 + 1);
+            }
+            if entry.1 >= FLIPS_TO_HOLD && !released.contains(&s) {
+                self.state.held_friction.entry(s).or_insert(regime);
+            }
+        }
     }
 
     /// Advances by at most `dt`: the step is cut (halved) when it does not converge,
@@ -838,6 +903,10 @@ const ROUNDOFF_BALANCE: f64 = 1e-7;
 /// adds at most this fraction of that volume to the run's balance error, which
 /// summary.json reports.
 const STALL_BALANCE: f64 = 1e-6;
+
+/// Stick/slip changes of one spring within a step's coupled iteration after which its
+/// regime is held (`Simulation::hold_cycling_friction`).
+const FLIPS_TO_HOLD: usize = 2;
 
 /// Iterates kept by Anderson acceleration of the Picard map.
 const ANDERSON_DEPTH: usize = 5;

@@ -322,96 +322,108 @@ impl ImplicitSolver {
         out
     }
 
-    /// The dense Newton matrix I + G Φ'(q), Φ' the slots' [`newton_tangent`] less the
-    /// bonded stiffness.
-    fn newton_matrix(
+    /// Φ'(q): each slot's [`newton_tangent`] less the bonded stiffness, 2 × 2 per slot.
+    fn departure_tangents(
         &self,
         model: &MechModel,
         state: &MechState,
         q: &[f64],
         slip_stiffness: bool,
-    ) -> Mat<f64> {
-        let m2 = q.len();
+    ) -> Vec<[[f64; 2]; 2]> {
+        self.slots
+            .springs
+            .iter()
+            .enumerate()
+            .map(|(i, &s)| {
+                let sp = &model.springs[s];
+                let mut d =
+                    newton_tangent(model, state, s, (q[2 * i], q[2 * i + 1]), slip_stiffness);
+                d[0][0] -= sp.kn;
+                d[1][1] -= sp.ks;
+                d
+            })
+            .collect()
+    }
+
+    /// The dense matrix I + Φ'(q) G of the condensed Newton iteration (rows 2i, 2i + 1
+    /// of slot i scaled by its departure tangent).
+    fn newton_matrix(&self, tangents: &[[[f64; 2]; 2]]) -> Mat<f64> {
+        let m2 = 2 * tangents.len();
         let g = &self.slots.green;
         let mut a = Mat::<f64>::identity(m2, m2);
-        for (i, &s) in self.slots.springs.iter().enumerate() {
-            let sp = &model.springs[s];
-            let mut d = newton_tangent(model, state, s, (q[2 * i], q[2 * i + 1]), slip_stiffness);
-            d[0][0] -= sp.kn;
-            d[1][1] -= sp.ks;
-            for c in 0..2 {
-                let (w0, w1) = (d[0][c], d[1][c]);
+        for (i, d) in tangents.iter().enumerate() {
+            for r in 0..2 {
+                let (w0, w1) = (d[r][0], d[r][1]);
                 if w0 == 0.0 && w1 == 0.0 {
                     continue;
                 }
-                for r in 0..m2 {
-                    a[(r, 2 * i + c)] += g[(r, 2 * i)] * w0 + g[(r, 2 * i + 1)] * w1;
+                for c in 0..m2 {
+                    a[(2 * i + r, c)] += w0 * g[(2 * i, c)] + w1 * g[(2 * i + 1, c)];
                 }
             }
         }
         a
     }
 
-    /// The force residual of the displacement a condensed iterate q stands for,
-    /// u(q) = u_lin − K₀⁻¹ V φ(q): its slots' elongations are q − H, so its residual is
-    /// V (φ(q) − φ(q − H)). Returns (‖that‖₂, H, φ(q)).
+    /// For departure forces ψ (the mesh at u(ψ) = u_lin − K₀⁻¹ V ψ, its slots at
+    /// q(ψ) = q_lin − G ψ): the equation F = ψ − φ(q(ψ)) and the force residual of u(ψ),
+    /// ‖V F‖₂ (exactly r(u(ψ)), since K₀ (u_lin − u) = V ψ). Returns (‖V F‖, F, q).
     fn condensed_residual(
         &self,
         model: &MechModel,
         state: &MechState,
-        q: &[f64],
+        psi: &[f64],
         q_lin: &[f64],
     ) -> (f64, Vec<f64>, Vec<f64>) {
-        let phi = self.departure(model, state, q);
-        let gphi = self.green_times(&phi);
-        let h: Vec<f64> = (0..q.len()).map(|i| q[i] - q_lin[i] + gphi[i]).collect();
-        let actual: Vec<f64> = q.iter().zip(&h).map(|(a, b)| a - b).collect();
-        let phi_actual = self.departure(model, state, &actual);
-        let diff: Vec<f64> = phi.iter().zip(&phi_actual).map(|(a, b)| a - b).collect();
-        let r = self.spread(model, &diff);
-        (super::norm2(&r), h, phi)
+        let gpsi = self.green_times(psi);
+        let q: Vec<f64> = q_lin.iter().zip(&gpsi).map(|(a, b)| a - b).collect();
+        let phi = self.departure(model, state, &q);
+        let f: Vec<f64> = psi.iter().zip(&phi).map(|(a, b)| a - b).collect();
+        (super::norm2(&self.spread(model, &f)), f, q)
     }
 
-    /// Newton on H(q) = 0 from `q` with a backtracking line search on the condensed
-    /// residual; returns the iterate with residual ≤ `target` (and the iterations), or
-    /// the last one when `max_iterations` run out.
+    /// Newton on F(ψ) = ψ − φ(q_lin − G ψ) = 0 from `psi` — the full-space Newton
+    /// iteration J Δu = r restricted to the slots, Δu = −K₀⁻¹ V Δψ — with a backtracking
+    /// line search on the force residual. Returns ψ, the iterations and ‖r‖ at the end
+    /// (≤ `target`, or the last iterate when `max_iterations` run out).
     fn condensed_newton(
         &self,
         model: &MechModel,
         state: &MechState,
-        mut q: Vec<f64>,
+        mut psi: Vec<f64>,
         q_lin: &[f64],
         target: f64,
         max_iterations: usize,
-    ) -> (Vec<f64>, Vec<f64>, usize, f64) {
-        let (mut rn, mut h, mut phi) = self.condensed_residual(model, state, &q, q_lin);
+    ) -> (Vec<f64>, usize, f64) {
+        let (mut rn, mut f, mut q) = self.condensed_residual(model, state, &psi, q_lin);
         for it in 0..max_iterations {
-            if rn <= target || q.is_empty() {
-                return (q, phi, it, rn);
+            if rn <= target || psi.is_empty() {
+                return (psi, it, rn);
             }
-            let Some(dq) = [false, true]
+            let Some(dpsi) = [false, true]
                 .into_iter()
                 .map(|stiff| {
-                    let a = self.newton_matrix(model, state, &q, stiff);
-                    dense_solve(a, &h)
+                    let tangents = self.departure_tangents(model, state, &q, stiff);
+                    dense_solve(self.newton_matrix(&tangents), &f)
                 })
-                .find(|dq| dq.iter().all(|d| d.is_finite()))
+                .find(|d| d.iter().all(|x| x.is_finite()))
             else {
-                return (q, phi, it, rn);
+                return (psi, it, rn);
             };
+            let dq: Vec<f64> = self.green_times(&dpsi).iter().map(|x| -x).collect();
             let mut alpha = self.slip_reversal_step(model, state, &q, &dq);
-            let base = q.clone();
+            let base = psi.clone();
             for attempt in 0..7 {
-                q = base.iter().zip(&dq).map(|(b, d)| b + alpha * d).collect();
-                let trial = self.condensed_residual(model, state, &q, q_lin);
+                psi = base.iter().zip(&dpsi).map(|(b, d)| b + alpha * d).collect();
+                let trial = self.condensed_residual(model, state, &psi, q_lin);
                 if trial.0 < (1.0 - 1e-4 * alpha) * rn || trial.0 <= target || attempt == 6 {
-                    (rn, h, phi) = trial;
+                    (rn, f, q) = trial;
                     break;
                 }
                 alpha *= 0.5;
             }
         }
-        (q, phi, max_iterations, rn)
+        (psi, max_iterations, rn)
     }
 
     /// Longest fraction of the correction `dq` that takes no sliding slot past the centre
@@ -486,16 +498,16 @@ impl ImplicitSolver {
             let du = self.base_solve_vec(&rhs);
             let u_lin: Vec<f64> = state.u.iter().zip(&du).map(|(a, b)| a + b).collect();
             let q_lin = self.coordinates(model, state, &u_lin);
-            let (_, phi, its, _) = self.condensed_newton(
+            let (psi, its, _) = self.condensed_newton(
                 model,
                 state,
-                q0,
+                phi0,
                 &q_lin,
                 0.5 * target,
                 model.settings.implicit_max_iterations - iterations,
             );
             iterations += its.max(1);
-            let back = self.base_solve_vec(&self.spread(model, &phi));
+            let back = self.base_solve_vec(&self.spread(model, &psi));
             for i in 0..n {
                 state.u[i] = u_lin[i] - back[i];
             }
@@ -520,7 +532,7 @@ impl ImplicitSolver {
     }
 
     /// Solves J X = B with the Newton tangent J = K₀ + V Φ' Vᵀ at `state` (Woodbury:
-    /// Vᵀ X = (I + G Φ')⁻¹ Vᵀ K₀⁻¹ B, X = K₀⁻¹ (B − V Φ' Vᵀ X)). B and X run over all
+    /// X = K₀⁻¹ B − K₀⁻¹ V ψ with (I + Φ' G) ψ = Φ' Vᵀ K₀⁻¹ B). B and X run over all
     /// degrees of freedom: rows of fixed ones are ignored in B and zero in X.
     pub fn solve_tangent(
         &mut self,
@@ -535,37 +547,29 @@ impl ImplicitSolver {
             return Ok(y);
         }
         let q = self.coordinates(model, state, &state.u);
-        let a = self.newton_matrix(model, state, &q, false);
-        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        let lu = a.partial_piv_lu();
-        let mut vy = Mat::<f64>::zeros(m2, b.ncols());
+        let tangents = self.departure_tangents(model, state, &q, false);
+        let mut rhs = Mat::<f64>::zeros(m2, b.ncols());
         for (i, &s) in self.slots.springs.iter().enumerate() {
             let (dofs, v) = directions(model, s);
+            let d = &tangents[i];
             for j in 0..b.ncols() {
-                for d in 0..2 {
-                    vy[(2 * i + d, j)] = (0..4).map(|k| v[d][k] * y[(dofs[k], j)]).sum();
-                }
-            }
-        }
-        let c = lu.solve(&vy);
-        let mut correction = Mat::<f64>::zeros(b.nrows(), b.ncols());
-        for j in 0..b.ncols() {
-            let mut phi_c = vec![0.0; m2];
-            for (i, &s) in self.slots.springs.iter().enumerate() {
-                let sp = &model.springs[s];
-                let mut d = newton_tangent(model, state, s, (q[2 * i], q[2 * i + 1]), false);
-                d[0][0] -= sp.kn;
-                d[1][1] -= sp.ks;
+                let z: [f64; 2] =
+                    std::array::from_fn(|e| (0..4).map(|k| v[e][k] * y[(dofs[k], j)]).sum());
                 for r in 0..2 {
-                    phi_c[2 * i + r] = d[r][0] * c[(2 * i, j)] + d[r][1] * c[(2 * i + 1, j)];
+                    rhs[(2 * i + r, j)] = d[r][0] * z[0] + d[r][1] * z[1];
                 }
             }
-            let spread = self.spread(model, &phi_c);
-            for (i, v) in spread.into_iter().enumerate() {
-                correction[(i, j)] = v;
+        }
+        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+        let psi = self.newton_matrix(&tangents).partial_piv_lu().solve(&rhs);
+        let mut spread = Mat::<f64>::zeros(b.nrows(), b.ncols());
+        for j in 0..b.ncols() {
+            let col: Vec<f64> = (0..m2).map(|i| psi[(i, j)]).collect();
+            for (i, v) in self.spread(model, &col).into_iter().enumerate() {
+                spread[(i, j)] = v;
             }
         }
-        let back = self.base_solve(correction.as_ref());
+        let back = self.base_solve(spread.as_ref());
         Ok(Mat::<f64>::from_fn(b.nrows(), b.ncols(), |i, j| {
             y[(i, j)] - back[(i, j)]
         }))
@@ -575,7 +579,7 @@ impl ImplicitSolver {
     /// forces Σ w · (normal direction of spring s) for (s, w) in `loads[c]`, N/m per unit
     /// value), with the Newton tangent at `state`: entry (p, c) = n_pᵀ J⁻¹ b_c, m per
     /// unit value. All in the condensed space (the springs become slots):
-    /// Vᵀ J⁻¹ V β = (I + G Φ')⁻¹ G β.
+    /// Vᵀ J⁻¹ V β = G (I + Φ' G)⁻¹ β.
     pub fn normal_compliance(
         &mut self,
         model: &MechModel,
@@ -588,22 +592,19 @@ impl ImplicitSolver {
         self.ensure_slots(model, state, &extra)?;
         let m2 = 2 * self.slots.springs.len();
         let q = self.coordinates(model, state, &state.u);
-        let a = self.newton_matrix(model, state, &q, false);
-        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        let lu = a.partial_piv_lu();
-        let g = &self.slots.green;
-        let mut gb = Mat::<f64>::zeros(m2, loads.len());
+        let tangents = self.departure_tangents(model, state, &q, false);
+        let mut beta = Mat::<f64>::zeros(m2, loads.len());
         for (c, load) in loads.iter().enumerate() {
             for &(s, w) in load {
-                let col = 2 * self.slots.index[&s];
-                for r in 0..m2 {
-                    gb[(r, c)] += w * g[(r, col)];
-                }
+                beta[(2 * self.slots.index[&s], c)] += w;
             }
         }
-        let y = lu.solve(&gb);
+        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+        let x = self.newton_matrix(&tangents).partial_piv_lu().solve(&beta);
+        let g = &self.slots.green;
         Ok(Mat::<f64>::from_fn(probes.len(), loads.len(), |p, c| {
-            y[(2 * self.slots.index[&probes[p]], c)]
+            let row = 2 * self.slots.index[&probes[p]];
+            (0..m2).map(|k| g[(row, k)] * x[(k, c)]).sum()
         }))
     }
 
@@ -780,6 +781,47 @@ mod tests {
         // Moving further into the slide is not cut.
         dq.iter_mut().for_each(|d| *d = -*d);
         assert_eq!(solver.slip_reversal_step(&model, &state, &q, &dq), 1.0);
+    }
+
+    /// A closed broken spring held in a friction regime follows that regime's law whatever
+    /// its trial force, and its natural regime is still reported; the tangent follows the
+    /// held law.
+    #[test]
+    fn held_friction_overrides_the_regime_but_not_the_natural_one() {
+        let model = crate::mechanics::test_model(4.0, 4.0, 3, 10e6, 10e6);
+        let mut state = MechState::initial(&model);
+        state.precut_where(&model, |k| k == 0);
+        let s = 0;
+        let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
+        assert!(g < 0.0);
+        let natural = crate::mechanics::natural_friction_regime(&model, &state, s, g, sh);
+        assert_eq!(natural, Some(spring_law(&model, &state, s, g, sh).2));
+        let other = if natural == Some(Regime::Stick) {
+            Regime::Slip
+        } else {
+            Regime::Stick
+        };
+        state.held_friction.insert(s, other);
+        let (fnc, fs, regime) = spring_law(&model, &state, s, g, sh);
+        assert_eq!(regime, other);
+        assert_eq!(
+            crate::mechanics::natural_friction_regime(&model, &state, s, g, sh),
+            natural
+        );
+        let sp = &model.springs[s];
+        let trial = sp.ks * (sh - state.springs[s].slip);
+        let t = spring_tangent(&model, &state, s, g, sh);
+        if other == Regime::Stick {
+            assert_eq!(fs, trial);
+            assert_eq!(t[1][1], sp.ks);
+        } else {
+            let mu = model.strengths[sp.interface as usize]
+                .residual_friction_angle_deg
+                .to_radians()
+                .tan();
+            assert!((fs.abs() - mu * (-fnc)).abs() <= 1e-12 * fnc.abs());
+            assert_eq!(t[1][1], 0.0);
+        }
     }
 
     /// The condensed tangent solve (Woodbury on the bonded factor) agrees with a dense

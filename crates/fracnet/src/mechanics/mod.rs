@@ -257,6 +257,11 @@ pub struct MechState {
     /// Bumped whenever a change of spring state alters the stiffness (a solver's cached
     /// factor is stale when its epoch differs).
     pub stiffness_epoch: u64,
+    /// Closed broken springs held in one friction regime (stick or slip) whatever their
+    /// trial force, while the coupled iteration of a step converges (see
+    /// `coupling::Simulation::attempt`); empty between steps.
+    #[serde(default)]
+    pub held_friction: std::collections::BTreeMap<usize, Regime>,
 }
 
 impl MechState {
@@ -286,6 +291,7 @@ impl MechState {
             springs,
             failures: vec![None; model.mesh.interfaces.len()],
             stiffness_epoch: 0,
+            held_friction: std::collections::BTreeMap::new(),
         }
     }
 
@@ -404,17 +410,48 @@ pub fn spring_law(
     if g >= 0.0 {
         return (eps * sp.kn * g, eps * sp.ks * (sh - st.slip), Regime::Open);
     }
+    let (fnc, trial, limit) = friction(model, state, s, g, sh);
+    let natural = stick_or_slip(trial, limit);
+    match state.held_friction.get(&s).copied().unwrap_or(natural) {
+        Regime::Slip => (fnc, limit.copysign(trial), Regime::Slip),
+        _ => (fnc, trial, Regime::Stick),
+    }
+}
+
+/// The friction regime (stick or slip) a closed broken spring would take at (g, sh) by its
+/// law alone, whatever it is held in (`MechState::held_friction`); `None` for other springs.
+pub fn natural_friction_regime(
+    model: &MechModel,
+    state: &MechState,
+    s: usize,
+    g: f64,
+    sh: f64,
+) -> Option<Regime> {
+    if !state.springs[s].broken || g >= 0.0 {
+        return None;
+    }
+    let (_, trial, limit) = friction(model, state, s, g, sh);
+    Some(stick_or_slip(trial, limit))
+}
+
+/// Contact force, trial shear force and friction limit of a closed broken spring at
+/// normal elongation g < 0 (the shear elongation taken from `state`'s slip), N/m.
+fn friction(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64) -> (f64, f64, f64) {
+    let sp = &model.springs[s];
     let fnc = contact_force(sp.kn, g, contact_band(model, sp));
-    let trial = sp.ks * (sh - st.slip);
     let mu = model.strengths[sp.interface as usize]
         .residual_friction_angle_deg
         .to_radians()
         .tan();
-    let limit = mu * (-fnc);
+    (fnc, sp.ks * (sh - state.springs[s].slip), mu * (-fnc))
+}
+
+/// Stick while the trial shear force is within the friction limit.
+fn stick_or_slip(trial: f64, limit: f64) -> Regime {
     if trial.abs() <= limit {
-        (fnc, trial, Regime::Stick)
+        Regime::Stick
     } else {
-        (fnc, limit.copysign(trial), Regime::Slip)
+        Regime::Slip
     }
 }
 
