@@ -853,13 +853,39 @@ fn newton_step(
     }
     // Lag nodes (primal–dual active set on p ≥ floor): a node whose Newton-predicted
     // pressure p − R/J_ii is below the floor is held there: its row becomes
-    // dp_i = floor − p_i.
-    let held: Vec<bool> = (0..n)
+    // dp_i = floor − p_i. A free node that the correction would take below the floor is
+    // then held too and the correction solved again, so that the clamp p ≥ floor does not
+    // cut the correction afterwards (a clamped correction is not a descent direction).
+    let mut held: Vec<bool> = (0..n)
         .map(|i| {
             let d = jac[(i, i)];
             !is_source[i] && d > 0.0 && r[i] > d * (p[i] - floor)
         })
         .collect();
+    let mut dp = vec![0.0; n];
+    for _ in 0..=n.min(MAX_LAG_ROUNDS) {
+        dp = solve_held(&jac, r, p, floor, &held);
+        let below: Vec<usize> = (0..n)
+            .filter(|&i| !held[i] && !is_source[i] && p[i] + dp[i] < floor)
+            .collect();
+        if below.is_empty() {
+            break;
+        }
+        for i in below {
+            held[i] = true;
+        }
+    }
+    dp
+}
+
+/// Rounds of the lag active set in one Newton correction.
+const MAX_LAG_ROUNDS: usize = 8;
+
+/// The Newton correction with the rows of `held` nodes replaced by dp_i = floor − p_i,
+/// rows scaled to unit largest entry before the dense LU.
+fn solve_held(jac: &faer::Mat<f64>, r: &[f64], p: &[f64], floor: f64, held: &[bool]) -> Vec<f64> {
+    let n = r.len();
+    let mut jac = jac.clone();
     for i in (0..n).filter(|&i| held[i]) {
         for col in 0..n {
             jac[(i, col)] = if col == i { 1.0 } else { 0.0 };
