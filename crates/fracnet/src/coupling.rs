@@ -33,7 +33,7 @@ use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure_with_fluid, commit, natural_friction_regime, spring_kinematics,
+    apply_failure, check_failure_with_fluid, commit, natural_friction, spring_kinematics, Friction,
     Loads, MechError, MechModel, MechState, Overstress, Regime, Solver,
 };
 use faer::linalg::solvers::Solve;
@@ -573,13 +573,13 @@ impl Simulation {
             {
                 // Held springs must agree with their own law at the solution; one that
                 // does not is held in the other regime once, then let go.
-                let disagree: Vec<(usize, Regime)> = self
+                let disagree: Vec<(usize, Friction)> = self
                     .state
                     .held_friction
                     .iter()
                     .filter_map(|(&s, &held)| {
                         let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
-                        natural_friction_regime(&self.model, &self.state, s, g, sh)
+                        natural_friction(&self.model, &self.state, s, g, sh)
                             .filter(|&r| r != held)
                             .map(|r| (s, r))
                     })
@@ -670,8 +670,13 @@ impl Simulation {
             if entry.0 != regime {
                 *entry = (regime, entry.1 + 1);
             }
-            if entry.1 >= FLIPS_TO_HOLD && !released.contains(&s) {
-                self.state.held_friction.entry(s).or_insert(regime);
+            if entry.1 >= FLIPS_TO_HOLD
+                && !released.contains(&s)
+                && !self.state.held_friction.contains_key(&s)
+            {
+                if let Some(now) = natural_friction(&self.model, &self.state, s, g, sh) {
+                    self.state.held_friction.insert(s, now);
+                }
             }
         }
     }

@@ -443,7 +443,10 @@ impl ImplicitSolver {
         let mut alpha = 1.0f64;
         for (i, &s) in self.slots.springs.iter().enumerate() {
             let (g, sh) = (q[2 * i], q[2 * i + 1]);
-            if spring_law(model, state, s, g, sh).2 != Regime::Slip {
+            // A held slip has no reversal (its force keeps its sign).
+            if spring_law(model, state, s, g, sh).2 != Regime::Slip
+                || state.held_friction.contains_key(&s)
+            {
                 continue;
             }
             let slip = state.springs[s].slip;
@@ -738,6 +741,7 @@ pub fn dense_tangent_for_check(model: &MechModel, state: &MechState, exact: bool
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mechanics::Friction;
 
     /// A broken interface pressed shut and sheared past its friction limit slides; a
     /// correction that would carry it through its stick cone into sliding the other way is
@@ -794,24 +798,27 @@ mod tests {
         let s = 0;
         let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
         assert!(g < 0.0);
-        let natural = crate::mechanics::natural_friction_regime(&model, &state, s, g, sh);
-        assert_eq!(natural, Some(spring_law(&model, &state, s, g, sh).2));
-        let other = if natural == Some(Regime::Stick) {
-            Regime::Slip
-        } else {
-            Regime::Stick
+        let natural = crate::mechanics::natural_friction(&model, &state, s, g, sh).unwrap();
+        let regime_of = |f: Friction| match f {
+            Friction::Stick => Regime::Stick,
+            Friction::Slip(_) => Regime::Slip,
+        };
+        assert_eq!(regime_of(natural), spring_law(&model, &state, s, g, sh).2);
+        let other = match natural {
+            Friction::Stick => Friction::Slip(-1.0),
+            Friction::Slip(_) => Friction::Stick,
         };
         state.held_friction.insert(s, other);
         let (fnc, fs, regime) = spring_law(&model, &state, s, g, sh);
-        assert_eq!(regime, other);
+        assert_eq!(regime, regime_of(other));
         assert_eq!(
-            crate::mechanics::natural_friction_regime(&model, &state, s, g, sh),
-            natural
+            crate::mechanics::natural_friction(&model, &state, s, g, sh),
+            Some(natural)
         );
         let sp = &model.springs[s];
         let trial = sp.ks * (sh - state.springs[s].slip);
         let t = spring_tangent(&model, &state, s, g, sh);
-        if other == Regime::Stick {
+        if other == Friction::Stick {
             assert_eq!(fs, trial);
             assert_eq!(t[1][1], sp.ks);
         } else {
@@ -819,7 +826,8 @@ mod tests {
                 .residual_friction_angle_deg
                 .to_radians()
                 .tan();
-            assert!((fs.abs() - mu * (-fnc)).abs() <= 1e-12 * fnc.abs());
+            // Held sliding keeps its sign whatever the trial force's.
+            assert!((fs + mu * (-fnc)).abs() <= 1e-12 * fnc.abs());
             assert_eq!(t[1][1], 0.0);
         }
     }

@@ -229,6 +229,15 @@ impl CohesiveZone {
     }
 }
 
+/// The friction state of a closed broken spring: sticking, or sliding with the sign of its
+/// shear force.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Friction {
+    Stick,
+    /// Sliding, with the shear force's sign (±1).
+    Slip(f64),
+}
+
 /// The regime a spring is in at a given displacement.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u8)]
@@ -261,7 +270,7 @@ pub struct MechState {
     /// trial force, while the coupled iteration of a step converges (see
     /// `coupling::Simulation::attempt`); empty between steps.
     #[serde(default)]
-    pub held_friction: std::collections::BTreeMap<usize, Regime>,
+    pub held_friction: std::collections::BTreeMap<usize, Friction>,
 }
 
 impl MechState {
@@ -411,27 +420,34 @@ pub fn spring_law(
         return (eps * sp.kn * g, eps * sp.ks * (sh - st.slip), Regime::Open);
     }
     let (fnc, trial, limit) = friction(model, state, s, g, sh);
-    let natural = stick_or_slip(trial, limit);
-    match state.held_friction.get(&s).copied().unwrap_or(natural) {
-        Regime::Slip => (fnc, limit.copysign(trial), Regime::Slip),
-        _ => (fnc, trial, Regime::Stick),
+    // A held slip keeps the sign it was held with, so that the held law stays continuous
+    // when the trial force passes through zero.
+    match state.held_friction.get(&s).copied() {
+        Some(Friction::Slip(sign)) => (fnc, limit * sign, Regime::Slip),
+        Some(Friction::Stick) => (fnc, trial, Regime::Stick),
+        None if trial.abs() <= limit => (fnc, trial, Regime::Stick),
+        None => (fnc, limit.copysign(trial), Regime::Slip),
     }
 }
 
-/// The friction regime (stick or slip) a closed broken spring would take at (g, sh) by its
-/// law alone, whatever it is held in (`MechState::held_friction`); `None` for other springs.
-pub fn natural_friction_regime(
+/// The friction state a closed broken spring would take at (g, sh) by its law alone,
+/// whatever it is held in (`MechState::held_friction`); `None` for other springs.
+pub fn natural_friction(
     model: &MechModel,
     state: &MechState,
     s: usize,
     g: f64,
     sh: f64,
-) -> Option<Regime> {
+) -> Option<Friction> {
     if !state.springs[s].broken || g >= 0.0 {
         return None;
     }
     let (_, trial, limit) = friction(model, state, s, g, sh);
-    Some(stick_or_slip(trial, limit))
+    Some(if trial.abs() <= limit {
+        Friction::Stick
+    } else {
+        Friction::Slip(trial.signum())
+    })
 }
 
 /// Contact force, trial shear force and friction limit of a closed broken spring at
@@ -444,15 +460,6 @@ fn friction(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64) -> 
         .to_radians()
         .tan();
     (fnc, sp.ks * (sh - state.springs[s].slip), mu * (-fnc))
-}
-
-/// Stick while the trial shear force is within the friction limit.
-fn stick_or_slip(trial: f64, limit: f64) -> Regime {
-    if trial.abs() <= limit {
-        Regime::Stick
-    } else {
-        Regime::Slip
-    }
 }
 
 /// Width δ of the band over which a closing broken spring's contact stiffness rises from
