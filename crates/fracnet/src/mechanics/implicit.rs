@@ -522,18 +522,6 @@ impl ImplicitSolver {
         })
     }
 
-    /// Makes sure the factor and the slots of `state` exist (the slots grow when
-    /// interfaces break). Returns whether it factorised.
-    pub fn refactor_if_stale(
-        &mut self,
-        model: &MechModel,
-        state: &MechState,
-    ) -> Result<bool, MechError> {
-        let before = self.total_factorizations;
-        self.ensure_slots(model, state, &[])?;
-        Ok(self.total_factorizations > before)
-    }
-
     /// Solves J X = B with the Newton tangent J = K₀ + V Φ' Vᵀ at `state` (Woodbury:
     /// X = K₀⁻¹ B − K₀⁻¹ V ψ with (I + Φ' G) ψ = Φ' Vᵀ K₀⁻¹ B). B and X run over all
     /// degrees of freedom: rows of fixed ones are ignored in B and zero in X.
@@ -609,11 +597,6 @@ impl ImplicitSolver {
             let row = 2 * self.slots.index[&probes[p]];
             (0..m2).map(|k| g[(row, k)] * x[(k, c)]).sum()
         }))
-    }
-
-    /// Springs currently condensed (slots).
-    pub fn slot_count(&self) -> usize {
-        self.slots.springs.len()
     }
 }
 

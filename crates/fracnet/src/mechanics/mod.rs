@@ -263,9 +263,6 @@ pub struct MechState {
     pub springs: Vec<SpringState>,
     /// Failure of each interface, if it broke.
     pub failures: Vec<Option<Failure>>,
-    /// Bumped whenever a change of spring state alters the stiffness (a solver's cached
-    /// factor is stale when its epoch differs).
-    pub stiffness_epoch: u64,
     /// Closed broken springs held in one friction regime (stick or slip) whatever their
     /// trial force, while the coupled iteration of a step converges (see
     /// `coupling::Simulation::attempt`); empty between steps.
@@ -299,7 +296,6 @@ impl MechState {
             u: vec![0.0; model.dof_count()],
             springs,
             failures: vec![None; model.mesh.interfaces.len()],
-            stiffness_epoch: 0,
             held_friction: std::collections::BTreeMap::new(),
         }
     }
@@ -311,7 +307,6 @@ impl MechState {
             self.springs[s].cohesive = None;
         }
         self.failures[k] = Some(failure);
-        self.stiffness_epoch += 1;
     }
 
     /// Breaks, as pre-existing (mode `Initial` at t = 0), every interface whose tag
@@ -381,7 +376,6 @@ impl MechState {
                 }
             })));
         }
-        self.stiffness_epoch += 1;
     }
 }
 
@@ -1022,7 +1016,6 @@ pub fn check_failure_with_fluid(
 /// springs and the largest opening of cohesive zones; interfaces whose two cohesive
 /// springs are fully softened break (tensile). Returns the interfaces that broke.
 pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize> {
-    let mut changed = false;
     for s in 0..model.springs.len() {
         let (g, sh) = spring_kinematics(model, state, &state.u, s);
         let (_, fs, regime) = spring_law(model, state, s, g, sh);
@@ -1031,7 +1024,6 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
             Regime::Softening => {
                 if let Some(cz) = state.springs[s].cohesive.as_mut() {
                     cz.max_opening = g.min(cz.critical_opening);
-                    changed = true;
                 }
             }
             _ => {}
@@ -1055,9 +1047,6 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
             );
             broke.push(k);
         }
-    }
-    if changed {
-        state.stiffness_epoch += 1;
     }
     broke
 }
