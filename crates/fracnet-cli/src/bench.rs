@@ -187,6 +187,11 @@ pub fn coupled(budget_s: f64) -> ExitCode {
         triangles: run.sim.model.mesh.triangles.len(),
     };
     f.print("Table 3 (built-in default)", scenario.end_time);
-    println!("(Table 3 set-up, mesh and initial equilibrium: {setup:.1} s)");
+    let st = run.sim.times;
+    println!(
+        "(Table 3 set-up, mesh and initial equilibrium: {setup:.1} s; in the steps: mechanics \
+         {:.1} s, compliance {:.1} s, flow {:.1} s, failure {:.1} s)",
+        st.mechanics, st.compliance, st.flow, st.failure
+    );
     ExitCode::SUCCESS
 }
