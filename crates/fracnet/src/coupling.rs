@@ -34,7 +34,7 @@ use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
     apply_failure, check_failure_with_fluid, commit, natural_friction, spring_kinematics, Friction,
-    Loads, MechError, MechModel, MechState, Overstress, Regime, Solver,
+    Loads, MechError, MechModel, MechState, Overstress, Solver,
 };
 use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
@@ -484,9 +484,9 @@ impl Simulation {
         } else {
             self.settings.max_iterations
         };
-        // Friction cycling (`hold_cycling_friction`): regimes seen and flips per spring,
+        // Friction cycling (`hold_cycling_friction`): sliding or not, and flips, per spring;
         // springs held a second time, springs let go.
-        let mut friction_seen: BTreeMap<usize, (Regime, usize)> = BTreeMap::new();
+        let mut friction_seen: BTreeMap<usize, (bool, usize)> = BTreeMap::new();
         let mut reheld = std::collections::BTreeSet::new();
         let mut released = std::collections::BTreeSet::new();
         for it in 1..=max_iterations {
@@ -584,17 +584,17 @@ impl Simulation {
                             .map(|r| (s, r))
                     })
                     .collect();
-                if disagree.is_empty() || it == max_iterations {
-                    if disagree.is_empty() {
-                        self.state.held_friction.clear();
-                        return Ok(Attempt {
-                            p,
-                            leaked,
-                            drawn,
-                            iterations: it,
-                            mechanics_iterations: mech_its,
-                        });
-                    }
+                if disagree.is_empty() {
+                    self.state.held_friction.clear();
+                    return Ok(Attempt {
+                        p,
+                        leaked,
+                        drawn,
+                        iterations: it,
+                        mechanics_iterations: mech_its,
+                    });
+                }
+                if it == max_iterations {
                     break;
                 }
                 for (s, natural) in disagree {
@@ -657,26 +657,24 @@ impl Simulation {
     /// the converged state is then checked against each spring's own law (`attempt`).
     fn hold_cycling_friction(
         &mut self,
-        seen: &mut BTreeMap<usize, (Regime, usize)>,
+        seen: &mut BTreeMap<usize, (bool, usize)>,
         released: &std::collections::BTreeSet<usize>,
     ) {
-        for s in (0..self.model.springs.len()).filter(|&s| self.state.springs[s].broken) {
-            let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
-            let regime = crate::mechanics::spring_law(&self.model, &self.state, s, g, sh).2;
-            if !matches!(regime, Regime::Stick | Regime::Slip) {
+        for s in 0..self.model.springs.len() {
+            if !self.state.springs[s].broken || self.state.held_friction.contains_key(&s) {
                 continue;
             }
-            let entry = seen.entry(s).or_insert((regime, 0));
-            if entry.0 != regime {
-                *entry = (regime, entry.1 + 1);
+            let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
+            let Some(now) = natural_friction(&self.model, &self.state, s, g, sh) else {
+                continue;
+            };
+            let sliding = matches!(now, Friction::Slip(_));
+            let entry = seen.entry(s).or_insert((sliding, 0));
+            if entry.0 != sliding {
+                *entry = (sliding, entry.1 + 1);
             }
-            if entry.1 >= FLIPS_TO_HOLD
-                && !released.contains(&s)
-                && !self.state.held_friction.contains_key(&s)
-            {
-                if let Some(now) = natural_friction(&self.model, &self.state, s, g, sh) {
-                    self.state.held_friction.insert(s, now);
-                }
+            if entry.1 >= FLIPS_TO_HOLD && !released.contains(&s) {
+                self.state.held_friction.insert(s, now);
             }
         }
     }
@@ -1028,8 +1026,7 @@ mod tests {
 
     /// The Newton correction never takes a non-source node below the pore-pressure floor
     /// (the lag active set is made consistent before the correction is returned, so the
-    /// clamp p ≥ floor never cuts it), and the nodes it leaves free satisfy their
-    /// Checked on 200 seeded chains with coupled compliances, of which some must end with a
+    /// clamp p ≥ floor never cuts it). Checked on 200 seeded chains with coupled compliances, of which some must end with a
     /// node held at the floor. With the active set taken from the diagonal prediction only
     /// (`MAX_LAG_ROUNDS` = 0, the previous rule) this test fails.
     #[test]
