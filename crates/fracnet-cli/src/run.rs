@@ -210,7 +210,15 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
     } else {
         "completed"
     };
-    let mut summary_res = out_files.tables(&r, &records);
+    // The maps of the last state (a stopped run's too), unless a frame just drew it.
+    let mut summary_res = if frame_times.last() == Some(&r.sim.time) {
+        Ok(())
+    } else {
+        out_files.maps(&r)
+    };
+    if summary_res.is_ok() {
+        summary_res = out_files.tables(&r, &records);
+    }
     if summary_res.is_ok() {
         summary_res = out_files.summary_with_stages(
             &r,
@@ -276,6 +284,7 @@ impl Outputs {
 
     /// A VTK frame at the current time (when the scenario asks for VTK).
     fn frame(&self, r: &ScenarioRun, times: &mut Vec<f64>) -> Result<(), String> {
+        self.maps(r)?;
         if !self.vtk {
             return Ok(());
         }
@@ -283,6 +292,15 @@ impl Outputs {
         let dir = self.dir.join("vtk");
         fracnet::output::vtk::write_frame(&dir, times.len() - 1, times, &r.sim.model, &r.sim.state)
             .map_err(|e| format!("cannot write {}: {e}", dir.display()))
+    }
+
+    /// The `[output] maps` of the current state, in `DIR/maps/`.
+    fn maps(&self, r: &ScenarioRun) -> Result<(), String> {
+        if r.scenario.maps.is_empty() {
+            return Ok(());
+        }
+        fracnet::output::maps::write_maps(&self.dir.join("maps"), &r.scenario.maps, &r.map_data())
+            .map_err(|e| e.to_string())
     }
 
     fn tables(&self, r: &ScenarioRun, records: &[Record]) -> Result<(), String> {

@@ -20,6 +20,7 @@ use crate::coupling::{
 use crate::flow::leakoff::{Leakoff, LeakoffProperties};
 use crate::mechanics::{spring_kinematics, FailureMode, MechModel, MechState, Solver, Stress};
 use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshError};
+use crate::output::maps::{MapData, MapSegment, MapTriangle};
 use crate::scenario::Scenario;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -561,6 +562,68 @@ impl ScenarioRun {
             }
         }
         rows
+    }
+
+    /// What the maps show now: the broken interfaces (with their fluid pressure when they
+    /// are in the flow network, and mean opening), the triangles' stresses (compression
+    /// positive), the wells and the clusters.
+    pub fn map_data(&self) -> MapData {
+        let mesh = &self.sim.model.mesh;
+        let in_network: BTreeSet<u32> = self
+            .sim
+            .network
+            .elements
+            .iter()
+            .map(|e| e.interface)
+            .collect();
+        let segments = (0..mesh.interfaces.len())
+            .filter(|&k| self.is_fractured(k))
+            .map(|k| {
+                let itf = &mesh.interfaces[k];
+                let [a, b] = itf.vertices.map(|v| mesh.vertices[v as usize]);
+                let pressure_pa = in_network.contains(&(k as u32)).then(|| {
+                    let p = |v: u32| self.sim.pressure.get(&v).copied();
+                    let [pa, pb] = itf
+                        .vertices
+                        .map(|v| p(v).unwrap_or(self.scenario.pore_pressure));
+                    0.5 * (pa + pb)
+                });
+                MapSegment {
+                    a,
+                    b,
+                    mode: self.sim.state.failures[k].map_or(FailureMode::Tensile, |f| f.mode),
+                    pressure_pa,
+                    opening_m: 0.5 * (self.opening(2 * k) + self.opening(2 * k + 1)).max(0.0),
+                }
+            })
+            .collect();
+        let triangles = mesh
+            .triangles
+            .iter()
+            .enumerate()
+            .map(|(t, tri)| {
+                let s = self.sim.model.element_stress(&self.sim.state.u, t);
+                MapTriangle {
+                    corners: tri.map(|v| mesh.vertices[v as usize]),
+                    sxx_pa: -s.xx,
+                    syy_pa: -s.yy,
+                }
+            })
+            .collect();
+        MapData {
+            domain: [self.scenario.width, self.scenario.height],
+            segments,
+            triangles,
+            wells: self.scenario.wells.iter().map(|w| w.path.clone()).collect(),
+            clusters: self.scenario.clusters.iter().map(|c| c.at).collect(),
+            far_field_pa: [
+                -self.sim.model.initial_stress.xx,
+                -self.sim.model.initial_stress.yy,
+            ],
+            effective_width_m: self.scenario.effective_width,
+            name: self.scenario.name.clone(),
+            time_s: self.sim.time,
+        }
     }
 
     /// Fracture length by failure mode (tensile, shear, initial flaw), m.

@@ -42,6 +42,7 @@ mod tests {
     }
 }
 
+pub mod maps;
 pub mod plots;
 pub mod tables;
 pub mod vtk;

@@ -14,7 +14,7 @@ const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 static FONT_REGISTERED: std::sync::Once = std::sync::Once::new();
 
-fn register_font() {
+pub(crate) fn register_font() {
     FONT_REGISTERED.call_once(|| {
         // The bytes are a valid TrueType font (the unit test draws with it); were they
         // not, the text would be missing from the charts, nothing else.
