@@ -91,6 +91,14 @@ pub struct ImplicitSolver {
 /// Rounds of (condensed Newton, reconstruction, true residual) a solve may take.
 const ROUNDS: usize = 4;
 
+/// A solve aims at this fraction of `implicit_tolerance` and accepts the tolerance itself
+/// only once a round has stopped gaining (at round-off). Within the coupled iteration the
+/// pressure corrections shrink far below the tolerance's load (validation case at
+/// t = 7.05 s: 0.03 Pa on a 28 m crack, 1e-11 of the reference load); a solve that left
+/// them unanswered froze the widths and the balance stalled at 2e-5 of the step's volume
+/// down to the smallest Δt.
+const AIM: f64 = 1e-3;
+
 /// Slots whose directions are back-substituted together.
 const SLOT_BLOCK: usize = 64;
 
@@ -471,9 +479,13 @@ impl ImplicitSolver {
         let (f_ext, target, reference) = (&start.f_ext, start.target, start.reference);
         let factorizations_before = self.total_factorizations;
         self.ensure_slots(model, state, &[])?;
+        // Aim below the tolerance (`AIM`), accept the tolerance once a round stops
+        // gaining (round-off).
+        let aim = super::target_residual(reference, f_ext, AIM * model.settings.implicit_tolerance);
         let mut r = vec![0.0; n];
         let mut iterations = 0;
         let mut rel = f64::INFINITY;
+        let mut last = f64::INFINITY;
         for _round in 0..=ROUNDS {
             let rn = residual(model, state, &state.u, f_ext, &mut r);
             rel = rn / reference;
@@ -485,10 +497,11 @@ impl ImplicitSolver {
                     iterations,
                 });
             }
-            if rn <= target {
+            if rn <= aim || (rn <= target && rn > 0.5 * last) {
                 let factorizations = self.total_factorizations - factorizations_before;
                 return Ok(start.report(iterations, rn, factorizations));
             }
+            last = rn;
             if iterations >= model.settings.implicit_max_iterations {
                 break;
             }
@@ -515,6 +528,13 @@ impl ImplicitSolver {
                 state.u[i] = u_lin[i] - back[i];
             }
         }
+        // Out of rounds or iterations: the state as it is, if within the tolerance.
+        let rn = residual(model, state, &state.u, f_ext, &mut r);
+        if rn <= target {
+            let factorizations = self.total_factorizations - factorizations_before;
+            return Ok(start.report(iterations, rn, factorizations));
+        }
+        rel = rel.min(rn / reference);
         Err(MechError::NotConverged {
             solver: SolverKind::Implicit,
             iterations,
