@@ -107,6 +107,13 @@ pub struct MechanicsSettings {
     /// length (see [`contact_force`]). At 1e-6 the band's largest force is k_n δ / 2, about
     /// 5 kPa of traction for E = 20 GPa: negligible against fluid and rock stresses.
     pub contact_smoothing: f64,
+    /// Half-width of the rounded corner of the friction law, as a fraction of the friction
+    /// limit (see [`friction_force`]): the shear force follows the trial force up to
+    /// (1 − δ) of the limit and reaches the limit at (1 + δ), C¹ in between, so that
+    /// Newton iterations do not cycle across the stick–slip kink. The force is at most
+    /// δ/4 of the limit below plain Coulomb friction, and only inside the corner.
+    /// Default 0.05 (1.25 %).
+    pub friction_smoothing: f64,
     /// Dynamic relaxation stops when ‖r‖ ≤ tol · ‖r(u = 0)‖ (out-of-balance force
     /// relative to the applied unbalanced load). Default 1e-7: at 1e-6 the Sneddon
     /// opening still differed from the implicit solution by ~0.1 %.
@@ -132,6 +139,7 @@ impl Default for MechanicsSettings {
             spring_thickness_fraction: 1e-3,
             open_stiffness_fraction: 1e-10,
             contact_smoothing: 1e-6,
+            friction_smoothing: 0.05,
             dr_tolerance: 1e-7,
             dr_damping: dynamic_relaxation::DrDamping::Kinetic,
             dr_max_iterations: 5_000_000,
@@ -419,8 +427,57 @@ pub fn spring_law(
     match state.held_friction.get(&s).copied() {
         Some(Friction::Slip(sign)) => (fnc, limit * sign, Regime::Slip),
         Some(Friction::Stick) => (fnc, trial, Regime::Stick),
-        None if trial.abs() <= limit => (fnc, trial, Regime::Stick),
-        None => (fnc, limit.copysign(trial), Regime::Slip),
+        None => {
+            let f = friction_force(trial, limit, model.settings.friction_smoothing);
+            let regime = if f.sliding {
+                Regime::Slip
+            } else {
+                Regime::Stick
+            };
+            (fnc, f.force, regime)
+        }
+    }
+}
+
+/// The shear force of a closed broken spring and its derivatives (`friction_force`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionForce {
+    /// F_s, N/m, with the sign of the trial force.
+    pub force: f64,
+    /// ∂|F_s|/∂|trial|: 1 sticking, 0 sliding at the limit.
+    pub d_trial: f64,
+    /// ∂|F_s|/∂limit: 0 sticking, 1 sliding at the limit.
+    pub d_limit: f64,
+    /// Beyond (1 − δ) of the limit: some of the trial elongation is slip.
+    pub sliding: bool,
+}
+
+/// Coulomb friction with a rounded corner: |F_s| = a for a = |trial| ≤ (1 − δ)L, L for
+/// a ≥ (1 + δ)L, and a − (a − (1 − δ)L)² / (4δL) between (value and slope continuous at
+/// both ends; at most δL/4 below min(a, L), at a = L). δ = 0 is plain Coulomb friction.
+pub fn friction_force(trial: f64, limit: f64, delta: f64) -> FrictionForce {
+    let a = trial.abs();
+    let lo = (1.0 - delta) * limit;
+    let hi = (1.0 + delta) * limit;
+    let (m, d_trial, d_limit, sliding) = if a <= lo && a <= limit {
+        (a, 1.0, 0.0, false)
+    } else if a >= hi || delta <= 0.0 {
+        (limit, 0.0, 1.0, true)
+    } else {
+        let b = a - lo;
+        let w = 4.0 * delta * limit;
+        (
+            a - b * b / w,
+            1.0 - 2.0 * b / w,
+            (2.0 * b * (1.0 - delta) * limit + b * b) / (w * limit),
+            true,
+        )
+    };
+    FrictionForce {
+        force: m.copysign(trial),
+        d_trial,
+        d_limit,
+        sliding,
     }
 }
 
@@ -437,11 +494,13 @@ pub fn natural_friction(
         return None;
     }
     let (_, trial, limit) = friction(model, state, s, g, sh);
-    Some(if trial.abs() <= limit {
-        Friction::Stick
-    } else {
-        Friction::Slip(trial.signum())
-    })
+    Some(
+        if !friction_force(trial, limit, model.settings.friction_smoothing).sliding {
+            Friction::Stick
+        } else {
+            Friction::Slip(trial.signum())
+        },
+    )
 }
 
 /// Contact force, trial shear force and friction limit of a closed broken spring at
@@ -639,16 +698,22 @@ pub fn spring_tangent(
     }
     let band = contact_band(model, sp);
     let kc = contact_stiffness(sp.kn, g, band);
-    match spring_law(model, state, s, g, sh) {
-        (_, fs, Regime::Slip) => {
-            let mu = model.strengths[sp.interface as usize]
-                .residual_friction_angle_deg
-                .to_radians()
-                .tan();
-            // F_s = −μ F_n(g) sign(trial): ∂F_s/∂g = −μ k_c sign.
-            [[kc, 0.0], [-mu * kc * fs.signum(), 0.0]]
+    let mu = model.strengths[sp.interface as usize]
+        .residual_friction_angle_deg
+        .to_radians()
+        .tan();
+    match state.held_friction.get(&s).copied() {
+        // F_s = −μ F_n(g) sign: ∂F_s/∂g = −μ k_c sign.
+        Some(Friction::Slip(sign)) => [[kc, 0.0], [-mu * kc * sign, 0.0]],
+        Some(Friction::Stick) => [[kc, 0.0], [0.0, sp.ks]],
+        None => {
+            let (_, trial, limit) = friction(model, state, s, g, sh);
+            let f = friction_force(trial, limit, model.settings.friction_smoothing);
+            // |F_s| = m(|trial|, L) with L = −μ F_n(g): ∂F_s/∂s = m_a k_s,
+            // ∂F_s/∂g = sign · m_L · (−μ k_c).
+            let sign = if trial < 0.0 { -1.0 } else { 1.0 };
+            [[kc, 0.0], [-mu * kc * f.d_limit * sign, f.d_trial * sp.ks]]
         }
-        _ => [[kc, 0.0], [0.0, sp.ks]],
     }
 }
 
@@ -975,6 +1040,14 @@ pub fn check_failure(model: &MechModel, state: &MechState) -> Vec<Overstress> {
 /// criterion and the apparent toughness grows as (σ + T0)√h; in effective stress the
 /// bond ahead of a fluid-filled tip sees only the singular part, T0 √h, and a dry tip
 /// (fluid lag) is held by the full closure stress, so the tip follows the fluid.
+///
+/// The shear criterion of an intact matrix interface takes the smaller of the two
+/// pressures: fluid at one end wedges the bond open but has not entered the tight rock,
+/// whose frictional resistance still carries the closure stress. With the larger one,
+/// every bond fanning out of a wet tip lost its friction, and the validation case grew a
+/// shear branch at ±60° from nearly every tip position (26 of 61 m broken in shear at
+/// 19.95 s; with this rule none in the 7.7 s it ran). Natural fractures and bedding planes take the larger
+/// pressure in both criteria: the fluid enters their planes.
 pub fn check_failure_with_fluid(
     model: &MechModel,
     state: &MechState,
@@ -988,10 +1061,17 @@ pub fn check_failure_with_fluid(
         let st = &model.strengths[k];
         let [va, vb] = model.mesh.interfaces[k].vertices;
         let (tn, ts) = interface_traction(model, &state.u, k);
-        let tn = tn + fluid(va).max(fluid(vb));
-        let tens = tn / st.tensile_strength;
-        let shear =
-            ts.abs() / (st.cohesion + st.friction_angle_deg.to_radians().tan() * (-tn).max(0.0));
+        let (pa, pb) = (fluid(va), fluid(vb));
+        // Intact rock: the fracture fluid at one end pulls the bond apart, but it has not
+        // entered the rock, so the frictional resistance sees the pressure both ends share.
+        // A natural fracture or bedding plane takes the fluid in along its plane.
+        let p_shear = match model.mesh.interfaces[k].tag {
+            crate::mesh::InterfaceTag::Matrix => pa.min(pb),
+            _ => pa.max(pb),
+        };
+        let tens = (tn + pa.max(pb)) / st.tensile_strength;
+        let shear = ts.abs()
+            / (st.cohesion + st.friction_angle_deg.to_radians().tan() * (-(tn + p_shear)).max(0.0));
         let worst = [(FailureMode::Tensile, tens), (FailureMode::Shear, shear)]
             .into_iter()
             .filter(|(_, r)| *r > 1.0)
@@ -1093,6 +1173,51 @@ pub(crate) fn test_model(width: f64, height: f64, seed: u64, sx: f64, sy: f64) -
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The rounded friction law is continuous with a continuous slope across both ends of
+    /// its corner, its derivatives match central differences (1e-6 relative: the step is
+    /// 1e-7 of the limit on a quadratic), it equals Coulomb friction outside the corner and
+    /// stays within δL/4 of it inside.
+    #[test]
+    fn rounded_friction_is_c1_and_close_to_coulomb() {
+        let (limit, delta) = (4e5, 0.05);
+        let mag = |a: f64, l: f64| friction_force(a, l, delta).force;
+        let h = 1e-7 * limit;
+        let mut worst = 0.0f64;
+        for i in 0..=400 {
+            let a = limit * (0.8 + 0.4 * f64::from(i) / 400.0);
+            let f = friction_force(a, limit, delta);
+            let coulomb = a.min(limit);
+            assert!(
+                f.force <= coulomb + 1e-9
+                    && coulomb - f.force <= 0.25 * delta * limit * (1.0 + 1e-12)
+            );
+            worst = worst.max(coulomb - f.force);
+            let fd_a = (mag(a + h, limit) - mag(a - h, limit)) / (2.0 * h);
+            let fd_l = (mag(a, limit + h) - mag(a, limit - h)) / (2.0 * h);
+            assert!(
+                (fd_a - f.d_trial).abs() < 1e-6,
+                "a = {a}: {fd_a} vs {}",
+                f.d_trial
+            );
+            assert!(
+                (fd_l - f.d_limit).abs() < 1e-6,
+                "a = {a}: {fd_l} vs {}",
+                f.d_limit
+            );
+            if a < (1.0 - delta) * limit || a > (1.0 + delta) * limit {
+                assert_eq!(f.force, coulomb);
+            }
+        }
+        assert!(
+            (worst - 0.25 * delta * limit).abs() < 1e-3 * limit,
+            "largest gap at a = L"
+        );
+        // Sign follows the trial force; δ = 0 is plain Coulomb.
+        assert_eq!(friction_force(-5e5, limit, delta).force, -limit);
+        assert_eq!(friction_force(3.99e5, limit, 0.0).force, 3.99e5);
+        assert_eq!(friction_force(4.01e5, limit, 0.0).force, limit);
+    }
 
     fn zone(kn: f64, g_on: f64, gc: f64, area: f64) -> CohesiveZone {
         let f0 = kn * g_on;
