@@ -475,6 +475,8 @@ impl Simulation {
         let mut balance = f64::INFINITY;
         // Newton line search: the last accepted iterate, its residual norm, the step.
         let mut accepted: Option<(Vec<f64>, f64, Vec<f64>)> = None;
+        // The mechanical state at the accepted iterate.
+        let mut accepted_state: Option<MechState> = None;
         let mut alpha = 1.0;
         // Newton converges in well under NEWTON_MAX_ITERATIONS when it converges at all; a
         // failing attempt is cut sooner (measured on the h = 0.5 m M-vertex case: failed
@@ -494,6 +496,25 @@ impl Simulation {
             let clock = Instant::now();
             let solved = self.solver.solve(&self.model, &mut self.state, &loads);
             self.times.mechanics += clock.elapsed().as_secs_f64();
+            // A mechanics failure at a Newton trial point is a failed line-search step:
+            // back to the last accepted iterate's state, half the step.
+            let solved = match (solved, &accepted) {
+                (Err(MechError::NotConverged { .. }), Some((p_acc, _, dp)))
+                    if newton && alpha > 1.0 / 64.0 =>
+                {
+                    if let Some(st) = &accepted_state {
+                        self.state.clone_from(st);
+                    }
+                    alpha *= 0.5;
+                    p = p_acc
+                        .iter()
+                        .zip(dp)
+                        .map(|(a, d)| (a + alpha * d).max(floor))
+                        .collect();
+                    continue;
+                }
+                (solved, _) => solved,
+            };
             mech_its += solved?.iterations;
             if newton {
                 self.hold_cycling_friction(&mut friction_seen, &released);
@@ -545,12 +566,18 @@ impl Simulation {
                 p = anderson.next(&p, &p_new, self.settings.relaxation);
                 continue;
             }
+            // On the last iteration allowed: stalled within STALL_BALANCE with a small
+            // correction (accepted below; backtracking from it would end the attempt).
+            let stalled = it == max_iterations
+                && change <= self.settings.tolerance
+                && rnorm <= STALL_BALANCE * stall_scale;
             // Newton with backtracking on Σ|R|.
             if let Some((p_acc, r_acc, dp)) = &accepted {
                 if rnorm > (1.0 - 1e-4 * alpha) * r_acc
                     && alpha > 1.0 / 64.0
                     && balance > self.settings.balance_tolerance
                     && change > 1e-9
+                    && !stalled
                 {
                     alpha *= 0.5;
                     p = p_acc
@@ -562,14 +589,11 @@ impl Simulation {
                 }
             }
             // Converged; or stalled at round-off (the Newton correction below 1e-9 of
-            // the pressure while the balance is within ROUNDOFF_BALANCE).
-            // Or, on the last iteration allowed, stalled within STALL_BALANCE with a
-            // small correction.
+            // the pressure while the balance is within ROUNDOFF_BALANCE); or stalled on
+            // the last iteration.
             if (balance <= self.settings.balance_tolerance && change <= self.settings.tolerance)
                 || (change <= 1e-9 && balance <= ROUNDOFF_BALANCE)
-                || (it == max_iterations
-                    && change <= self.settings.tolerance
-                    && rnorm <= STALL_BALANCE * stall_scale)
+                || stalled
             {
                 // Held springs must agree with their own law at the solution; one that
                 // does not is held in the other regime once, then let go.
@@ -636,6 +660,7 @@ impl Simulation {
             change = dp.iter().map(|d| d.abs()).fold(0.0, f64::max)
                 / p.iter().map(|v| v.abs()).fold(0.0, f64::max).max(1.0);
             accepted = Some((p.clone(), rnorm, dp.clone()));
+            accepted_state = Some(self.state.clone());
             alpha = 1.0;
             for (pi, d) in p.iter_mut().zip(&dp) {
                 *pi = (*pi + d).max(floor);
