@@ -781,8 +781,25 @@ impl Simulation {
         self.drawn += attempt.drawn;
         self.time += dt;
         commit(&self.model, &mut self.state, self.time);
-        let broken = over.len().min(self.settings.max_breaks_per_step);
-        for o in over.iter().take(broken) {
+        // Most overstressed first, at most one per vertex: a break moves the tip and
+        // unloads the bonds around it, so the others at its vertices wait for the next
+        // equilibrium (breaking them together grew a side branch at ±60° beside the
+        // tip's step forward, measured along the validation case's fracture).
+        let mut at_vertex = std::collections::BTreeSet::new();
+        let chosen: Vec<&Overstress> = over
+            .iter()
+            .filter(|o| {
+                let vs = self.model.mesh.interfaces[o.interface].vertices;
+                let free = vs.iter().all(|v| !at_vertex.contains(v));
+                if free {
+                    at_vertex.extend(vs);
+                }
+                free
+            })
+            .take(self.settings.max_breaks_per_step)
+            .collect();
+        let broken = chosen.len();
+        for o in chosen {
             apply_failure(
                 &self.model,
                 &mut self.state,
