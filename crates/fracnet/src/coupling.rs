@@ -494,7 +494,14 @@ impl Simulation {
         for it in 1..=max_iterations {
             let loads = self.loads(&p);
             let clock = Instant::now();
-            let solved = self.solver.solve(&self.model, &mut self.state, &loads);
+            // The first solve of an attempt starts afresh (the state was committed and
+            // interfaces broke since the last one); later ones change only the fracture
+            // pressures.
+            let solved = if it == 1 {
+                self.solver.solve(&self.model, &mut self.state, &loads)
+            } else {
+                self.solver.solve_near(&self.model, &mut self.state, &loads)
+            };
             self.times.mechanics += clock.elapsed().as_secs_f64();
             // A mechanics failure at a Newton trial point is a failed line-search step:
             // back to the last accepted iterate's state, half the step.

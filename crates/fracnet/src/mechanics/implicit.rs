@@ -76,12 +76,25 @@ impl Default for Slots {
     }
 }
 
+/// u_lin = K₀⁻¹ (f_ext − c₀) for the loads of a full solve, with the slot weights β of
+/// their face pressures (`face_weights`) and their boundary stress. Face pressures on
+/// slot springs load the mesh along the slots' own normal directions, f = V β, so for
+/// other face pressures on slots, u_lin' = u_lin + K₀⁻¹ V Δβ and q_lin' = q_lin + G Δβ:
+/// [`ImplicitSolver::solve_near`] needs no back-substitution until it rebuilds u.
+struct Anchor {
+    u_lin: Vec<f64>,
+    beta: HashMap<usize, f64>,
+    boundary_stress: super::Stress,
+}
+
 /// Sparse-Cholesky solver of the bonded mesh with the slots condensed; see the module
 /// documentation.
 #[derive(Default)]
 pub struct ImplicitSolver {
     base: Option<Base>,
     slots: Slots,
+    /// The bonded mesh's response to the loads of the last full solve (`Anchor`).
+    anchor: Option<Anchor>,
     /// Factorisations over all solves (one per model).
     pub total_factorizations: usize,
     /// Sparse back-substitutions (columns) over all solves.
@@ -127,6 +140,20 @@ fn directions(model: &MechModel, s: usize) -> ([usize; 4], [[f64; 4]; 2]) {
         [2 * a, 2 * a + 1, 2 * b, 2 * b + 1],
         [[-n[0], -n[1], n[0], n[1]], [-t[0], -t[1], t[0], t[1]]],
     )
+}
+
+/// The face pressures of `loads` as weights on their springs' normal directions, the
+/// consistent load of a linear pressure: spring 2k (at P) takes l (p_P/3 + p_Q/6), spring
+/// 2k + 1 (at Q) l (p_P/6 + p_Q/3), N/m.
+fn face_weights(model: &MechModel, loads: &Loads) -> HashMap<usize, f64> {
+    let mut out = HashMap::new();
+    for &(k, [pp, pq]) in &loads.face_pressure {
+        let k = k as usize;
+        let l = model.mesh.interfaces[k].length;
+        *out.entry(2 * k).or_insert(0.0) += l * (pp / 3.0 + pq / 6.0);
+        *out.entry(2 * k + 1).or_insert(0.0) += l * (pp / 6.0 + pq / 3.0);
+    }
+    out
 }
 
 /// Whether spring `s` follows a law other than the bonded one (broken or cohesive).
@@ -513,13 +540,18 @@ impl ImplicitSolver {
             let rhs: Vec<f64> = r.iter().zip(&spread0).map(|(a, b)| a + b).collect();
             let du = self.base_solve_vec(&rhs);
             let u_lin: Vec<f64> = state.u.iter().zip(&du).map(|(a, b)| a + b).collect();
+            self.anchor = Some(Anchor {
+                u_lin: u_lin.clone(),
+                beta: face_weights(model, loads),
+                boundary_stress: loads.boundary_stress,
+            });
             let q_lin = self.coordinates(model, state, &u_lin);
             let (psi, its, _) = self.condensed_newton(
                 model,
                 state,
                 phi0,
                 &q_lin,
-                0.5 * target,
+                0.5 * aim,
                 model.settings.implicit_max_iterations - iterations,
             );
             iterations += its.max(1);
@@ -540,6 +572,86 @@ impl ImplicitSolver {
             iterations,
             residual: rel,
         })
+    }
+
+    /// Forgets the anchor of the last full solve (the state changed outside the solver:
+    /// a committed step, broken interfaces).
+    pub fn forget_anchor(&mut self) {
+        self.anchor = None;
+    }
+
+    /// [`Self::solve`] from the anchor of the last full solve when the loads differ from
+    /// its loads only in face pressures on slot springs: q_lin from G Δβ, the condensed
+    /// Newton, u rebuilt by one back-substitution and its true residual checked (the
+    /// full solve's rounds take over if it is above the tolerance).
+    pub fn solve_near(
+        &mut self,
+        model: &MechModel,
+        state: &mut MechState,
+        loads: &Loads,
+    ) -> Result<SolveReport, MechError> {
+        let usable = self.anchor.as_ref().is_some_and(|a| {
+            a.boundary_stress == loads.boundary_stress
+                && loads.face_pressure.iter().all(|&(k, _)| {
+                    let k = k as usize;
+                    self.slots.index.contains_key(&(2 * k))
+                        && self.slots.index.contains_key(&(2 * k + 1))
+                })
+        });
+        if !usable {
+            return self.solve(model, state, loads);
+        }
+        self.ensure_slots(model, state, &[])?;
+        let start = SolveStart::new(model, state, loads, model.settings.implicit_tolerance);
+        let aim = super::target_residual(
+            start.reference,
+            &start.f_ext,
+            AIM * model.settings.implicit_tolerance,
+        );
+        let anchor = self.anchor.as_ref().expect("usable anchor");
+        let beta = face_weights(model, loads);
+        let mut dbeta = vec![0.0; 2 * self.slots.springs.len()];
+        for (&sp, &w) in &beta {
+            dbeta[2 * self.slots.index[&sp]] += w;
+        }
+        for (&sp, &w) in &anchor.beta {
+            match self.slots.index.get(&sp) {
+                Some(&i) => dbeta[2 * i] -= w,
+                // A loaded spring of the anchor is no longer a slot: start afresh.
+                None => return self.solve(model, state, loads),
+            }
+        }
+        let gd = self.green_times(&dbeta);
+        let q_lin: Vec<f64> = self
+            .coordinates(model, state, &anchor.u_lin)
+            .iter()
+            .zip(&gd)
+            .map(|(a, b)| a + b)
+            .collect();
+        let q0 = self.coordinates(model, state, &state.u);
+        let phi0 = self.departure(model, state, &q0);
+        let (psi, its, _) = self.condensed_newton(
+            model,
+            state,
+            phi0,
+            &q_lin,
+            0.5 * aim,
+            model.settings.implicit_max_iterations,
+        );
+        let x: Vec<f64> = dbeta.iter().zip(&psi).map(|(d, p)| d - p).collect();
+        let back = self.base_solve_vec(&self.spread(model, &x));
+        let anchor = self.anchor.as_ref().expect("usable anchor");
+        for (u, (a, b)) in state.u.iter_mut().zip(anchor.u_lin.iter().zip(&back)) {
+            *u = a + b;
+        }
+        let mut r = vec![0.0; model.dof_count()];
+        let rn = residual(model, state, &state.u, &start.f_ext, &mut r);
+        if rn <= start.target {
+            return Ok(start.report(its.max(1), rn, 0));
+        }
+        let mut report = self.solve(model, state, loads)?;
+        report.iterations += its.max(1);
+        Ok(report)
     }
 
     /// Solves J X = B with the Newton tangent J = K₀ + V Φ' Vᵀ at `state` (Woodbury:
@@ -837,6 +949,62 @@ mod tests {
 
     /// The condensed tangent solve (Woodbury on the bonded factor) agrees with a dense
     /// solve of the same tangent to round-off, and the condensed compliance with it.
+    /// The anchored solve of changed face pressures reaches the same equilibrium as a
+    /// full solve (1e-9 of the largest displacement: both stop at the solve tolerance,
+    /// 1e-10 of the load) with one back-substitution.
+    #[test]
+    fn anchored_solve_matches_a_full_solve_with_one_back_substitution() {
+        // A 1.5 m flaw across the middle of a 6 m square, opened by 12–13 MPa against a
+        // 10 MPa closure stress.
+        let mut spec = crate::mesh::MeshSpec::rectangle(6.0, 6.0, 0.5, 3);
+        spec.constraints.push(crate::mesh::ConstraintSegment {
+            from: [3.0, 2.25],
+            to: [3.0, 3.75],
+            tag: crate::mesh::InterfaceTag::Matrix,
+        });
+        let base = crate::mechanics::test_model(2.0, 2.0, 1, 10e6, 5e6);
+        let model = MechModel::new(
+            crate::mesh::Mesh::build(&spec).unwrap(),
+            base.rock.clone(),
+            base.initial_stress,
+            base.settings,
+        );
+        let mut state = MechState::initial(&model);
+        let cut = state.precut_where(&model, |k| {
+            model.mesh.interfaces[k]
+                .vertices
+                .iter()
+                .all(|&v| (model.mesh.vertices[v as usize][0] - 3.0).abs() < 1e-9)
+        });
+        assert!(cut.len() >= 3, "{} flaw interfaces", cut.len());
+        let loads = |p: f64| Loads {
+            face_pressure: cut
+                .iter()
+                .enumerate()
+                .map(|(j, &k)| (k as u32, [p * (1.0 + 0.01 * j as f64), p]))
+                .collect(),
+            ..Loads::default()
+        };
+        let mut solver = ImplicitSolver::default();
+        solver.solve(&model, &mut state, &loads(12e6)).unwrap();
+        let mut near = state.clone();
+        let before = solver.total_solves;
+        solver.solve_near(&model, &mut near, &loads(13e6)).unwrap();
+        assert_eq!(solver.total_solves - before, 1, "one back-substitution");
+        let mut full = state.clone();
+        ImplicitSolver::default()
+            .solve(&model, &mut full, &loads(13e6))
+            .unwrap();
+        let mag = full.u.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let err = full
+            .u
+            .iter()
+            .zip(&near.u)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(err <= 1e-9 * mag, "anchored {err:e} of {mag:e}");
+        assert!(mag > 1e-6, "the pressures move the mesh: {mag:e}");
+    }
+
     /// Tolerance 1e-8 relative: the dense LU and the sparse Cholesky round differently,
     /// and the penalty springs make K ill-conditioned (≈ 1e6).
     #[test]

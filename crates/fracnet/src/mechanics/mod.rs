@@ -991,6 +991,22 @@ impl Solver {
             Solver::DynamicRelaxation(s) => s.solve(model, state, loads),
         }
     }
+
+    /// [`Self::solve`] for loads near the last solve's (other face pressures on broken
+    /// interfaces): the implicit solver's anchored path
+    /// ([`implicit::ImplicitSolver::solve_near`]), one back-substitution instead of two
+    /// or more.
+    pub fn solve_near(
+        &mut self,
+        model: &MechModel,
+        state: &mut MechState,
+        loads: &Loads,
+    ) -> Result<SolveReport, MechError> {
+        match self {
+            Solver::Implicit(s) => s.solve_near(model, state, loads),
+            Solver::DynamicRelaxation(s) => s.solve(model, state, loads),
+        }
+    }
 }
 
 /// An interface whose spring force exceeds its strength.
