@@ -267,6 +267,15 @@ impl Simulation {
         }
     }
 
+    /// Elongations (g, s) of spring `s` now: from the implicit solver's pending solution
+    /// while one is pending (the state's u is then out of date), else from u.
+    fn gap(&self, s: usize) -> (f64, f64) {
+        self.solver
+            .implicit()
+            .and_then(|i| i.pending_kinematics(s))
+            .unwrap_or_else(|| spring_kinematics(&self.model, &self.state, &self.state.u, s))
+    }
+
     /// Widths [P, Q] of each network element at the current displacement, m.
     pub fn widths(&self) -> Vec<[f64; 2]> {
         self.network
@@ -274,10 +283,7 @@ impl Simulation {
             .iter()
             .map(|e| {
                 let k = e.interface as usize;
-                [2 * k, 2 * k + 1].map(|s| {
-                    let g = spring_kinematics(&self.model, &self.state, &self.state.u, s).0;
-                    hydraulic_width(g, self.input.min_width).0
-                })
+                [2 * k, 2 * k + 1].map(|s| hydraulic_width(self.gap(s).0, self.input.min_width).0)
             })
             .collect()
     }
@@ -414,8 +420,7 @@ impl Simulation {
         }
         let mut c = implicit.normal_compliance(&self.model, &self.state, &loads, &probes)?;
         for (row, &s) in probes.iter().enumerate() {
-            let g = spring_kinematics(&self.model, &self.state, &self.state.u, s).0;
-            let dw = hydraulic_width(g, self.input.min_width).1;
+            let dw = hydraulic_width(self.gap(s).0, self.input.min_width).1;
             for col in 0..c.ncols() {
                 c[(row, col)] *= dw;
             }
@@ -423,8 +428,35 @@ impl Simulation {
         Ok(Some(c))
     }
 
-    /// Solves the step's fixed point on the current network from the current state.
+    /// Solves the step's fixed point on the current network from the current state, and
+    /// leaves the state's u up to date (the coupled iteration keeps the mechanics in the
+    /// implicit solver's slot space: `ImplicitSolver::solve_near`).
     fn attempt(&mut self, dt: f64) -> Result<Attempt, CouplingError> {
+        let result = self.iterate(dt);
+        let Some(implicit) = self.solver.implicit_mut() else {
+            return result;
+        };
+        match result {
+            Ok(a) => {
+                implicit.materialise(&self.model, &mut self.state);
+                // The rebuilt u is checked against its loads (a full solve takes over
+                // from it when round-off left it above the tolerance).
+                let loads = self.loads(&a.p);
+                let clock = Instant::now();
+                let solved = self.solver.solve(&self.model, &mut self.state, &loads);
+                self.times.mechanics += clock.elapsed().as_secs_f64();
+                solved?;
+                Ok(a)
+            }
+            Err(e) => {
+                implicit.discard_pending();
+                Err(e)
+            }
+        }
+    }
+
+    /// The coupled iteration of [`Self::attempt`].
+    fn iterate(&mut self, dt: f64) -> Result<Attempt, CouplingError> {
         let net = self.network.clone();
         let n = net.node_count();
         let w_old = self.widths();
@@ -475,8 +507,10 @@ impl Simulation {
         let mut balance = f64::INFINITY;
         // Newton line search: the last accepted iterate, its residual norm, the step.
         let mut accepted: Option<(Vec<f64>, f64, Vec<f64>)> = None;
-        // The mechanical state at the accepted iterate.
-        let mut accepted_state: Option<MechState> = None;
+        // The mechanical state at the accepted iterate (with the implicit solver's
+        // pending solution there).
+        let mut accepted_state: Option<(MechState, Option<crate::mechanics::implicit::Snapshot>)> =
+            None;
         let mut alpha = 1.0;
         // Newton converges in well under NEWTON_MAX_ITERATIONS when it converges at all; a
         // failing attempt is cut sooner (measured on the h = 0.5 m M-vertex case: failed
@@ -509,8 +543,11 @@ impl Simulation {
                 (Err(MechError::NotConverged { .. }), Some((p_acc, _, dp)))
                     if newton && alpha > 1.0 / 64.0 =>
                 {
-                    if let Some(st) = &accepted_state {
+                    if let Some((st, snap)) = &accepted_state {
                         self.state.clone_from(st);
+                        if let (Some(i), Some(snap)) = (self.solver.implicit_mut(), snap) {
+                            i.restore(snap.clone());
+                        }
                     }
                     alpha *= 0.5;
                     p = p_acc
@@ -609,7 +646,7 @@ impl Simulation {
                     .held_friction
                     .iter()
                     .filter_map(|(&s, &held)| {
-                        let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
+                        let (g, sh) = self.gap(s);
                         natural_friction(&self.model, &self.state, s, g, sh)
                             .filter(|&r| r != held)
                             .map(|r| (s, r))
@@ -667,7 +704,10 @@ impl Simulation {
             change = dp.iter().map(|d| d.abs()).fold(0.0, f64::max)
                 / p.iter().map(|v| v.abs()).fold(0.0, f64::max).max(1.0);
             accepted = Some((p.clone(), rnorm, dp.clone()));
-            accepted_state = Some(self.state.clone());
+            accepted_state = Some((
+                self.state.clone(),
+                self.solver.implicit().map(|i| i.snapshot()),
+            ));
             alpha = 1.0;
             for (pi, d) in p.iter_mut().zip(&dp) {
                 *pi = (*pi + d).max(floor);
@@ -696,7 +736,7 @@ impl Simulation {
             if !self.state.springs[s].broken || self.state.held_friction.contains_key(&s) {
                 continue;
             }
-            let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
+            let (g, sh) = self.gap(s);
             let Some(now) = natural_friction(&self.model, &self.state, s, g, sh) else {
                 continue;
             };

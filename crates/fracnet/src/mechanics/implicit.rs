@@ -81,10 +81,27 @@ impl Default for Slots {
 /// slot springs load the mesh along the slots' own normal directions, f = V β, so for
 /// other face pressures on slots, u_lin' = u_lin + K₀⁻¹ V Δβ and q_lin' = q_lin + G Δβ:
 /// [`ImplicitSolver::solve_near`] needs no back-substitution until it rebuilds u.
-struct Anchor {
+pub struct Anchor {
     u_lin: Vec<f64>,
     beta: HashMap<usize, f64>,
     boundary_stress: super::Stress,
+}
+
+/// An equilibrium of [`ImplicitSolver::solve_near`] kept in the slots' space:
+/// u = u_lin + K₀⁻¹ V x (x = Δβ − ψ, per slot at the time) and the slots' elongations q
+/// there. The state's u is rebuilt from it only when the whole mesh is needed
+/// ([`ImplicitSolver::materialise`]); in between, the slots' kinematics come from q.
+#[derive(Clone)]
+pub struct Pending {
+    x: Vec<f64>,
+    q: Vec<f64>,
+}
+
+/// What [`ImplicitSolver::snapshot`] saves: the anchor and the pending solution.
+#[derive(Clone)]
+pub struct Snapshot {
+    anchor: Option<std::sync::Arc<Anchor>>,
+    pending: Option<Pending>,
 }
 
 /// Sparse-Cholesky solver of the bonded mesh with the slots condensed; see the module
@@ -94,7 +111,9 @@ pub struct ImplicitSolver {
     base: Option<Base>,
     slots: Slots,
     /// The bonded mesh's response to the loads of the last full solve (`Anchor`).
-    anchor: Option<Anchor>,
+    anchor: Option<std::sync::Arc<Anchor>>,
+    /// A solution of [`Self::solve_near`] not yet written into the state's u.
+    pending: Option<Pending>,
     /// Factorisations over all solves (one per model).
     pub total_factorizations: usize,
     /// Sparse back-substitutions (columns) over all solves.
@@ -303,6 +322,18 @@ impl ImplicitSolver {
             }
         }
         self.slots.green = green;
+        // A pending solution's elongations of the new slots: q_lin + G x at their rows.
+        if let (Some(mut p), Some(anchor)) = (self.pending.take(), self.anchor.clone()) {
+            let mut x = p.x.clone();
+            x.resize(2 * total, 0.0);
+            let gx = self.green_times(&x);
+            for i in p.q.len() / 2..total {
+                let (g, sh) = spring_kinematics(model, state, &anchor.u_lin, self.slots.springs[i]);
+                p.q.push(g + gx[2 * i]);
+                p.q.push(sh + gx[2 * i + 1]);
+            }
+            self.pending = Some(p);
+        }
         Ok(())
     }
 
@@ -501,6 +532,7 @@ impl ImplicitSolver {
         state: &mut MechState,
         loads: &Loads,
     ) -> Result<SolveReport, MechError> {
+        self.materialise(model, state);
         let n = model.dof_count();
         let start = SolveStart::new(model, state, loads, model.settings.implicit_tolerance);
         let (f_ext, target, reference) = (&start.f_ext, start.target, start.reference);
@@ -540,11 +572,11 @@ impl ImplicitSolver {
             let rhs: Vec<f64> = r.iter().zip(&spread0).map(|(a, b)| a + b).collect();
             let du = self.base_solve_vec(&rhs);
             let u_lin: Vec<f64> = state.u.iter().zip(&du).map(|(a, b)| a + b).collect();
-            self.anchor = Some(Anchor {
+            self.anchor = Some(std::sync::Arc::new(Anchor {
                 u_lin: u_lin.clone(),
                 beta: face_weights(model, loads),
                 boundary_stress: loads.boundary_stress,
-            });
+            }));
             let q_lin = self.coordinates(model, state, &u_lin);
             let (psi, its, _) = self.condensed_newton(
                 model,
@@ -578,6 +610,59 @@ impl ImplicitSolver {
     /// a committed step, broken interfaces).
     pub fn forget_anchor(&mut self) {
         self.anchor = None;
+        self.pending = None;
+    }
+
+    /// Writes a pending [`Self::solve_near`] solution into `state.u` (one
+    /// back-substitution); nothing when none is pending.
+    pub fn materialise(&mut self, model: &MechModel, state: &mut MechState) {
+        let Some(p) = self.pending.take() else {
+            return;
+        };
+        let Some(anchor) = self.anchor.clone() else {
+            return;
+        };
+        let mut x = p.x;
+        x.resize(2 * self.slots.springs.len(), 0.0);
+        let back = self.base_solve_vec(&self.spread(model, &x));
+        for (u, (a, b)) in state.u.iter_mut().zip(anchor.u_lin.iter().zip(&back)) {
+            *u = a + b;
+        }
+    }
+
+    /// Drops a pending solution (the caller restores the state it belongs to).
+    pub fn discard_pending(&mut self) {
+        self.pending = None;
+    }
+
+    /// The anchor and pending solution, to go with a saved copy of the state.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            anchor: self.anchor.clone(),
+            pending: self.pending.clone(),
+        }
+    }
+
+    /// Back to a [`Self::snapshot`] (with the state saved beside it).
+    pub fn restore(&mut self, snapshot: Snapshot) {
+        self.anchor = snapshot.anchor;
+        self.pending = snapshot.pending;
+    }
+
+    /// Elongations (g, s) of slot spring `s` while a solution is pending (the state's u
+    /// is then out of date); `None` otherwise or for other springs.
+    pub fn pending_kinematics(&self, s: usize) -> Option<(f64, f64)> {
+        let p = self.pending.as_ref()?;
+        let i = *self.slots.index.get(&s)?;
+        Some((*p.q.get(2 * i)?, *p.q.get(2 * i + 1)?))
+    }
+
+    /// The slots' elongations now: the pending ones, or those of the state's u.
+    fn current_coordinates(&self, model: &MechModel, state: &MechState) -> Vec<f64> {
+        match &self.pending {
+            Some(p) => p.q.clone(),
+            None => self.coordinates(model, state, &state.u),
+        }
     }
 
     /// [`Self::solve`] from the anchor of the last full solve when the loads differ from
@@ -608,7 +693,7 @@ impl ImplicitSolver {
             &start.f_ext,
             AIM * model.settings.implicit_tolerance,
         );
-        let anchor = self.anchor.as_ref().expect("usable anchor");
+        let anchor = self.anchor.clone().expect("usable anchor");
         let beta = face_weights(model, loads);
         let mut dbeta = vec![0.0; 2 * self.slots.springs.len()];
         for (&sp, &w) in &beta {
@@ -628,9 +713,9 @@ impl ImplicitSolver {
             .zip(&gd)
             .map(|(a, b)| a + b)
             .collect();
-        let q0 = self.coordinates(model, state, &state.u);
+        let q0 = self.current_coordinates(model, state);
         let phi0 = self.departure(model, state, &q0);
-        let (psi, its, _) = self.condensed_newton(
+        let (psi, its, rn) = self.condensed_newton(
             model,
             state,
             phi0,
@@ -639,13 +724,11 @@ impl ImplicitSolver {
             model.settings.implicit_max_iterations,
         );
         let x: Vec<f64> = dbeta.iter().zip(&psi).map(|(d, p)| d - p).collect();
-        let back = self.base_solve_vec(&self.spread(model, &x));
-        let anchor = self.anchor.as_ref().expect("usable anchor");
-        for (u, (a, b)) in state.u.iter_mut().zip(anchor.u_lin.iter().zip(&back)) {
-            *u = a + b;
-        }
-        let mut r = vec![0.0; model.dof_count()];
-        let rn = residual(model, state, &state.u, &start.f_ext, &mut r);
+        let gpsi = self.green_times(&psi);
+        let q: Vec<f64> = q_lin.iter().zip(&gpsi).map(|(a, b)| a - b).collect();
+        // ‖V F‖ is the true residual of u = u_lin + K₀⁻¹ V x (u_lin solved to round-off);
+        // the state's u is rebuilt and checked when the whole mesh is needed.
+        self.pending = Some(Pending { x, q });
         if rn <= start.target {
             return Ok(start.report(its.max(1), rn, 0));
         }
@@ -669,7 +752,7 @@ impl ImplicitSolver {
         if m2 == 0 {
             return Ok(y);
         }
-        let q = self.coordinates(model, state, &state.u);
+        let q = self.current_coordinates(model, state);
         let tangents = self.departure_tangents(model, state, &q, false);
         let mut rhs = Mat::<f64>::zeros(m2, b.ncols());
         for (i, &s) in self.slots.springs.iter().enumerate() {
@@ -714,7 +797,7 @@ impl ImplicitSolver {
         extra.extend_from_slice(probes);
         self.ensure_slots(model, state, &extra)?;
         let m2 = 2 * self.slots.springs.len();
-        let q = self.coordinates(model, state, &state.u);
+        let q = self.current_coordinates(model, state);
         let tangents = self.departure_tangents(model, state, &q, false);
         let mut beta = Mat::<f64>::zeros(m2, loads.len());
         for (c, load) in loads.iter().enumerate() {
@@ -951,7 +1034,8 @@ mod tests {
     /// solve of the same tangent to round-off, and the condensed compliance with it.
     /// The anchored solve of changed face pressures reaches the same equilibrium as a
     /// full solve (1e-9 of the largest displacement: both stop at the solve tolerance,
-    /// 1e-10 of the load) with one back-substitution.
+    /// 1e-10 of the load) with no back-substitution until u is rebuilt (one), and its
+    /// pending slot kinematics are those of the rebuilt u (1e-9).
     #[test]
     fn anchored_solve_matches_a_full_solve_with_one_back_substitution() {
         // A 1.5 m flaw across the middle of a 6 m square, opened by 12–13 MPa against a
@@ -990,7 +1074,31 @@ mod tests {
         let mut near = state.clone();
         let before = solver.total_solves;
         solver.solve_near(&model, &mut near, &loads(13e6)).unwrap();
-        assert_eq!(solver.total_solves - before, 1, "one back-substitution");
+        assert_eq!(
+            solver.total_solves, before,
+            "no back-substitution until u is needed"
+        );
+        let pending: Vec<(f64, f64)> = cut
+            .iter()
+            .map(|&k| solver.pending_kinematics(2 * k).expect("slot kinematics"))
+            .collect();
+        solver.materialise(&model, &mut near);
+        assert_eq!(
+            solver.total_solves - before,
+            1,
+            "one back-substitution to rebuild u"
+        );
+        for (&k, &(g, sh)) in cut.iter().zip(&pending) {
+            let (g_u, sh_u) = spring_kinematics(&model, &near, &near.u, 2 * k);
+            assert!(
+                (g - g_u).abs() <= 1e-9 * g_u.abs().max(1e-6),
+                "gap {g:e} vs {g_u:e}"
+            );
+            assert!(
+                (sh - sh_u).abs() <= 1e-9 * g_u.abs().max(1e-6),
+                "slip {sh:e} vs {sh_u:e}"
+            );
+        }
         let mut full = state.clone();
         ImplicitSolver::default()
             .solve(&model, &mut full, &loads(13e6))
