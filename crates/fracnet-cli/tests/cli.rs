@@ -344,4 +344,55 @@ fn run_writes_the_contract_files_of_a_coupled_case() {
         let png = std::fs::read(Path::new(&dir).join(format!("plots/{chart}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{chart}.png is not a PNG");
     }
+    for map in [
+        "pressure",
+        "width",
+        "failure_mode",
+        "stress_xx",
+        "stress_yy",
+    ] {
+        let png = std::fs::read(Path::new(&dir).join(format!("maps/{map}.png"))).unwrap();
+        assert_eq!(&png[1..4], b"PNG", "{map}.png is not a PNG");
+    }
+}
+
+/// A fracture that reaches the edge of the model stops the run there with the reason,
+/// exit status 1, and every output up to then (the smoke case in an 8 m square pumped
+/// for 10 s: its fracture reaches the edge at 7.5 s).
+#[test]
+fn a_fracture_reaching_the_domain_boundary_stops_the_run_with_its_outputs() {
+    let dir = scratch("boundary");
+    let smoke = include_str!("../../../scenarios/smoke.toml")
+        .replace("width = 40.0", "width = 8.0")
+        .replace("height = 40.0", "height = 8.0")
+        .replace("element_size = 2.0", "element_size = 0.5")
+        .replace(
+            "refine = [{ center = [20, 20], radius = 10, element_size = 0.5 }]\n",
+            "",
+        )
+        .replace("[[0.0, 20.0], [40.0, 20.0]]", "[[0.0, 4.0], [8.0, 4.0]]")
+        .replace("at = [20.0, 20.0]", "at = [4.0, 4.0]")
+        .replace("duration = \"0.5 s\"", "duration = \"10 s\"");
+    let file = dir.join("boundary.toml");
+    std::fs::write(&file, smoke).unwrap();
+    let out = fracnet()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .arg(&file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("reached the domain boundary"), "{stderr}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "stopped");
+    assert!(s["stop_reason"]
+        .as_str()
+        .unwrap()
+        .contains("reached the domain boundary"));
+    let t = s["time_s"].as_f64().unwrap();
+    assert!(t > 0.5 && t < 10.0, "stopped at {t} s");
+    assert!(dir.join("maps/failure_mode.png").exists());
+    assert!(dir.join("timeseries.csv").exists());
 }

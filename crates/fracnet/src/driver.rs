@@ -32,6 +32,12 @@ pub enum RunError {
     Mesh(#[from] MeshError),
     #[error("cluster {name} at ({x:.3}, {y:.3}) m: its flaw found no mesh edge to cut")]
     NoFlaw { name: String, x: f64, y: f64 },
+    #[error(
+        "stopped at t = {time:.6} s: the fracture network reached the domain boundary at \
+         ({x:.2}, {y:.2}) m, where the far-field loading no longer stands for the rock beyond; \
+         enlarge the domain or shorten the pumping"
+    )]
+    ReachedBoundary { time: f64, x: f64, y: f64 },
     #[error("stopped at t = {time:.6} s: {source}")]
     Step {
         time: f64,
@@ -308,6 +314,9 @@ impl ScenarioRun {
     /// Advances one time step, ending exactly on phase boundaries.
     pub fn step(&mut self) -> Result<(StepReport, Record), RunError> {
         let t = self.sim.time;
+        if let Some([x, y]) = self.boundary_reached() {
+            return Err(RunError::ReachedBoundary { time: t, x, y });
+        }
         while self.phase + 1 < self.phases.len() && t >= self.phases[self.phase].end * (1.0 - 1e-12)
         {
             self.phase += 1;
@@ -624,6 +633,24 @@ impl ScenarioRun {
             name: self.scenario.name.clone(),
             time_s: self.sim.time,
         }
+    }
+
+    /// A vertex on the domain boundary touched by an interface that broke (or softens)
+    /// during the run, if any; flaws and natural fractures cut before it do not count.
+    pub fn boundary_reached(&self) -> Option<[f64; 2]> {
+        let mesh = &self.sim.model.mesh;
+        let (w, h) = (self.scenario.width, self.scenario.height);
+        let tol = 1e-9 * w.max(h);
+        let on_boundary =
+            |p: [f64; 2]| p[0] <= tol || p[1] <= tol || p[0] >= w - tol || p[1] >= h - tol;
+        (0..mesh.interfaces.len())
+            .filter(|&k| match self.sim.state.failures[k] {
+                Some(f) => f.mode != FailureMode::Initial,
+                None => self.sim.state.springs[2 * k].cohesive.is_some(),
+            })
+            .flat_map(|k| mesh.interfaces[k].vertices)
+            .map(|v| mesh.vertices[v as usize])
+            .find(|&p| on_boundary(p))
     }
 
     /// Fracture length by failure mode (tensile, shear, initial flaw), m.

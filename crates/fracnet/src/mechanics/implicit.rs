@@ -27,6 +27,15 @@
 //! case. The true residual of the reconstructed u is checked, and the solve repeated
 //! from it when round-off leaves it above the tolerance.
 //!
+//! Within a time step only the fracture pressures change, and a face pressure on a slot
+//! spring loads the mesh along that slot's own normal direction: f = V β. From the u_lin
+//! of the step's first (full) solve, another set of pressures moves q_lin by G Δβ, so
+//! [`ImplicitSolver::solve_near`] is the condensed Newton alone, with no back-substitution;
+//! its solution stays pending in the slots' space (the coupling reads the slot springs'
+//! elongations from it) and u is rebuilt by one back-substitution when the step's
+//! iteration has converged ([`ImplicitSolver::materialise`]). Measured on the validation
+//! case: 530 back-substitutions for 20 s of pumping instead of 2 163.
+//!
 //! The same factor gives the tangent solves the coupling needs: J = K₀ + V Φ' Vᵀ, with
 //! Φ' each slot's tangent less the bonded one (Woodbury), and [`ImplicitSolver::normal_compliance`]
 //! the normal elongations of slots under unit normal loads on slots, entirely in the
