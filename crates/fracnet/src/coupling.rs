@@ -550,11 +550,7 @@ impl Simulation {
                         }
                     }
                     alpha *= 0.5;
-                    p = p_acc
-                        .iter()
-                        .zip(dp)
-                        .map(|(a, d)| (a + alpha * d).max(floor))
-                        .collect();
+                    p = along(p_acc, dp, alpha, floor);
                     continue;
                 }
                 (solved, _) => solved,
@@ -624,11 +620,7 @@ impl Simulation {
                     && !stalled
                 {
                     alpha *= 0.5;
-                    p = p_acc
-                        .iter()
-                        .zip(dp)
-                        .map(|(a, d)| (a + alpha * d).max(floor))
-                        .collect();
+                    p = along(p_acc, dp, alpha, floor);
                     continue;
                 }
             }
@@ -859,6 +851,14 @@ impl Simulation {
         self.refresh_network();
         report.elements = self.network.elements.len();
     }
+}
+
+/// p + α dp, no node below `floor`: a point of the Newton line search.
+fn along(p: &[f64], dp: &[f64], alpha: f64, floor: f64) -> Vec<f64> {
+    p.iter()
+        .zip(dp)
+        .map(|(a, d)| (a + alpha * d).max(floor))
+        .collect()
 }
 
 /// Hydraulic width of an opening g with floor w_min, and its derivative:

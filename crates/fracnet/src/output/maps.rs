@@ -209,12 +209,11 @@ fn draw_map(path: &Path, name: &str, d: &MapData) -> Result<(), String> {
         "failure_mode" => (title("Failure mode"), None),
         "stress_xx" | "stress_yy" => {
             let xx = name == "stress_xx";
-            let of = |t: &MapTriangle| if xx { t.sxx_pa } else { t.syy_pa };
             let far = d.far_field_pa[usize::from(!xx)] * 1e-6;
             let reach = d
                 .triangles
                 .iter()
-                .map(|t| (of(t) * 1e-6 - far).abs())
+                .map(|t| (stress_mpa(name, t) - far).abs())
                 .fold(0.0, f64::max);
             (
                 title(if xx { "Stress σxx" } else { "Stress σyy" }),
@@ -245,21 +244,13 @@ fn draw_map(path: &Path, name: &str, d: &MapData) -> Result<(), String> {
     // Stress maps: the triangles first, the network over them in black.
     if let (Some(sc), "stress_xx" | "stress_yy") = (&scale, name) {
         ctx.draw_series(d.triangles.iter().map(|t| {
-            let v = if name == "stress_xx" {
-                t.sxx_pa
-            } else {
-                t.syy_pa
-            } * 1e-6;
+            let v = stress_mpa(name, t);
             Polygon::new(t.corners.map(|c| (c[0], c[1])).to_vec(), sc.of(v).filled())
         }))
         .map_err(|e| err(&e))?;
         // Their outlines in the same colour close the pixel gaps between fills.
         ctx.draw_series(d.triangles.iter().map(|t| {
-            let v = if name == "stress_xx" {
-                t.sxx_pa
-            } else {
-                t.syy_pa
-            } * 1e-6;
+            let v = stress_mpa(name, t);
             let mut ring = t.corners.map(|c| (c[0], c[1])).to_vec();
             ring.push(ring[0]);
             PathElement::new(ring, sc.of(v).stroke_width(1))
@@ -306,6 +297,15 @@ fn draw_map(path: &Path, name: &str, d: &MapData) -> Result<(), String> {
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
+}
+
+/// The stress a stress map shows for triangle `t`, MPa (compression positive).
+fn stress_mpa(name: &str, t: &MapTriangle) -> f64 {
+    if name == "stress_xx" {
+        t.sxx_pa * 1e-6
+    } else {
+        t.syy_pa * 1e-6
+    }
 }
 
 fn fmt_time(t: f64) -> String {

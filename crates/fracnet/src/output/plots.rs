@@ -122,12 +122,16 @@ fn bounds(chart: &Chart) -> ((f64, f64), (f64, f64)) {
 
 fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
     let err = |e: &dyn std::fmt::Display| e.to_string();
-    let root = BitMapBackend::new(path, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let full = BitMapBackend::new(path, size).into_drawing_area();
+    full.fill(&WHITE).map_err(|e| err(&e))?;
+    // The title on its own row, then the y quantity and unit on the next, above the axis.
+    let root = full
+        .titled(&chart.title, ("sans-serif", 22))
+        .map_err(|e| err(&e))?;
     let ((x0, x1), (y0, y1)) = bounds(chart);
     let mut ctx = ChartBuilder::on(&root)
-        .caption(&chart.title, ("sans-serif", 22))
         .margin(14)
+        .margin_top(26)
         .x_label_area_size(44)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
@@ -143,7 +147,7 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
     // no rotated text).
     root.draw(&Text::new(
         chart.y_label.clone(),
-        (10, 10),
+        (10, 4),
         ("sans-serif", 15).into_font(),
     ))
     .map_err(|e| err(&e))?;
@@ -179,7 +183,7 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
         .border_style(RGBColor(160, 160, 160))
         .draw()
         .map_err(|e| err(&e))?;
-    root.present().map_err(|e| err(&e))?;
+    full.present().map_err(|e| err(&e))?;
     Ok(())
 }
 
