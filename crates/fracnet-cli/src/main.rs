@@ -72,6 +72,18 @@ enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+    /// Redraw the charts (plots/) and maps (maps/) of a finished or stopped run from the
+    /// files it left: scenario.toml, timeseries.csv and maps/map_data.json (the last
+    /// output time).
+    ///
+    /// Exit status 0 when drawn, 2 when the folder lacks what is needed.
+    ///
+    /// Example:
+    ///   fracnet plot fracnet-out
+    Plot {
+        /// The run's output folder.
+        dir: PathBuf,
+    },
     /// Time whole solves of the Sneddon case with each solver (one run each), or with
     /// --coupled the coupled kgd_viscosity case (h = 0.5 m) and the Table 3 default.
     ///
@@ -105,6 +117,7 @@ fn main() -> ExitCode {
             quiet,
         } => run::run(scenario.as_deref(), &out, quiet),
         Command::Check { scenario } => run::check(&scenario),
+        Command::Plot { dir } => run::plot(&dir),
         Command::Bench {
             coupled: true,
             budget_seconds,

@@ -28,6 +28,54 @@ fn load(path: Option<&Path>) -> Result<Scenario, ExitCode> {
     }
 }
 
+/// `fracnet plot DIR`: the history charts and maps of a run redrawn from its files.
+pub fn plot(dir: &Path) -> ExitCode {
+    let s = match load(Some(&dir.join("scenario.toml"))) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    let ts = dir.join("timeseries.csv");
+    let records = match std::fs::read_to_string(&ts)
+        .map_err(|e| e.to_string())
+        .and_then(|t| tables::read_timeseries(&t))
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {}: {e}", ts.display());
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = fracnet::output::plots::write_histories(&dir.join("plots"), &s, &records) {
+        eprintln!("error: {e}");
+        return ExitCode::from(1);
+    }
+    let md = dir.join("maps/map_data.json");
+    let data: fracnet::output::maps::MapData = match std::fs::read(&md)
+        .map_err(|e| e.to_string())
+        .and_then(|b| serde_json::from_slice(&b).map_err(|e| e.to_string()))
+    {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("error: {}: {e}", md.display());
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = fracnet::output::maps::write_maps(&dir.join("maps"), &s.maps, &data) {
+        eprintln!("error: {e}");
+        return ExitCode::from(1);
+    }
+    eprintln!(
+        "redrew {} charts and {} maps of {} ({} time steps, t = {:.3} s) in {}",
+        3,
+        s.maps.len(),
+        s.name,
+        records.len(),
+        data.time_s,
+        dir.display()
+    );
+    ExitCode::SUCCESS
+}
+
 pub fn check(path: &Path) -> ExitCode {
     let s = match load(Some(path)) {
         Ok(s) => s,
@@ -115,6 +163,15 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
         r.phases.len()
     ));
     let out_files = Outputs::new(out, &s);
+    // The run's own copy of its scenario, from which `fracnet plot` redraws it.
+    let text = match path {
+        None => fracnet::scenario::DEFAULT_SCENARIO.to_string(),
+        Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
+    };
+    if let Err(e) = out_files.write("scenario.toml", text.as_bytes()) {
+        eprintln!("error: {e}");
+        return ExitCode::from(1);
+    }
     let mut records: Vec<Record> = Vec::new();
     let mut frame_times: Vec<f64> = Vec::new();
     if let Err(e) = out_files.frame(&r, &mut frame_times) {
@@ -299,7 +356,10 @@ impl Outputs {
         if r.scenario.maps.is_empty() {
             return Ok(());
         }
-        fracnet::output::maps::write_maps(&self.dir.join("maps"), &r.scenario.maps, &r.map_data())
+        let data = r.map_data();
+        let json = serde_json::to_vec(&data).map_err(|e| format!("map_data.json: {e}"))?;
+        self.write("maps/map_data.json", &json)?;
+        fracnet::output::maps::write_maps(&self.dir.join("maps"), &r.scenario.maps, &data)
             .map_err(|e| e.to_string())
     }
 

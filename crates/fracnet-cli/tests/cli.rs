@@ -354,6 +354,24 @@ fn run_writes_the_contract_files_of_a_coupled_case() {
         let png = std::fs::read(Path::new(&dir).join(format!("maps/{map}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{map}.png is not a PNG");
     }
+    // `fracnet plot` redraws the charts and maps from what the run left.
+    std::fs::remove_dir_all(dir.join("plots")).unwrap();
+    let map = dir.join("maps/width.png");
+    std::fs::remove_file(&map).unwrap();
+    let out = fracnet().arg("plot").arg(&dir).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(&std::fs::read(&map).unwrap()[1..4], b"PNG");
+    assert!(dir.join("plots/net_pressure.png").exists());
+    let missing = fracnet()
+        .arg("plot")
+        .arg(dir.join("nowhere"))
+        .output()
+        .unwrap();
+    assert_eq!(missing.status.code(), Some(2));
 }
 
 /// A fracture that reaches the edge of the model stops the run there with the reason,

@@ -101,7 +101,7 @@ pub fn phases(s: &Scenario) -> Vec<Phase> {
 }
 
 /// A cluster's fracture at one instant.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ClusterState {
     pub name: String,
     /// Fluid volume in the cluster's fractures and leaked from them, m³.
@@ -117,7 +117,7 @@ pub struct ClusterState {
 }
 
 /// A row of timeseries.csv.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Record {
     pub time_s: f64,
     pub injected_m3: f64,

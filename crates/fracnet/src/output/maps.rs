@@ -8,11 +8,12 @@
 use super::plots::{register_font, PlotError};
 use crate::mechanics::FailureMode;
 use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// One broken interface as drawn: end points (m), failure mode, fluid pressure if the
 /// interface is in the flow network (Pa), mean opening (m).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapSegment {
     pub a: [f64; 2],
     pub b: [f64; 2],
@@ -23,15 +24,16 @@ pub struct MapSegment {
 
 /// One triangle as drawn: corners (m) and its stresses σxx, σyy (Pa, compression positive,
 /// the scenario's convention).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapTriangle {
     pub corners: [[f64; 2]; 3],
     pub sxx_pa: f64,
     pub syy_pa: f64,
 }
 
-/// Everything the maps show at one time.
-#[derive(Debug, Clone, PartialEq)]
+/// Everything the maps show at one time (kept beside the maps as `map_data.json`, from
+/// which `fracnet plot` redraws them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapData {
     /// Domain size [width, height], m (the domain is [0, width] × [0, height]).
     pub domain: [f64; 2],

@@ -3,6 +3,56 @@
 
 use crate::driver::Record;
 
+/// The volumes, pressures, half-length and width of each row of a timeseries.csv (what the
+/// history charts draw; the other columns are not read back).
+pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
+    let mut rd = csv::Reader::from_reader(text.as_bytes());
+    let header = rd.headers().map_err(|e| e.to_string())?.clone();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| format!("no column {name}"))
+    };
+    let cols: Vec<usize> = [
+        "time_s",
+        "injected_m3",
+        "stored_m3",
+        "leaked_m3",
+        "wellbore_pressure_pa",
+        "net_pressure_pa",
+        "half_length_m",
+        "wellbore_width_m",
+    ]
+    .iter()
+    .map(|c| col(c))
+    .collect::<Result<_, _>>()?;
+    let mut out = Vec::new();
+    for (i, row) in rd.records().enumerate() {
+        let row = row.map_err(|e| format!("row {}: {e}", i + 2))?;
+        let v: Vec<f64> = cols
+            .iter()
+            .map(|&c| {
+                row.get(c)
+                    .and_then(|x| x.parse::<f64>().ok())
+                    .ok_or_else(|| format!("row {}: column {} is not a number", i + 2, &header[c]))
+            })
+            .collect::<Result<_, _>>()?;
+        out.push(Record {
+            time_s: v[0],
+            injected_m3: v[1],
+            stored_m3: v[2],
+            leaked_m3: v[3],
+            wellbore_pressure_pa: v[4],
+            net_pressure_pa: v[5],
+            half_length_m: v[6],
+            wellbore_width_m: v[7],
+            ..Record::default()
+        });
+    }
+    Ok(out)
+}
+
 /// timeseries.csv: the contract's columns, then the solver's counters, then per cluster
 /// `<name>_half_length_m`, `<name>_max_width_m`, `<name>_volume_m3`.
 pub fn timeseries_csv(records: &[Record], clusters: &[String]) -> csv::Result<Vec<u8>> {
@@ -76,4 +126,35 @@ pub fn profile_csv(rows: &[(String, f64, f64, f64, f64, f64)]) -> csv::Result<Ve
         ])?;
     }
     w.into_inner().map_err(|e| e.into_error().into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What `fracnet plot` reads back from timeseries.csv is what the run wrote (the
+    /// values are written in full precision).
+    #[test]
+    fn timeseries_reads_back_what_was_written() {
+        let records: Vec<Record> = (0..4)
+            .map(|i| {
+                let t = 0.1 * f64::from(i) + 1.0 / 3.0;
+                Record {
+                    time_s: t,
+                    injected_m3: 0.2 * t,
+                    stored_m3: 0.15 * t,
+                    leaked_m3: 0.05 * t,
+                    wellbore_pressure_pa: 4.1e7 + t,
+                    net_pressure_pa: 2e6 / t,
+                    half_length_m: 3.0 * t,
+                    wellbore_width_m: 1e-3 * t,
+                    ..Record::default()
+                }
+            })
+            .collect();
+        let csv = timeseries_csv(&records, &[]).unwrap();
+        let back = read_timeseries(std::str::from_utf8(&csv).unwrap()).unwrap();
+        assert_eq!(back, records);
+        assert!(read_timeseries("time_s\n1\n").unwrap_err().contains("no column"));
+    }
 }
