@@ -155,6 +155,8 @@ mod tests {
         let csv = timeseries_csv(&records, &[]).unwrap();
         let back = read_timeseries(std::str::from_utf8(&csv).unwrap()).unwrap();
         assert_eq!(back, records);
-        assert!(read_timeseries("time_s\n1\n").unwrap_err().contains("no column"));
+        assert!(read_timeseries("time_s\n1\n")
+            .unwrap_err()
+            .contains("no column"));
     }
 }
