@@ -615,13 +615,6 @@ impl ImplicitSolver {
         })
     }
 
-    /// Forgets the anchor of the last full solve (the state changed outside the solver:
-    /// a committed step, broken interfaces).
-    pub fn forget_anchor(&mut self) {
-        self.anchor = None;
-        self.pending = None;
-    }
-
     /// Writes a pending [`Self::solve_near`] solution into `state.u` (one
     /// back-substitution); nothing when none is pending.
     pub fn materialise(&mut self, model: &MechModel, state: &mut MechState) {

@@ -3,6 +3,25 @@
 
 use crate::driver::Record;
 
+/// The columns of timeseries.csv before the per-cluster ones, in order.
+const COLUMNS: [&str; 15] = [
+    "time_s",
+    "injected_m3",
+    "stored_m3",
+    "leaked_m3",
+    "wellbore_pressure_pa",
+    "net_pressure_pa",
+    "half_length_m",
+    "wellbore_width_m",
+    "broken_interfaces",
+    "dt_s",
+    "rate_m3_s",
+    "coupling_iterations",
+    "mechanics_iterations",
+    "cuts",
+    "mass_balance_error",
+];
+
 /// The volumes, pressures, half-length and width of each row of a timeseries.csv (what the
 /// history charts draw; the other columns are not read back).
 pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
@@ -14,19 +33,10 @@ pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
             .position(|h| h == name)
             .ok_or_else(|| format!("no column {name}"))
     };
-    let cols: Vec<usize> = [
-        "time_s",
-        "injected_m3",
-        "stored_m3",
-        "leaked_m3",
-        "wellbore_pressure_pa",
-        "net_pressure_pa",
-        "half_length_m",
-        "wellbore_width_m",
-    ]
-    .iter()
-    .map(|c| col(c))
-    .collect::<Result<_, _>>()?;
+    let cols: Vec<usize> = COLUMNS[..8]
+        .iter()
+        .map(|c| col(c))
+        .collect::<Result<_, _>>()?;
     let mut out = Vec::new();
     for (i, row) in rd.records().enumerate() {
         let row = row.map_err(|e| format!("row {}: {e}", i + 2))?;
@@ -57,26 +67,7 @@ pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
 /// `<name>_half_length_m`, `<name>_max_width_m`, `<name>_volume_m3`.
 pub fn timeseries_csv(records: &[Record], clusters: &[String]) -> csv::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let mut header: Vec<String> = [
-        "time_s",
-        "injected_m3",
-        "stored_m3",
-        "leaked_m3",
-        "wellbore_pressure_pa",
-        "net_pressure_pa",
-        "half_length_m",
-        "wellbore_width_m",
-        "broken_interfaces",
-        "dt_s",
-        "rate_m3_s",
-        "coupling_iterations",
-        "mechanics_iterations",
-        "cuts",
-        "mass_balance_error",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+    let mut header: Vec<String> = COLUMNS.iter().map(|s| s.to_string()).collect();
     for c in clusters {
         for q in ["half_length_m", "max_width_m", "volume_m3"] {
             header.push(format!("{c}_{q}"));
