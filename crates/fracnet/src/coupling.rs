@@ -33,8 +33,8 @@ use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure_with_fluid, commit, natural_friction, spring_kinematics, Friction,
-    Loads, MechError, MechModel, MechState, Overstress, Solver,
+    apply_failure, check_failure_with_fluid, commit, face_shares, natural_friction,
+    spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress, Solver,
 };
 use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
@@ -411,8 +411,9 @@ impl Simulation {
             let k = el.interface as usize;
             let length = self.model.mesh.interfaces[k].length;
             for (j, &node) in el.nodes.iter().enumerate() {
-                for g in 0..2 {
-                    let share = length * if g == j { 1.0 / 3.0 } else { 1.0 / 6.0 };
+                // A unit pressure at this end of the element.
+                let unit = [f64::from(u8::from(j == 0)), f64::from(u8::from(j == 1))];
+                for (g, share) in face_shares(length, unit).into_iter().enumerate() {
                     loads[node as usize].push((2 * k + g, share));
                 }
                 probes.push(2 * k + j);

@@ -170,16 +170,16 @@ fn directions(model: &MechModel, s: usize) -> ([usize; 4], [[f64; 4]; 2]) {
     )
 }
 
-/// The face pressures of `loads` as weights on their springs' normal directions, the
-/// consistent load of a linear pressure: spring 2k (at P) takes l (p_P/3 + p_Q/6), spring
-/// 2k + 1 (at Q) l (p_P/6 + p_Q/3), N/m.
+/// The face pressures of `loads` as weights on their springs' normal directions: spring
+/// 2k (at P) and 2k + 1 (at Q) take the consistent loads [`super::face_shares`], N/m.
 fn face_weights(model: &MechModel, loads: &Loads) -> HashMap<usize, f64> {
     let mut out = HashMap::new();
-    for &(k, [pp, pq]) in &loads.face_pressure {
+    for &(k, p) in &loads.face_pressure {
         let k = k as usize;
-        let l = model.mesh.interfaces[k].length;
-        *out.entry(2 * k).or_insert(0.0) += l * (pp / 3.0 + pq / 6.0);
-        *out.entry(2 * k + 1).or_insert(0.0) += l * (pp / 6.0 + pq / 3.0);
+        let share = super::face_shares(model.mesh.interfaces[k].length, p);
+        for (g, w) in share.into_iter().enumerate() {
+            *out.entry(2 * k + g).or_insert(0.0) += w;
+        }
     }
     out
 }

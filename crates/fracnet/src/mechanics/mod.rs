@@ -568,6 +568,15 @@ fn spring_energy(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64
     }
 }
 
+/// The consistent loads of a linear pressure [p_P, p_Q] on an edge of `length`, at its
+/// nodal groups P and Q (along the normal), N/m: l (2 p_P + p_Q) / 6 and l (p_P + 2 p_Q) / 6.
+pub fn face_shares(length: f64, [pp, pq]: [f64; 2]) -> [f64; 2] {
+    [
+        length * (2.0 * pp + pq) / 6.0,
+        length * (pp + 2.0 * pq) / 6.0,
+    ]
+}
+
 /// Loads beyond the initial far-field stress.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Loads {
@@ -592,9 +601,7 @@ pub fn external_forces(model: &MechModel, loads: &Loads) -> Vec<f64> {
     }
     for &(k, [pp, pq]) in &loads.face_pressure {
         let itf = &model.mesh.interfaces[k as usize];
-        let l = itf.length;
-        // Consistent loads of a linear pressure on a linear edge.
-        let share = [l * (2.0 * pp + pq) / 6.0, l * (pp + 2.0 * pq) / 6.0];
+        let share = face_shares(itf.length, [pp, pq]);
         for (g, [na, nb]) in itf.nodes.iter().enumerate() {
             for i in 0..2 {
                 f[2 * *na as usize + i] -= share[g] * itf.normal[i];
