@@ -151,6 +151,9 @@ pub struct StepReport {
     /// Suggested length of the next step, s.
     pub next_dt: f64,
     pub elements: usize,
+    /// Times the step was solved again with the damage its cohesive zones reached
+    /// (`Simulation::raise_damage`).
+    pub damage_rounds: usize,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -753,6 +756,20 @@ impl Simulation {
         loop {
             let result = self.attempt(dt);
             let (attempt, over): (Attempt, Vec<Overstress>) = match result {
+                Ok(_) if report.damage_rounds < MAX_DAMAGE_ROUNDS && self.raise_damage() => {
+                    // Cohesive zones opened past their committed damage: the step is
+                    // solved again, from its start, with the damage the solution reached.
+                    report.damage_rounds += 1;
+                    let mut again = start_state.clone();
+                    for (s, st) in self.state.springs.iter().enumerate() {
+                        if st.cohesive.is_some() || st.broken != again.springs[s].broken {
+                            again.springs[s].clone_from(st);
+                        }
+                    }
+                    again.failures.clone_from(&self.state.failures);
+                    self.state = again;
+                    continue;
+                }
                 Ok(a) => {
                     let clock = Instant::now();
                     let mut trial = self.state.clone();
@@ -807,6 +824,33 @@ impl Simulation {
             self.times.failure += clock.elapsed().as_secs_f64();
             return Ok(report);
         }
+    }
+
+    /// Raises the committed damage (largest opening g_max) of every cohesive spring of
+    /// the converged state that opened past it by more than `DAMAGE_TOLERANCE` of its
+    /// softening range, and says whether any did. Within a solve a zone acts with the
+    /// secant of its committed damage, a linear positive spring, so the mechanics stays
+    /// well posed at the fixed pressures of the coupled iteration (with the softening
+    /// law itself it is not: a toughness-dominated crack is unstable under pressure
+    /// control, and the pressure Newton straddled the fold, measured on the 𝒦 = 5 KGD
+    /// case). Repeating the step with the raised damage converges to the equilibrium on
+    /// the softening curve under the step's fluid volume (a sequentially linear scheme);
+    /// without the repetition the zone's damage lagged one commit per step, which held
+    /// the finer KGD meshes' tips at three times their toughness.
+    fn raise_damage(&mut self) -> bool {
+        let mut raised = false;
+        for s in 0..self.model.springs.len() {
+            let Some(cz) = self.state.springs[s].cohesive.as_deref() else {
+                continue;
+            };
+            let (g, _) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
+            let range = cz.critical_opening - cz.onset_opening;
+            raised |= g.min(cz.critical_opening) > cz.max_opening + DAMAGE_TOLERANCE * range;
+        }
+        if raised {
+            commit(&self.model, &mut self.state, self.time);
+        }
+        raised
     }
 
     fn accept(&mut self, attempt: Attempt, dt: f64, over: &[Overstress], report: &mut StepReport) {
@@ -1006,6 +1050,14 @@ fn solve_held(jac: &faer::Mat<f64>, r: &[f64], p: &[f64], floor: f64, held: &[bo
 /// more than half of all iterations of the M-vertex case at 60 (h = 0.5 m: 6.5 min at 60,
 /// 4.3 min at 25, the same fracture at the end).
 const NEWTON_MAX_ITERATIONS: usize = 25;
+
+/// Opening past its committed damage, as a fraction of a zone's softening range g_c −
+/// g_on, that makes a step be solved again with the damage raised (`raise_damage`).
+const DAMAGE_TOLERANCE: f64 = 1e-3;
+
+/// Repetitions of a step with raised damage before its state is taken as it is (the
+/// rest of the damage then commits with the step).
+const MAX_DAMAGE_ROUNDS: usize = 100;
 
 /// Node-balance residual (relative to the step's volume) accepted when the Newton
 /// correction has fallen to round-off: the widths come from a mechanical equilibrium

@@ -125,6 +125,11 @@ fn kgd_viscosity() {
 }
 
 #[test]
+fn kgd_toughness() {
+    check_case("kgd_toughness");
+}
+
+#[test]
 fn carter_leakoff() {
     check_case("carter_leakoff");
 }

@@ -212,27 +212,37 @@ impl CohesiveZone {
     }
 
     /// Normal force, the ratio of the secant to the initial stiffness (for shear) and the
-    /// regime at elongation g. Within a solve the zone is linear: it acts with the secant
-    /// stiffness of its committed largest opening g_max, so both solvers see a linear,
-    /// positive spring; beyond g_max the regime is `Softening`, and [`commit`] then raises
-    /// g_max. Repeating solve and commit converges to the equilibrium on the softening
-    /// curve (a sequentially linear scheme: load control cannot follow a softening branch
-    /// inside one Newton solve); the coupled stepper commits after every step.
+    /// regime at elongation g. Within a solve the zone's law is fixed by its committed
+    /// largest opening g_max: up to g_max it unloads and reloads along the secant
+    /// F(g_max) / g_max (regime `Cohesive`); beyond it, it holds the force F(g_max)
+    /// (regime `Softening`). The law never falls with g, so the mechanics stays convex
+    /// at fixed fluid pressures, and the force it holds is at least the softening
+    /// curve's, so the opening it gives is at most the equilibrium one: raising g_max to
+    /// it and solving again ([`commit`]; `coupling::Simulation::raise_damage`) climbs
+    /// to the equilibrium on the softening curve, by the factor |F'| / (stiffness of
+    /// the mesh at the spring) per round (a few per cent on the KGD cases).
     pub fn normal(&self, kn: f64, g: f64) -> (f64, f64, Regime) {
         let gm = self.max_opening;
-        let ratio = self.softening_force(gm) / (kn * gm);
+        let f_m = self.softening_force(gm);
+        let ratio = f_m / (kn * gm);
         if g <= 0.0 {
             (kn * g, ratio, Regime::Cohesive)
+        } else if g <= gm {
+            (kn * ratio * g, ratio, Regime::Cohesive)
         } else {
-            (
-                kn * ratio * g,
-                ratio,
-                if g <= gm {
-                    Regime::Cohesive
-                } else {
-                    Regime::Softening
-                },
-            )
+            (f_m, ratio, Regime::Softening)
+        }
+    }
+
+    /// Work done on the normal spring from g = 0 to g > 0 along [`CohesiveZone::normal`],
+    /// J/m.
+    pub fn normal_work(&self, g: f64) -> f64 {
+        let gm = self.max_opening;
+        let f_m = self.softening_force(gm);
+        if g <= gm {
+            0.5 * f_m * g * g / gm
+        } else {
+            0.5 * f_m * gm + f_m * (g - gm)
         }
     }
 }
@@ -345,26 +355,29 @@ impl MechState {
         picked
     }
 
-    /// Opens a cohesive zone on interface `k` with fracture energy `gc` (J/m²) at the
-    /// current displacement. Springs not in tension, or whose critical opening would not
-    /// exceed their onset opening, cannot soften: then the interface breaks at once.
+    /// Opens a cohesive zone on interface `k` with fracture energy `gc` (J/m²): each of
+    /// its springs gets the linear-softening law with the interface's tensile strength T0
+    /// as onset traction (F0 = T0 A, g_on = F0 / k_n) and g_c = 2 G_c A / F0, so that the
+    /// law, and the energy it dissipates, does not depend on how far past its strength the
+    /// interface was found (a spring found beyond g_on is at once on its softening line).
+    /// The zone's springs carry the bridging traction in effective stress: once fluid
+    /// enters the zone its pressure loads the faces. An interface without strength, or
+    /// whose critical opening would not exceed the onset opening, breaks at once.
     pub fn start_softening(&mut self, model: &MechModel, k: usize, gc: f64, time: f64) {
-        let mut zones = [None, None];
-        for (j, s) in [2 * k, 2 * k + 1].into_iter().enumerate() {
-            let (g, _) = spring_kinematics(model, self, &self.u, s);
+        let t0 = model.strengths[k].tensile_strength;
+        let zones = [2 * k, 2 * k + 1].map(|s| {
             let sp = &model.springs[s];
-            let f0 = sp.kn * g;
+            let f0 = t0 * sp.area;
+            let g_on = f0 / sp.kn;
             let gcrit = 2.0 * gc * sp.area / f0;
-            if f0 > 0.0 && gcrit > g {
-                zones[j] = Some(CohesiveZone {
-                    onset_force: f0,
-                    onset_opening: g,
-                    critical_opening: gcrit,
-                    max_opening: g,
-                });
-            }
-        }
-        if zones.iter().all(|z| z.is_none()) {
+            (f0 > 0.0 && gcrit > g_on).then_some(CohesiveZone {
+                onset_force: f0,
+                onset_opening: g_on,
+                critical_opening: gcrit,
+                max_opening: g_on,
+            })
+        });
+        let [Some(z0), Some(z1)] = zones else {
             self.break_interface(
                 k,
                 Failure {
@@ -373,17 +386,9 @@ impl MechState {
                 },
             );
             return;
-        }
-        for (j, s) in [2 * k, 2 * k + 1].into_iter().enumerate() {
-            // A spring that cannot soften on its own gets a zone that starts exhausted.
-            self.springs[s].cohesive = Some(Box::new(zones[j].unwrap_or_else(|| {
-                let other = zones[1 - j].expect("one zone exists");
-                CohesiveZone {
-                    max_opening: other.critical_opening,
-                    ..other
-                }
-            })));
-        }
+        };
+        self.springs[2 * k].cohesive = Some(Box::new(z0));
+        self.springs[2 * k + 1].cohesive = Some(Box::new(z1));
     }
 }
 
@@ -563,7 +568,12 @@ fn spring_energy(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64
         Regime::Cohesive | Regime::Softening => {
             let cz = st.cohesive.as_deref().expect("cohesive regime has a zone");
             let ratio = cz.softening_force(cz.max_opening) / (sp.kn * cz.max_opening);
-            0.5 * sp.kn * g * g * if g > 0.0 { ratio } else { 1.0 } + 0.5 * ratio * sp.ks * sh * sh
+            let normal = if g > 0.0 {
+                cz.normal_work(g)
+            } else {
+                0.5 * sp.kn * g * g
+            };
+            normal + 0.5 * ratio * sp.ks * sh * sh
         }
     }
 }
@@ -1132,6 +1142,12 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
             _ => {}
         }
     }
+    break_exhausted(model, state, time)
+}
+
+/// Breaks (tensile, at `time`) every interface both of whose cohesive springs reached
+/// their critical opening. Returns them.
+pub fn break_exhausted(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize> {
     let mut broke = Vec::new();
     for k in 0..model.mesh.interfaces.len() {
         let done = |s: usize| {

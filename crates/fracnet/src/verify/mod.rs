@@ -104,20 +104,21 @@ pub enum VerifyError {
 }
 
 /// Names of all cases, in the order a full `fracnet verify` runs them.
-pub const CASES: [&str; 9] = [
+pub const CASES: [&str; 10] = [
     "patch",
     "sneddon",
     "tensile_strength",
     "shear_slip",
     "force_fd",
     "kgd_viscosity",
+    "kgd_toughness",
     "carter_leakoff",
     "leakoff_dominated",
     "mass_balance",
 ];
 
 /// The coupled cases, each of which also reports its `mass_balance` checks.
-pub const COUPLED_CASES: [&str; 2] = ["kgd_viscosity", "leakoff_dominated"];
+pub const COUPLED_CASES: [&str; 3] = ["kgd_viscosity", "kgd_toughness", "leakoff_dominated"];
 
 /// The cases a full `fracnet verify` runs: all but `mass_balance`, whose checks come with
 /// every coupled case.
@@ -141,6 +142,10 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
                 out.extend(hydraulic::kgd_viscosity()?)
             }
             "kgd_viscosity" => {}
+            "kgd_toughness" if kind == SolverKind::Implicit => {
+                out.extend(hydraulic::kgd_toughness()?)
+            }
+            "kgd_toughness" => {}
             "carter_leakoff" if kind == SolverKind::Implicit => {
                 out.extend(hydraulic::carter_leakoff())
             }
