@@ -28,6 +28,8 @@
 //! new broken edges that touch it at the next step. A step that does not converge is
 //! redone with half the Δt (down to `min_dt`); the next Δt is halved when more
 //! interfaces were overstressed than could break, and grows by 1.5 after a quiet step.
+//! With the cohesive law, a converged step whose zones opened past their committed
+//! damage is solved again from its start with the damage raised (`raise_damage`).
 
 use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
