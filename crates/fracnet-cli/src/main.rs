@@ -34,7 +34,7 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
         /// Run only these cases (repeatable): patch, sneddon, tensile_strength,
-        /// shear_slip, force_fd, kgd_viscosity, carter_leakoff, leakoff_dominated,
+        /// shear_slip, force_fd, kgd_viscosity, kgd_toughness, carter_leakoff, leakoff_dominated,
         /// mass_balance (the balance checks of the coupled cases, which run for it).
         #[arg(long = "case", value_name = "NAME")]
         cases: Vec<String>,
