@@ -830,15 +830,15 @@ impl Simulation {
 
     /// Raises the committed damage (largest opening g_max) of every cohesive spring of
     /// the converged state that opened past it by more than `DAMAGE_TOLERANCE` of its
-    /// softening range, and says whether any did. Within a solve a zone acts with the
-    /// secant of its committed damage, a linear positive spring, so the mechanics stays
-    /// well posed at the fixed pressures of the coupled iteration (with the softening
-    /// law itself it is not: a toughness-dominated crack is unstable under pressure
-    /// control, and the pressure Newton straddled the fold, measured on the 𝒦 = 5 KGD
-    /// case). Repeating the step with the raised damage converges to the equilibrium on
-    /// the softening curve under the step's fluid volume (a sequentially linear scheme);
-    /// without the repetition the zone's damage lagged one commit per step, which held
-    /// the finer KGD meshes' tips at three times their toughness.
+    /// softening range, and says whether any did. Within a solve a zone never softens:
+    /// past its committed damage it holds the force there (`CohesiveZone::normal`), so
+    /// the mechanics stays convex at the fixed pressures of the coupled iteration (with
+    /// the softening law itself it is not: a toughness-dominated crack is unstable under
+    /// pressure control, and the pressure Newton straddled the fold, measured on the
+    /// 𝒦 = 5 KGD case). Repeating the step with the raised damage climbs to the
+    /// equilibrium on the softening curve under the step's fluid volume (0–9 rounds on
+    /// the KGD path); without the repetition the zone's damage lagged one commit per step,
+    /// which held the h = 0.25 m KGD tip at five times the K-vertex pressure.
     fn raise_damage(&mut self) -> bool {
         let mut raised = false;
         for s in 0..self.model.springs.len() {

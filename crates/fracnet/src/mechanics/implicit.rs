@@ -333,9 +333,9 @@ impl ImplicitSolver {
         self.slots.green = green;
         // A pending solution's elongations of the new slots: q_lin + G x at their rows.
         if let (Some(mut p), Some(anchor)) = (self.pending.take(), self.anchor.clone()) {
-            let mut x = p.x.clone();
-            x.resize(2 * total, 0.0);
-            let gx = self.green_times(&x);
+            // New slots carry no departure force yet (x = 0 there).
+            p.x.resize(2 * total, 0.0);
+            let gx = self.green_times(&p.x);
             for i in p.q.len() / 2..total {
                 let (g, sh) = spring_kinematics(model, state, &anchor.u_lin, self.slots.springs[i]);
                 p.q.push(g + gx[2 * i]);
@@ -668,9 +668,10 @@ impl ImplicitSolver {
     }
 
     /// [`Self::solve`] from the anchor of the last full solve when the loads differ from
-    /// its loads only in face pressures on slot springs: q_lin from G Δβ, the condensed
-    /// Newton, u rebuilt by one back-substitution and its true residual checked (the
-    /// full solve's rounds take over if it is above the tolerance).
+    /// its loads only in face pressures on slot springs: q_lin from G Δβ and the
+    /// condensed Newton, whose residual ‖V F‖ is the true one; the solution is left
+    /// pending (u is rebuilt by [`Self::materialise`]), and the full solve's rounds take
+    /// over when it is above the tolerance.
     pub fn solve_near(
         &mut self,
         model: &MechModel,
@@ -1032,8 +1033,6 @@ mod tests {
         }
     }
 
-    /// The condensed tangent solve (Woodbury on the bonded factor) agrees with a dense
-    /// solve of the same tangent to round-off, and the condensed compliance with it.
     /// The anchored solve of changed face pressures reaches the same equilibrium as a
     /// full solve (1e-9 of the largest displacement: both stop at the solve tolerance,
     /// 1e-10 of the load) with no back-substitution until u is rebuilt (one), and its
@@ -1115,6 +1114,8 @@ mod tests {
         assert!(mag > 1e-6, "the pressures move the mesh: {mag:e}");
     }
 
+    /// The condensed tangent solve (Woodbury on the bonded factor) agrees with a dense
+    /// solve of the same tangent to round-off, and the condensed compliance with it.
     /// Tolerance 1e-8 relative: the dense LU and the sparse Cholesky round differently,
     /// and the penalty springs make K ill-conditioned (≈ 1e6).
     #[test]

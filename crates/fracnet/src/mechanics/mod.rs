@@ -1011,8 +1011,8 @@ impl Solver {
 
     /// [`Self::solve`] for loads near the last solve's (other face pressures on broken
     /// interfaces): the implicit solver's anchored path
-    /// ([`implicit::ImplicitSolver::solve_near`]), one back-substitution instead of two
-    /// or more.
+    /// ([`implicit::ImplicitSolver::solve_near`]), no back-substitution until u is
+    /// rebuilt; dynamic relaxation solves afresh.
     pub fn solve_near(
         &mut self,
         model: &MechModel,
@@ -1079,8 +1079,8 @@ pub fn check_failure(model: &MechModel, state: &MechState) -> Vec<Overstress> {
 /// whose frictional resistance still carries the closure stress. With the larger one,
 /// every bond fanning out of a wet tip lost its friction, and the validation case grew a
 /// shear branch at ±60° from nearly every tip position (26 of 61 m broken in shear at
-/// 19.95 s; with this rule none in the 7.7 s it ran). Natural fractures and bedding planes take the larger
-/// pressure in both criteria: the fluid enters their planes.
+/// 19.95 s; with this rule none in the 7.7 s it ran). Natural fractures and bedding
+/// planes take the larger pressure in both criteria: the fluid enters their planes.
 pub fn check_failure_with_fluid(
     model: &MechModel,
     state: &MechState,
@@ -1142,12 +1142,6 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
             _ => {}
         }
     }
-    break_exhausted(model, state, time)
-}
-
-/// Breaks (tensile, at `time`) every interface both of whose cohesive springs reached
-/// their critical opening. Returns them.
-pub fn break_exhausted(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize> {
     let mut broke = Vec::new();
     for k in 0..model.mesh.interfaces.len() {
         let done = |s: usize| {

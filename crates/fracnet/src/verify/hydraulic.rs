@@ -193,24 +193,28 @@ pub fn kgd_simulation(case: &KgdCase) -> Result<Simulation, VerifyError> {
 /// Half-length, inlet opening and inlet pressure of the simulation's fracture.
 pub fn kgd_sample(sim: &Simulation, confining: f64) -> KgdSample {
     let mesh = &sim.model.mesh;
-    let xs = sim
-        .network
-        .vertices
-        .iter()
-        .map(|&v| mesh.vertices[v as usize][0]);
-    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-        (a.min(x), b.max(x))
-    });
-    let broken = sim.network.elements.iter().filter_map(|e| {
-        let k = e.interface as usize;
-        (sim.state.springs[2 * k].cohesive.is_none()).then_some(mesh.interfaces[k].vertices)
-    });
-    let (blo, bhi) = broken
-        .flatten()
-        .map(|v| mesh.vertices[v as usize][0])
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-            (a.min(x), b.max(x))
-        });
+    // Half the extent along x of some vertices, m.
+    let half_extent = |vs: &mut dyn Iterator<Item = u32>| {
+        let (lo, hi) = vs
+            .map(|v| mesh.vertices[v as usize][0])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x), b.max(x))
+            });
+        0.5 * (hi - lo).max(0.0)
+    };
+    let half_length_m = half_extent(&mut sim.network.vertices.iter().copied());
+    let broken_half_length_m = half_extent(
+        &mut sim
+            .network
+            .elements
+            .iter()
+            .filter(|e| {
+                sim.state.springs[2 * e.interface as usize]
+                    .cohesive
+                    .is_none()
+            })
+            .flat_map(|e| mesh.interfaces[e.interface as usize].vertices),
+    );
     let source = sim.input.sources[0].vertices[0];
     let mut w_sum = 0.0;
     let mut count = 0;
@@ -226,8 +230,8 @@ pub fn kgd_sample(sim: &Simulation, confining: f64) -> KgdSample {
     }
     KgdSample {
         time_s: sim.time,
-        half_length_m: 0.5 * (hi - lo).max(0.0),
-        broken_half_length_m: 0.5 * (bhi - blo).max(0.0),
+        half_length_m,
+        broken_half_length_m,
         inlet_width_m: w_sum / count.max(1) as f64,
         inlet_net_pressure_pa: sim.source_pressure(0) - confining,
         balance: sim.balance_error(),
