@@ -45,7 +45,20 @@ pub fn plot(dir: &Path) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if let Err(e) = fracnet::output::plots::write_histories(&dir.join("plots"), &s, &records) {
+    let pf = dir.join("profile.csv");
+    let profile = match std::fs::read_to_string(&pf)
+        .map_err(|e| e.to_string())
+        .and_then(|t| tables::read_profile(&t))
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {}: {e}", pf.display());
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) =
+        fracnet::output::plots::write_histories(&dir.join("plots"), &s, &records, &profile)
+    {
         eprintln!("error: {e}");
         return ExitCode::from(1);
     }
@@ -66,7 +79,7 @@ pub fn plot(dir: &Path) -> ExitCode {
     }
     eprintln!(
         "redrew {} charts and {} maps of {} ({} time steps, t = {:.3} s) in {}",
-        3,
+        fracnet::output::plots::CHARTS.len(),
         s.maps.len(),
         s.name,
         records.len(),
@@ -367,10 +380,16 @@ impl Outputs {
         let ts = tables::timeseries_csv(records, &self.cluster_names)
             .map_err(|e| format!("timeseries.csv: {e}"))?;
         self.write("timeseries.csv", &ts)?;
-        let pr = tables::profile_csv(&r.profiles()).map_err(|e| format!("profile.csv: {e}"))?;
+        let profile = r.profiles();
+        let pr = tables::profile_csv(&profile).map_err(|e| format!("profile.csv: {e}"))?;
         self.write("profile.csv", &pr)?;
-        fracnet::output::plots::write_histories(&self.dir.join("plots"), &r.scenario, records)
-            .map_err(|e| e.to_string())
+        fracnet::output::plots::write_histories(
+            &self.dir.join("plots"),
+            &r.scenario,
+            records,
+            &profile,
+        )
+        .map_err(|e| e.to_string())
     }
 
     /// Tables and a `running` summary of the run so far.

@@ -340,7 +340,15 @@ fn run_writes_the_contract_files_of_a_coupled_case() {
     assert!(profile.starts_with("cluster,s_m,x_m,y_m,pressure_pa,width_m"));
     assert!(profile.lines().count() > 3);
     assert!(Path::new(&dir).join("vtk/fracnet.pvd").exists());
-    for chart in ["half_length", "wellbore_width", "net_pressure"] {
+    for chart in [
+        "half_length",
+        "wellbore_width",
+        "net_pressure",
+        "wellbore_pressure",
+        "nolte_smith",
+        "profile_pressure",
+        "profile_width",
+    ] {
         let png = std::fs::read(Path::new(&dir).join(format!("plots/{chart}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{chart}.png is not a PNG");
     }
@@ -372,6 +380,56 @@ fn run_writes_the_contract_files_of_a_coupled_case() {
         .output()
         .unwrap();
     assert_eq!(missing.status.code(), Some(2));
+}
+
+/// Two clusters pumped together share one wellbore pressure: profile.csv gives that
+/// pressure at S = 0 of both (the smoke case with its cluster split in two, 6 m apart).
+#[test]
+fn clusters_pumped_together_report_one_wellbore_pressure() {
+    let dir = scratch("two_clusters");
+    let smoke = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/smoke.toml"),
+    )
+    .unwrap();
+    let two = smoke
+        .replace(
+            r#"clusters = [{ name = "C1", at = [20.0, 20.0] }]"#,
+            r#"clusters = [{ name = "C1", at = [17.0, 20.0] }, { name = "C2", at = [23.0, 20.0] }]"#,
+        )
+        .replace(r#"clusters = ["C1"]"#, r#"clusters = ["C1", "C2"]"#);
+    assert_ne!(two, smoke);
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("two.toml");
+    std::fs::write(&scenario, two).unwrap();
+    let out = fracnet()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .arg(&scenario)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let profile = std::fs::read_to_string(dir.join("profile.csv")).unwrap();
+    let at_clusters: Vec<(String, f64)> = profile
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|c| c[1].parse::<f64>().unwrap() == 0.0)
+        .map(|c| (c[0].to_string(), c[4].parse::<f64>().unwrap()))
+        .collect();
+    assert_eq!(at_clusters.len(), 2, "{at_clusters:?}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let p_w = s["final_wellbore_pressure_pa"].as_f64().unwrap();
+    for (c, p) in &at_clusters {
+        assert!(
+            (p - p_w).abs() <= 1e-9 * p_w,
+            "{c}: {p} Pa at S = 0, wellbore {p_w} Pa"
+        );
+    }
 }
 
 /// A fracture that reaches the edge of the model stops the run there with the reason,

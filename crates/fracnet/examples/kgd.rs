@@ -34,6 +34,15 @@ fn main() {
         case.end_time = t;
     }
     let kgd = case.reference();
+    if case.toughness.is_some() {
+        // Longer runs: the path reaches past the K-vertex tip at the end, and the domain
+        // stays ten times the fracture.
+        let l_end = kgd.toughness_vertex(case.end_time).0;
+        if 1.1 * l_end > case.path_half_length {
+            case.path_half_length = 1.25 * l_end;
+            case.domain = case.domain.max(10.0 * case.path_half_length);
+        }
+    }
     let reference = |t: f64| {
         if let Some(cl) = case.carter {
             let l = fracnet::reference::leakoff_dominated_half_length(case.rate, cl, t);
@@ -49,14 +58,16 @@ fn main() {
         kgd.dimensionless_toughness()
     );
     let start = std::time::Instant::now();
-    println!("time_s  half_length_m (ref)  inlet_width_mm (ref)  inlet_p_MPa (ref)  balance  efficiency  elements  wall_s");
+    println!("time_s  half_length_m (ref)  traction_free_m  equivalent_m  inlet_width_mm (ref)  inlet_p_MPa (ref)  balance  efficiency  elements  wall_s");
     let run = run_kgd(&case, |s| {
         let (l, w, p) = reference(s.time_s);
         println!(
-            "{:7.3} {:7.3} ({:7.3})  {:7.4} ({:7.4})  {:7.4} ({:7.4})  {:.1e}  {:.3}  {}  {:.1}",
+            "{:7.3} {:7.3} ({:7.3})  {:7.3}  {:7.3}  {:7.4} ({:7.4})  {:7.4} ({:7.4})  {:.1e}  {:.3}  {}  {:.1}",
             s.time_s,
             s.half_length_m,
             l,
+            s.broken_half_length_m,
+            s.equivalent_half_length_m,
             s.inlet_width_m * 1e3,
             w * 1e3,
             s.inlet_net_pressure_pa * 1e-6,

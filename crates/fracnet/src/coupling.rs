@@ -361,6 +361,14 @@ impl Simulation {
             .fold(1e5f64, |m, v| m.max(v.abs()))
     }
 
+    /// Fluid pressure at geometric vertex `v`, Pa: that of its flow node (every vertex of a
+    /// source group shares the group's node), `None` off the network.
+    pub fn vertex_pressure(&self, v: u32) -> Option<f64> {
+        let node = *self.network.node_of_vertex.get(&v)?;
+        let first = *self.network.vertices.get(node as usize)?;
+        self.pressure.get(&first).copied()
+    }
+
     /// Pressure at the flow node of source `i`, Pa.
     pub fn source_pressure(&self, i: usize) -> f64 {
         let v = self.input.sources[i].vertices[0];

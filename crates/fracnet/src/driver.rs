@@ -479,14 +479,12 @@ impl ScenarioRun {
     /// Pressure and opening along the main fracture of each cluster: from the cluster, each
     /// wing follows the broken interface best aligned with its current direction; the first
     /// wing has s < 0, the second s > 0. Rows (cluster, s, x, y, pressure, width).
-    pub fn profiles(&self) -> Vec<(String, f64, f64, f64, f64, f64)> {
+    pub fn profiles(&self) -> Vec<crate::output::tables::ProfileRow> {
         let mesh = &self.sim.model.mesh;
         let by_vertex = self.fractured_by_vertex();
         let pressure = |v: u32| {
             self.sim
-                .pressure
-                .get(&v)
-                .copied()
+                .vertex_pressure(v)
                 .unwrap_or(self.scenario.pore_pressure)
         };
         // Mean opening at vertex v over the fractured interfaces touching it.
@@ -591,7 +589,7 @@ impl ScenarioRun {
                 let itf = &mesh.interfaces[k];
                 let [a, b] = itf.vertices.map(|v| mesh.vertices[v as usize]);
                 let pressure_pa = in_network.contains(&(k as u32)).then(|| {
-                    let p = |v: u32| self.sim.pressure.get(&v).copied();
+                    let p = |v: u32| self.sim.vertex_pressure(v);
                     let [pa, pb] = itf
                         .vertices
                         .map(|v| p(v).unwrap_or(self.scenario.pore_pressure));

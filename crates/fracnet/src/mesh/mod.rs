@@ -77,7 +77,8 @@ pub struct MeshSpec {
     pub element_size: f64,
     pub refine: Vec<RefineZone>,
     pub constraints: Vec<ConstraintSegment>,
-    /// Points that must be mesh vertices (perforation clusters), m.
+    /// Points that must be mesh vertices (perforation clusters), m; one within 5 % of the
+    /// local element size of a constraint is moved onto it.
     pub points: Vec<Point>,
     /// Seed of the point sampling.
     pub seed: u64,
@@ -255,6 +256,7 @@ impl Mesh {
             });
         }
         let pieces = split_constraints(spec)?;
+        let (pieces, points) = split_at_points(spec, pieces)?;
         let mut builder = PointSet::default();
         // Corners and boundary, split where constraints touch it.
         let (w, h) = (spec.width, spec.height);
@@ -286,11 +288,8 @@ impl Mesh {
             builder.chain(pc.from, pc.to, spec, &mut constraint_edges);
             piece_lines.push(GeomWithData::new(Line::new(pc.from, pc.to), pc.tag));
         }
-        for (index, p) in spec.points.iter().enumerate() {
-            if !(p[0] > 0.0 && p[0] < w && p[1] > 0.0 && p[1] < h) {
-                return Err(MeshError::PointOutside { index, point: *p });
-            }
-            builder.vertex(*p);
+        for p in points {
+            builder.vertex(p);
         }
         let fixed_count = builder.points.len();
         let radius = |p: Point| RADIUS_FRACTION * spec.size_at(p);
@@ -453,6 +452,48 @@ fn split_constraints(spec: &MeshSpec) -> Result<Vec<Piece>, MeshError> {
     Ok(pieces)
 }
 
+/// The spec's points as mesh vertices, and the constraint pieces split at those on a
+/// constraint. A point within `SNAP_FRACTION` of the local element size of a constraint
+/// is moved onto it (onto a piece's end when that is as near): otherwise the chain's
+/// vertices beside it would make slivers, or, closer still, edges of zero length.
+fn split_at_points(
+    spec: &MeshSpec,
+    mut pieces: Vec<Piece>,
+) -> Result<(Vec<Piece>, Vec<Point>), MeshError> {
+    let (w, h) = (spec.width, spec.height);
+    let mut points = Vec::with_capacity(spec.points.len());
+    for (index, &p) in spec.points.iter().enumerate() {
+        if !(p[0] > 0.0 && p[0] < w && p[1] > 0.0 && p[1] < h) {
+            return Err(MeshError::PointOutside { index, point: p });
+        }
+        let snap = SNAP_FRACTION * spec.size_at(p);
+        let nearest = pieces
+            .iter()
+            .enumerate()
+            .map(|(i, pc)| (point_segment_distance(p, pc.from, pc.to), i))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let Some((d, i)) = nearest.filter(|(d, _)| *d <= snap) else {
+            points.push(p);
+            continue;
+        };
+        let pc = pieces[i];
+        let end = [pc.from, pc.to]
+            .into_iter()
+            .find(|&e| norm(sub(e, p)) <= snap.max(d));
+        if let Some(e) = end {
+            points.push(e);
+            continue;
+        }
+        let ab = sub(pc.to, pc.from);
+        let t = geometry::dot(sub(p, pc.from), ab) / geometry::dot(ab, ab);
+        let on = lerp(pc.from, pc.to, t);
+        pieces[i].to = on;
+        pieces.push(Piece { from: on, ..pc });
+        points.push(on);
+    }
+    Ok((pieces, points))
+}
+
 /// Points where two constraints cross or a constraint meets the boundary.
 fn crossing_points(spec: &MeshSpec, pieces: &[Piece]) -> Vec<Point> {
     let tol = 1e-9 * spec.width.max(spec.height);
@@ -476,6 +517,9 @@ fn crossing_points(spec: &MeshSpec, pieces: &[Piece]) -> Vec<Point> {
     }
     out
 }
+
+/// How near a constraint, in local element sizes, a point of the spec is moved onto it.
+const SNAP_FRACTION: f64 = 0.05;
 
 /// Points with constraint chains; deduplicates exact repeats of piece endpoints.
 #[derive(Default)]
@@ -757,6 +801,48 @@ mod tests {
         // One crossing inside, one boundary meeting.
         assert_eq!(m.crossings.len(), 2, "{:?}", m.crossings);
         assert!(m.stats.min_angle_away_from_crossings_deg >= 25.0 - 1e-9);
+    }
+
+    /// A point on a constraint, or off it by round-off or by less than the snap distance,
+    /// becomes a vertex of the constraint's chain: no sliver edge beside it (before, a
+    /// point 1e-14 m off a chain vertex made an interface of zero length).
+    #[test]
+    fn points_on_or_near_constraints_join_their_chain() {
+        for offset in [0.0, 1e-14, 1e-3] {
+            let mut spec = MeshSpec::rectangle(20.0, 20.0, 1.0, 4);
+            spec.constraints.push(ConstraintSegment {
+                from: [3.0, 10.0],
+                to: [17.0, 10.0],
+                tag: InterfaceTag::NaturalFracture(0),
+            });
+            // On a chain vertex (the chain of 14 m in 1 m pieces has one at x = 10)...
+            spec.points.push([10.0 + offset, 10.0 - offset]);
+            // ...and between chain vertices.
+            spec.points.push([6.37, 10.0 + offset]);
+            let m = Mesh::build(&spec).unwrap();
+            let shortest = m
+                .interfaces
+                .iter()
+                .map(|i| i.length)
+                .fold(f64::INFINITY, f64::min);
+            assert!(shortest > 0.2, "offset {offset}: an edge of {shortest} m");
+            // Where they end up: on the constraint, as near as can be.
+            for p in [[10.0 + offset, 10.0], [6.37, 10.0]] {
+                let v = m.nearest_vertex(p);
+                assert!(
+                    norm(sub(m.vertices[v], p)) <= 1e-12,
+                    "offset {offset}: {p:?} moved"
+                );
+                let on_chain = m.interfaces.iter().filter(|i| {
+                    i.tag == InterfaceTag::NaturalFracture(0) && i.vertices.contains(&(v as u32))
+                });
+                assert_eq!(
+                    on_chain.count(),
+                    2,
+                    "offset {offset}: {p:?} not on the chain"
+                );
+            }
+        }
     }
 
     #[test]

@@ -1,11 +1,15 @@
-//! PNG charts: a run's histories (half-length, wellbore width, wellbore net pressure
-//! against time), optionally beside analytical reference curves.
+//! PNG charts: a run's histories (half-length, wellbore width, wellbore pressure and net
+//! pressure against time, optionally beside analytical reference curves; the log–log
+//! Nolte–Smith plot of net pressure) and the pressure and width along each cluster's main
+//! fracture.
 //!
 //! Text is drawn with the DejaVu Sans font carried in `assets/` (no system font lookup), so
 //! the charts render the same on every machine.
 
 use crate::driver::{opening_modulus, Record};
+use crate::output::tables::ProfileRow;
 use crate::scenario::Scenario;
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -56,6 +60,16 @@ pub enum Corner {
     LowerRight,
 }
 
+/// Linear axes (the y axis from zero, or fitted to the data) or logarithmic ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Axes {
+    #[default]
+    Linear,
+    /// Linear, the y axis spanning the data only (pressures far from zero).
+    LinearTight,
+    LogLog,
+}
+
 /// A line chart: title, axis labels with their units, and the series.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Chart {
@@ -64,6 +78,7 @@ pub struct Chart {
     pub y_label: String,
     pub series: Vec<Series>,
     pub legend: Corner,
+    pub axes: Axes,
 }
 
 const PALETTE: [RGBColor; 5] = [
@@ -95,13 +110,46 @@ pub fn write_chart(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), P
     std::fs::rename(&tmp, path).map_err(|e| PlotError::Io(name, e))
 }
 
+/// Whether a point can be drawn on the chart's axes (finite; positive on log axes).
+fn drawable(axes: Axes, p: &(f64, f64)) -> bool {
+    p.0.is_finite() && p.1.is_finite() && (axes != Axes::LogLog || (p.0 > 0.0 && p.1 > 0.0))
+}
+
 fn bounds(chart: &Chart) -> ((f64, f64), (f64, f64)) {
     let pts = chart
         .series
         .iter()
         .flat_map(|s| s.points.iter())
-        .filter(|p| p.0.is_finite() && p.1.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64, 0.0f64);
+        .filter(|p| drawable(chart.axes, p));
+    if chart.axes == Axes::LogLog {
+        // Whole decades on the axes around the data.
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
+        for &(x, y) in pts {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        let decades = |a: f64, b: f64| {
+            if !a.is_finite() || b <= 0.0 {
+                return (1.0, 10.0);
+            }
+            let lo = 10f64.powf(a.log10().floor());
+            let hi = 10f64.powf(b.log10().ceil());
+            (lo, if hi > lo { hi } else { 10.0 * lo })
+        };
+        return (decades(x0, x1), decades(y0, y1));
+    }
+    let (mut x0, mut x1, mut y0, mut y1) = if chart.axes == Axes::LinearTight {
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        )
+    } else {
+        (f64::INFINITY, f64::NEG_INFINITY, 0.0f64, 0.0f64)
+    };
     for &(x, y) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -114,10 +162,17 @@ fn bounds(chart: &Chart) -> ((f64, f64), (f64, f64)) {
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
+    if !y0.is_finite() {
+        (y0, y1) = (0.0, 1.0);
+    }
     if y1 <= y0 {
         y1 = y0 + 1.0;
     }
-    ((x0, x1), (y0, y1 + 0.05 * (y1 - y0)))
+    let pad = 0.05 * (y1 - y0);
+    if chart.axes == Axes::LinearTight {
+        y0 -= pad;
+    }
+    ((x0, x1), (y0, y1 + pad))
 }
 
 fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
@@ -125,24 +180,33 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
     let full = BitMapBackend::new(path, size).into_drawing_area();
     full.fill(&WHITE).map_err(|e| err(&e))?;
     // The title on its own row, then the y quantity and unit on the next, above the axis.
+    // A long title is set smaller to fit the width (about 0.55 em per character).
+    let chars = chart.title.chars().count().max(1) as f64;
+    let title_size = (f64::from(size.0.saturating_sub(24)) / (0.55 * chars)).min(22.0);
     let root = full
-        .titled(&chart.title, ("sans-serif", 22))
+        .titled(&chart.title, ("sans-serif", title_size))
         .map_err(|e| err(&e))?;
     let ((x0, x1), (y0, y1)) = bounds(chart);
-    let mut ctx = ChartBuilder::on(&root)
+    let mut builder = ChartBuilder::on(&root);
+    builder
         .margin(14)
         .margin_top(26)
         .x_label_area_size(44)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| err(&e))?;
-    ctx.configure_mesh()
-        .x_desc(&chart.x_label)
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| err(&e))?;
+        .y_label_area_size(70);
+    match chart.axes {
+        Axes::Linear | Axes::LinearTight => {
+            let ctx = builder
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(|e| err(&e))?;
+            draw_series(ctx, chart)?;
+        }
+        Axes::LogLog => {
+            let ctx = builder
+                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .map_err(|e| err(&e))?;
+            draw_series(ctx, chart)?;
+        }
+    }
     // The y quantity and unit, written along the top of the axis (the font backend draws
     // no rotated text).
     root.draw(&Text::new(
@@ -151,13 +215,35 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
         ("sans-serif", 15).into_font(),
     ))
     .map_err(|e| err(&e))?;
+    full.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// The grid, the series and the legend of `chart` in a built coordinate system.
+fn draw_series<'a, DB, X, Y>(
+    mut ctx: ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    chart: &Chart,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    ctx.configure_mesh()
+        .x_desc(&chart.x_label)
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(&e))?;
     for (i, s) in chart.series.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
         let pts: Vec<(f64, f64)> = s
             .points
             .iter()
             .copied()
-            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .filter(|p| drawable(chart.axes, p))
             .collect();
         let anno = match s.line {
             Line::Computed => ctx
@@ -183,9 +269,19 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
         .border_style(RGBColor(160, 160, 160))
         .draw()
         .map_err(|e| err(&e))?;
-    full.present().map_err(|e| err(&e))?;
     Ok(())
 }
+
+/// The files `write_histories` writes in `plots/`.
+pub const CHARTS: [&str; 7] = [
+    "half_length.png",
+    "wellbore_width.png",
+    "net_pressure.png",
+    "wellbore_pressure.png",
+    "nolte_smith.png",
+    "profile_pressure.png",
+    "profile_width.png",
+];
 
 /// One history chart: its file, title, y label, legend corner, display scale of the SI
 /// value, and the value in a record.
@@ -270,39 +366,168 @@ pub fn history_charts(s: &Scenario, records: &[Record]) -> Vec<(&'static str, Ch
             }
         }
     }
-    HISTORIES
+    let end = records.last().map_or(0.0, |r| r.time_s);
+    let title = |what: &str| format!("{what} — {}, t = 0–{end:.1} s", s.name);
+    let mut charts: Vec<(&'static str, Chart)> = HISTORIES
         .iter()
         .enumerate()
         .map(|(k, h)| {
             let scale = h.scale;
-            let mut series = vec![Series {
-                label: "fracnet".into(),
-                points: records
-                    .iter()
-                    .map(|r| (r.time_s, (h.of)(r) * scale))
-                    .collect(),
-                line: Line::Computed,
-            }];
+            let mut series = vec![computed(records, |r| (h.of)(r) * scale)];
             series.extend(refs.iter().map(|(label, values)| Series {
                 label: label.to_string(),
                 points: values.iter().map(|(t, v)| (*t, v[k] * scale)).collect(),
                 line: Line::Reference,
             }));
             let chart = Chart {
-                title: format!("{} — {}", h.title, s.name),
+                title: title(h.title),
                 x_label: "time, s".into(),
                 y_label: h.y_label.into(),
                 series,
                 legend: h.legend,
+                axes: Axes::Linear,
             };
             (h.file, chart)
         })
-        .collect()
+        .collect();
+    let closure = crate::driver::smallest_compression(s) * 1e-6;
+    charts.push((
+        "wellbore_pressure.png",
+        Chart {
+            title: title("Wellbore pressure"),
+            x_label: "time, s".into(),
+            y_label: "wellbore pressure, MPa".into(),
+            series: vec![
+                computed(records, |r| r.wellbore_pressure_pa * 1e-6),
+                Series {
+                    label: "smallest far-field compression (closure)".into(),
+                    points: vec![(0.0, closure), (end, closure)],
+                    line: Line::Reference,
+                },
+            ],
+            legend: Corner::LowerRight,
+            axes: Axes::LinearTight,
+        },
+    ));
+    charts.push(("nolte_smith.png", nolte_smith(records, &title)));
+    charts
 }
 
-/// Writes the history charts of a run into `dir` (800 × 520 px each).
-pub fn write_histories(dir: &Path, s: &Scenario, records: &[Record]) -> Result<(), PlotError> {
-    for (file, chart) in history_charts(s, records) {
+/// The run's values of one quantity against time, as the computed series.
+fn computed(records: &[Record], value: impl Fn(&Record) -> f64) -> Series {
+    Series {
+        label: "fracnet".into(),
+        points: records.iter().map(|r| (r.time_s, value(r))).collect(),
+        line: Line::Computed,
+    }
+}
+
+/// Slopes of log(net pressure) against log(time) that the Nolte–Smith plot is read by,
+/// with what each indicates.
+const NOLTE_SMITH_SLOPES: [(f64, &str); 4] = [
+    (0.25, "slope 1/4: confined height (PKN)"),
+    (0.0, "slope 0: height growth or fissure opening"),
+    (-1.0 / 3.0, "slope −1/3: unconfined (KGD, viscous)"),
+    (1.0, "slope 1: tip screen-out"),
+];
+
+/// Net pressure against time on log–log axes (the plot engineers read treatments by),
+/// with the slopes of `NOLTE_SMITH_SLOPES` drawn over the last decade of the run through
+/// its last point of positive net pressure.
+fn nolte_smith(records: &[Record], title: &dyn Fn(&str) -> String) -> Chart {
+    let mut series = vec![computed(records, |r| r.net_pressure_pa * 1e-6)];
+    let last = records
+        .iter()
+        .rev()
+        .find(|r| r.time_s > 0.0 && r.net_pressure_pa > 0.0);
+    if let Some(r) = last {
+        let (t1, p1) = (r.time_s, r.net_pressure_pa * 1e-6);
+        let t0 = 0.1 * t1;
+        series.extend(NOLTE_SMITH_SLOPES.iter().map(|&(m, label)| Series {
+            label: label.into(),
+            points: vec![(t0, p1 * 0.1f64.powf(m)), (t1, p1)],
+            line: Line::Reference,
+        }));
+    }
+    Chart {
+        title: title("Nolte–Smith plot"),
+        x_label: "time, s (log)".into(),
+        y_label: "wellbore net pressure, MPa (log)".into(),
+        series,
+        legend: Corner::LowerRight,
+        axes: Axes::LogLog,
+    }
+}
+
+/// The pressure and width along each cluster's main fracture (`profile.csv`'s rows:
+/// cluster, s, x, y, pressure, width) at time `time_s`, one line per cluster:
+/// `profile_pressure.png` and `profile_width.png`.
+pub fn profile_charts(
+    s: &Scenario,
+    rows: &[ProfileRow],
+    time_s: f64,
+) -> Vec<(&'static str, Chart)> {
+    let mut clusters: Vec<&str> = Vec::new();
+    for r in rows {
+        if !clusters.contains(&r.0.as_str()) {
+            clusters.push(&r.0);
+        }
+    }
+    let along = |value: fn(&ProfileRow) -> f64| -> Vec<Series> {
+        clusters
+            .iter()
+            .map(|c| Series {
+                label: format!("cluster {c}"),
+                points: rows
+                    .iter()
+                    .filter(|r| r.0 == *c)
+                    .map(|r| (r.1, value(r)))
+                    .collect(),
+                line: Line::Computed,
+            })
+            .collect()
+    };
+    let title = |what: &str| format!("{what} — {}, t = {time_s:.1} s", s.name);
+    let x_label = "arc length S along the main fracture from its cluster, m";
+    vec![
+        (
+            "profile_pressure.png",
+            Chart {
+                title: title("Fluid pressure along the main fractures"),
+                x_label: x_label.into(),
+                y_label: "fluid pressure, MPa".into(),
+                series: along(|r| r.4 * 1e-6),
+                legend: Corner::LowerRight,
+                axes: Axes::LinearTight,
+            },
+        ),
+        (
+            "profile_width.png",
+            Chart {
+                title: title("Width along the main fractures"),
+                x_label: x_label.into(),
+                y_label: "width, mm".into(),
+                series: along(|r| r.5 * 1e3),
+                legend: Corner::UpperRight,
+                axes: Axes::Linear,
+            },
+        ),
+    ]
+}
+
+/// Writes the history charts of a run and, given `profile.csv`'s rows, its profile charts
+/// into `dir` (800 × 520 px each).
+pub fn write_histories(
+    dir: &Path,
+    s: &Scenario,
+    records: &[Record],
+    profile: &[ProfileRow],
+) -> Result<(), PlotError> {
+    let time = records.last().map_or(0.0, |r| r.time_s);
+    for (file, chart) in history_charts(s, records)
+        .into_iter()
+        .chain(profile_charts(s, profile, time))
+    {
         write_chart(&dir.join(file), &chart, (800, 520))?;
     }
     Ok(())
@@ -333,6 +558,7 @@ mod tests {
                 },
             ],
             legend: Corner::LowerRight,
+            axes: Axes::Linear,
         };
         write_chart(&path, &chart, (640, 420)).unwrap();
         let bytes = std::fs::read(&path).unwrap();

@@ -102,8 +102,11 @@ pub fn timeseries_csv(records: &[Record], clusters: &[String]) -> csv::Result<Ve
     w.into_inner().map_err(|e| e.into_error().into())
 }
 
+/// A row of profile.csv: cluster, arc length s (m), x, y (m), pressure (Pa), width (m).
+pub type ProfileRow = (String, f64, f64, f64, f64, f64);
+
 /// profile.csv: `cluster, s_m, x_m, y_m, pressure_pa, width_m`.
-pub fn profile_csv(rows: &[(String, f64, f64, f64, f64, f64)]) -> csv::Result<Vec<u8>> {
+pub fn profile_csv(rows: &[ProfileRow]) -> csv::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record(["cluster", "s_m", "x_m", "y_m", "pressure_pa", "width_m"])?;
     for (c, s, x, y, p, wd) in rows {
@@ -117,6 +120,29 @@ pub fn profile_csv(rows: &[(String, f64, f64, f64, f64, f64)]) -> csv::Result<Ve
         ])?;
     }
     w.into_inner().map_err(|e| e.into_error().into())
+}
+
+/// The rows of a profile.csv, as `profile_csv` writes them.
+pub fn read_profile(text: &str) -> Result<Vec<ProfileRow>, String> {
+    let mut rd = csv::Reader::from_reader(text.as_bytes());
+    let mut out = Vec::new();
+    for (i, row) in rd.records().enumerate() {
+        let row = row.map_err(|e| format!("row {}: {e}", i + 2))?;
+        let num = |c: usize| {
+            row.get(c)
+                .and_then(|x| x.parse::<f64>().ok())
+                .ok_or_else(|| format!("row {}: column {} is not a number", i + 2, c + 1))
+        };
+        out.push((
+            row.get(0).unwrap_or_default().to_string(),
+            num(1)?,
+            num(2)?,
+            num(3)?,
+            num(4)?,
+            num(5)?,
+        ));
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

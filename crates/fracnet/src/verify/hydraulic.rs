@@ -73,6 +73,13 @@ pub struct KgdSample {
     /// Half the extent of its fully broken (traction-free) part, m: with the cohesive
     /// law the crack behind the process zones.
     pub broken_half_length_m: f64,
+    /// Half-length of the equivalent elastic crack, m: the L of the LEFM opening
+    /// w0 √(1 − x²/L²) fitted (least squares of w² on x²) to the opening over the inner
+    /// `EQUIVALENT_FIT_SPAN` of the traction-free part. A cohesive crack has no single
+    /// tip (its opening starts at the front of the process zones and its tractions end
+    /// at their back); this is the crack of linear fracture mechanics it is equivalent to
+    /// away from its tips. NaN with fewer than three vertices to fit.
+    pub equivalent_half_length_m: f64,
     /// Opening at the injection point, m.
     pub inlet_width_m: f64,
     /// Pressure at the injection point minus the (zero) far-field stress, Pa.
@@ -216,6 +223,17 @@ pub fn kgd_sample(sim: &Simulation, confining: f64) -> KgdSample {
             .flat_map(|e| mesh.interfaces[e.interface as usize].vertices),
     );
     let source = sim.input.sources[0].vertices[0];
+    let centre = mesh.vertices[source as usize][0];
+    let reach = EQUIVALENT_FIT_SPAN * broken_half_length_m;
+    let inner: Vec<(f64, f64)> = fracture_profile(sim, centre, confining)
+        .into_iter()
+        .filter(|v| v[0].abs() <= reach)
+        .map(|v| (v[0] * v[0], v[2] * v[2]))
+        .collect();
+    let equivalent_half_length_m = match least_squares_line(&inner) {
+        Some((a, b)) if inner.len() >= 3 && a > 0.0 && b < 0.0 => (a / -b).sqrt(),
+        _ => f64::NAN,
+    };
     let mut w_sum = 0.0;
     let mut count = 0;
     for e in &sim.network.elements {
@@ -232,6 +250,7 @@ pub fn kgd_sample(sim: &Simulation, confining: f64) -> KgdSample {
         time_s: sim.time,
         half_length_m,
         broken_half_length_m,
+        equivalent_half_length_m,
         inlet_width_m: w_sum / count.max(1) as f64,
         inlet_net_pressure_pa: sim.source_pressure(0) - confining,
         balance: sim.balance_error(),
@@ -239,6 +258,26 @@ pub fn kgd_sample(sim: &Simulation, confining: f64) -> KgdSample {
         injected_m2: sim.injected,
         leaked_m2: sim.leaked,
     }
+}
+
+/// The part of the traction-free crack, from its centre, whose opening the equivalent
+/// elastic crack is fitted to: away from the process zones (where the opening departs
+/// from the LEFM ellipse) and long enough to fix its curvature. Measured on
+/// `kgd_toughness` at 50 s: spans of 0.3 to 0.9 give lengths within 0.4 % of each other.
+pub const EQUIVALENT_FIT_SPAN: f64 = 0.8;
+
+/// Intercept and slope (a, b) of the least-squares line y = a + b x through `points`
+/// (x, y); `None` without two distinct x.
+fn least_squares_line(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = points.len() as f64;
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+    let (mx, my) = (sx / n, sy / n);
+    let (sxx, sxy) = points.iter().fold((0.0, 0.0), |(a, b), &(x, y)| {
+        (a + (x - mx) * (x - mx), b + (x - mx) * (y - my))
+    });
+    (sxx > 0.0).then(|| (my - sxy / sxx * mx, sxy / sxx))
 }
 
 /// (x − centre, net pressure, mean opening) at each vertex of the fluid network, by x.
@@ -258,11 +297,7 @@ pub fn fracture_profile(sim: &Simulation, centre: f64, confining: f64) -> Vec<[f
     let mut out: Vec<[f64; 3]> = by_vertex
         .into_iter()
         .map(|(v, (sum, n))| {
-            let p = sim
-                .pressure
-                .get(&v)
-                .copied()
-                .unwrap_or(sim.input.pore_pressure);
+            let p = sim.vertex_pressure(v).unwrap_or(sim.input.pore_pressure);
             [
                 mesh.vertices[v as usize][0] - centre,
                 p - confining,
@@ -355,11 +390,12 @@ pub fn kgd_toughness_case(h: f64, toughness: f64, strength: f64) -> KgdCase {
 
 /// Errors of a run against a reference over the samples of the last half of the run
 /// with the fracture at least `min_elements` long each side: the largest relative
-/// errors of half-length, inlet opening and inlet net pressure.
+/// errors of half-length (the sample's `length`), inlet opening and inlet net pressure.
 pub fn vertex_errors(
     run: &KgdRun,
     case: &KgdCase,
     vertex: impl Fn(f64) -> (f64, f64, f64),
+    length: impl Fn(&KgdSample) -> f64,
     min_elements: f64,
 ) -> Option<[f64; 3]> {
     let t_half = 0.5 * case.end_time;
@@ -370,10 +406,12 @@ pub fn vertex_errors(
         }
         let (l, w, p) = vertex(s.time_s);
         let e = [
-            (s.half_length_m - l).abs() / l,
+            (length(s) - l).abs() / l,
             (s.inlet_width_m - w).abs() / w,
             (s.inlet_net_pressure_pa - p).abs() / p,
-        ];
+        ]
+        // A quantity the sample could not give fails.
+        .map(|x| if x.is_nan() { f64::INFINITY } else { x });
         let acc = worst.get_or_insert([0.0; 3]);
         for i in 0..3 {
             acc[i] = acc[i].max(e[i]);
@@ -407,7 +445,13 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
         let kgd = case.reference();
         let min_elements = if h <= 0.25 { 30.0 } else { 0.0 };
         let label = format!("h = {h} m, 𝒦 = {:.3}", apparent_toughness(&case));
-        let Some(e) = vertex_errors(&run, &case, |t| kgd.viscosity_vertex(t), min_elements) else {
+        let Some(e) = vertex_errors(
+            &run,
+            &case,
+            |t| kgd.viscosity_vertex(t),
+            |s| s.half_length_m,
+            min_elements,
+        ) else {
             out.push(Check::at_most(
                 case_name,
                 format!("fracture reached {min_elements} elements per wing, {label}"),
@@ -455,10 +499,10 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
 /// linear-softening law is ≈ K_Ic² / T0² ≈ 3 m long here (a fifth to a third of the
 /// half-length; 12 elements: at T0 = 3 MPa its 3 elements made the tip 40 % too tough),
 /// and LEFM's tip lies inside it: the K-vertex half-length must lie between the
-/// traction-free crack and the zone's front at every sample of the last half. The
-/// half-length itself is not gated: the middle of the process zone is within 6.1 % of
-/// the K-vertex (the issue asks 5 %; the zone's share of the fracture falls with time,
-/// −2.5 % at 50 s), its front 7–13 % ahead.
+/// traction-free crack and the zone's front at every sample of the last half (the front
+/// is 7–13 % ahead). The half-length compared with the K-vertex, within 5 %, is that of
+/// the equivalent elastic crack (`KgdSample::equivalent_half_length_m`; measured 2.6 %
+/// at worst, −1.8 % at 50 s).
 pub fn kgd_toughness() -> Result<Vec<Check>, VerifyError> {
     let case_name = "kgd_toughness";
     let case = kgd_toughness_case(0.25, 3e6, 1.5e6);
@@ -486,7 +530,13 @@ pub fn kgd_toughness() -> Result<Vec<Check>, VerifyError> {
         0.0,
         outside as f64,
     ));
-    let Some(e) = vertex_errors(&run, &case, |t| kgd.toughness_vertex(t), 30.0) else {
+    let Some(e) = vertex_errors(
+        &run,
+        &case,
+        |t| kgd.toughness_vertex(t),
+        |s| s.equivalent_half_length_m,
+        30.0,
+    ) else {
         out.push(Check::at_most(
             case_name,
             format!("fracture reached 30 elements per wing, {label}"),
@@ -495,15 +545,19 @@ pub fn kgd_toughness() -> Result<Vec<Check>, VerifyError> {
         ));
         return Ok(out);
     };
-    for (i, (q, tol)) in [("inlet opening", 0.05), ("inlet net pressure", 0.10)]
-        .iter()
-        .enumerate()
+    for (i, (q, tol)) in [
+        ("equivalent elastic crack half-length", 0.05),
+        ("inlet opening", 0.05),
+        ("inlet net pressure", 0.10),
+    ]
+    .iter()
+    .enumerate()
     {
         out.push(Check::at_most(
             case_name,
             format!("max relative error of {q} vs K-vertex, last half, {label}"),
             *tol,
-            e[i + 1],
+            e[i],
         ));
     }
     Ok(out)
