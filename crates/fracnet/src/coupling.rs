@@ -966,7 +966,10 @@ fn newton_step(
     let n = net.node_count();
     let mu = flow.viscosity;
     let dt = flow.dt;
+    // The Jacobian at frozen conductances (conduction, storage through the compliance,
+    // leak-off), and the conductances' own dependence on the openings.
     let mut jac = faer::Mat::<f64>::zeros(n, n);
+    let mut opening = faer::Mat::<f64>::zeros(n, n);
     for (e, el) in net.elements.iter().enumerate() {
         let [i, j] = el.nodes.map(|x| x as usize);
         let h = el.length;
@@ -993,8 +996,21 @@ fn newton_step(
                     continue;
                 }
                 jac[(row_own, col)] += 0.5 * h * cs;
-                jac[(i, col)] += dcond * cs;
-                jac[(j, col)] -= dcond * cs;
+                opening[(i, col)] += dcond * cs;
+                opening[(j, col)] -= dcond * cs;
+            }
+        }
+    }
+    // Full Newton, except in rows where opening a shut element toward a much higher
+    // pressure draws in more than the node stores: there R_i falls as p_i rises (the
+    // diagonal is negative) and the full row sends p_i down to the floor, where the
+    // correction stalls with the surplus unabsorbed (measured: Table 3 at 0.85 m, seed 42,
+    // 18.51 s, cut to the minimum step). Those rows keep the frozen conductances, whose
+    // diagonal is positive.
+    for i in 0..n {
+        if jac[(i, i)] + opening[(i, i)] > 0.0 {
+            for col in 0..n {
+                jac[(i, col)] += opening[(i, col)];
             }
         }
     }
@@ -1256,5 +1272,53 @@ mod tests {
             at_floor > 0,
             "no case reached the floor: the test checks nothing"
         );
+    }
+
+    /// A shut tip element beside a pressurised one: opening it raises its conductance so
+    /// much that the tip node's residual falls as its pressure rises (negative diagonal of
+    /// the full Jacobian). The correction must still raise the tip node off the floor to
+    /// absorb the surplus it receives; with the full row it went down, was held at the
+    /// floor and the iteration stalled (the Table 3 case at 0.85 m, seed 42, at 18.51 s).
+    #[test]
+    fn a_surplus_at_a_shut_tip_raises_its_pressure() {
+        let floor = 28e6;
+        let mut net = FlowNetwork::default();
+        for i in 0..3u32 {
+            net.vertices.push(i);
+            net.node_of_vertex.insert(i, i);
+        }
+        for i in 0..2u32 {
+            net.elements.push(FlowElement {
+                interface: i,
+                nodes: [i, i + 1],
+                length: 0.78,
+            });
+        }
+        let w = vec![[5e-4, 1e-4], [1e-4, 1.67e-5]];
+        let w_old = vec![[5e-4, 1e-4], [1.63e-5, 1.637e-5]];
+        let p = vec![45e6, 44.7e6, floor];
+        // Each end opens with its own node's pressure.
+        let mut c = faer::Mat::<f64>::zeros(4, 3);
+        for (e, el) in net.elements.iter().enumerate() {
+            for j in 0..2 {
+                c[(2 * e + j, el.nodes[j] as usize)] = 4e-12;
+            }
+        }
+        let leaked = vec![0.0; 2];
+        let sources = [(0u32, 1e-3)];
+        let flow = LubricationStep {
+            network: &net,
+            viscosity: 0.003,
+            dt: 0.1625,
+            width: &w,
+            width_old: &w_old,
+            leaked: &leaked,
+            sources: &sources,
+        };
+        let r = flow.residual(&p);
+        assert!(r[2] < 0.0, "the tip must receive a surplus: r = {:e}", r[2]);
+        let is_source = [true, false, false];
+        let dp = newton_step(&flow, &p, &w, &c, &leaked, &r, floor, &is_source);
+        assert!(dp[2] > 0.0, "tip correction {:e} Pa", dp[2]);
     }
 }

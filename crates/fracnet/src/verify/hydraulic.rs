@@ -495,13 +495,13 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
 /// `kgd_toughness`: the cohesive law (K_Ic = 3 MPa·m^0.5, T0 = 1.5 MPa, 𝒦 = 5.0) on the
 /// KGD path at h = 0.25 m against the K-vertex over the last half of the 50 s run with
 /// ≥ 30 elements per wing: inlet opening within 5 % (measured 1.7 %), inlet net pressure
-/// within 10 % (3.1 %), volume balance ≤ 1e-6 (1e-10). The process zone of the
+/// within 10 % (2.3 %), volume balance ≤ 1e-6 (3e-11). The process zone of the
 /// linear-softening law is ≈ K_Ic² / T0² ≈ 3 m long here (a fifth to a third of the
 /// half-length; 12 elements: at T0 = 3 MPa its 3 elements made the tip 40 % too tough),
 /// and LEFM's tip lies inside it: the K-vertex half-length must lie between the
 /// traction-free crack and the zone's front at every sample of the last half (the front
 /// is 7–13 % ahead). The half-length compared with the K-vertex, within 5 %, is that of
-/// the equivalent elastic crack (`KgdSample::equivalent_half_length_m`; measured 2.6 %
+/// the equivalent elastic crack (`KgdSample::equivalent_half_length_m`; measured 2.3 %
 /// at worst, −1.8 % at 50 s).
 pub fn kgd_toughness() -> Result<Vec<Check>, VerifyError> {
     let case_name = "kgd_toughness";
