@@ -28,33 +28,30 @@ fn load(path: Option<&Path>) -> Result<Scenario, ExitCode> {
     }
 }
 
+/// A table of a run folder parsed by `parse`, or why not (printed; exit status 2).
+fn read_table<T>(path: &Path, parse: impl Fn(&str) -> Result<T, String>) -> Result<T, ExitCode> {
+    std::fs::read_to_string(path)
+        .map_err(|e| e.to_string())
+        .and_then(|t| parse(&t))
+        .map_err(|e| {
+            eprintln!("error: {}: {e}", path.display());
+            ExitCode::from(2)
+        })
+}
+
 /// `fracnet plot DIR`: the history charts and maps of a run redrawn from its files.
 pub fn plot(dir: &Path) -> ExitCode {
     let s = match load(Some(&dir.join("scenario.toml"))) {
         Ok(s) => s,
         Err(code) => return code,
     };
-    let ts = dir.join("timeseries.csv");
-    let records = match std::fs::read_to_string(&ts)
-        .map_err(|e| e.to_string())
-        .and_then(|t| tables::read_timeseries(&t))
-    {
+    let records = match read_table(&dir.join("timeseries.csv"), tables::read_timeseries) {
         Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {}: {e}", ts.display());
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
-    let pf = dir.join("profile.csv");
-    let profile = match std::fs::read_to_string(&pf)
-        .map_err(|e| e.to_string())
-        .and_then(|t| tables::read_profile(&t))
-    {
+    let profile = match read_table(&dir.join("profile.csv"), tables::read_profile) {
         Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {}: {e}", pf.display());
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
     if let Err(e) =
         fracnet::output::plots::write_histories(&dir.join("plots"), &s, &records, &profile)

@@ -8,6 +8,26 @@ fn fracnet() -> Command {
     Command::new(env!("CARGO_BIN_EXE_fracnet"))
 }
 
+/// `fracnet run --quiet --out DIR SCENARIO`.
+fn run_quiet(dir: &Path, scenario: &Path) -> std::process::Output {
+    fracnet()
+        .args(["run", "--quiet", "--out"])
+        .arg(dir)
+        .arg(scenario)
+        .output()
+        .unwrap()
+}
+
+/// `fracnet run` that must succeed.
+fn run_ok(dir: &Path, scenario: &Path) {
+    let out = run_quiet(dir, scenario);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("fracnet-cli-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -288,17 +308,7 @@ fn bad_scenarios_are_refused_with_file_line_key() {
 fn run_writes_the_contract_files_of_a_coupled_case() {
     let dir = scratch("run");
     let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/smoke.toml");
-    let out = fracnet()
-        .args(["run", "--quiet", "--out"])
-        .arg(&dir)
-        .arg(&scenario)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&dir, &scenario);
     let s: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(Path::new(&dir).join("summary.json")).unwrap(),
     )
@@ -401,17 +411,7 @@ fn clusters_pumped_together_report_one_wellbore_pressure() {
     std::fs::create_dir_all(&dir).unwrap();
     let scenario = dir.join("two.toml");
     std::fs::write(&scenario, two).unwrap();
-    let out = fracnet()
-        .args(["run", "--quiet", "--out"])
-        .arg(&dir)
-        .arg(&scenario)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&dir, &scenario);
     let profile = std::fs::read_to_string(dir.join("profile.csv")).unwrap();
     let at_clusters: Vec<(String, f64)> = profile
         .lines()
@@ -451,12 +451,7 @@ fn a_fracture_reaching_the_domain_boundary_stops_the_run_with_its_outputs() {
         .replace("duration = \"0.5 s\"", "duration = \"10 s\"");
     let file = dir.join("boundary.toml");
     std::fs::write(&file, smoke).unwrap();
-    let out = fracnet()
-        .args(["run", "--quiet", "--out"])
-        .arg(&dir)
-        .arg(&file)
-        .output()
-        .unwrap();
+    let out = run_quiet(&dir, &file);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("reached the domain boundary"), "{stderr}");
