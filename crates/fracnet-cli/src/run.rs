@@ -8,7 +8,26 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::Path;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+
+/// Set by the first Ctrl-C (or SIGTERM): the run stops after the current step and writes
+/// its outputs. A second one ends the process at once (every file written so far is
+/// complete: each is written to a temporary name, then renamed).
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// The exit status of a run stopped by an interrupt (128 + SIGINT, as shells report it).
+const INTERRUPTED_STATUS: u8 = 130;
+
+fn on_interrupt() {
+    if INTERRUPTED.swap(true, Ordering::SeqCst) {
+        eprintln!("\ninterrupted again: quitting now; the files written so far are complete");
+        std::process::exit(i32::from(INTERRUPTED_STATUS));
+    }
+    eprintln!(
+        "\ninterrupt: stopping after the current time step and writing the outputs (again to quit at once)"
+    );
+}
 
 /// Loads a scenario or prints why not (exit status 2).
 fn load(path: Option<&Path>) -> Result<Scenario, ExitCode> {
@@ -134,6 +153,9 @@ pub fn check(path: &Path) -> ExitCode {
 
 pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
     let start = Instant::now();
+    // Set before anything is written, so that a run folder with its scenario.toml always
+    // has the handler behind it. Without one (already set) a Ctrl-C ends the run at once.
+    let _ = ctrlc::set_handler(on_interrupt);
     let s = match load(path) {
         Ok(s) => s,
         Err(code) => return code,
@@ -204,6 +226,13 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
     let t_steps = Instant::now();
     let mut stop: Option<String> = None;
     while !r.finished() {
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            stop = Some(format!(
+                "interrupted by the user (Ctrl-C or SIGTERM) at t = {:.4} s",
+                r.sim.time
+            ));
+            break;
+        }
         match r.step() {
             Ok((rep, rec)) => {
                 if !quiet {
@@ -318,7 +347,11 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
                 r.sim.time,
                 out.display()
             );
-            ExitCode::from(1)
+            if INTERRUPTED.load(Ordering::SeqCst) {
+                ExitCode::from(INTERRUPTED_STATUS)
+            } else {
+                ExitCode::from(1)
+            }
         }
         None => ExitCode::SUCCESS,
     }

@@ -467,3 +467,50 @@ fn a_fracture_reaching_the_domain_boundary_stops_the_run_with_its_outputs() {
     assert!(dir.join("maps/failure_mode.png").exists());
     assert!(dir.join("timeseries.csv").exists());
 }
+
+/// Ctrl-C (SIGINT) stops a run after its current step: exit status 130, every output
+/// written, the summary `stopped` with the reason and the time reached (the built-in
+/// default, 60 s of pumping in about 20 s of wall time, interrupted after 1 s).
+#[test]
+fn an_interrupted_run_keeps_its_outputs_and_says_why() {
+    let dir = scratch("interrupted");
+    let child = fracnet()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The handler is set before scenario.toml is written.
+    let started = std::time::Instant::now();
+    while !dir.join("scenario.toml").exists() {
+        assert!(started.elapsed().as_secs() < 120, "the run never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "stopped");
+    assert!(
+        s["stop_reason"].as_str().unwrap().contains("interrupted"),
+        "{}",
+        s["stop_reason"]
+    );
+    let t = s["time_s"].as_f64().unwrap();
+    assert!(t > 0.0 && t < 60.0, "stopped at {t} s");
+    let ts = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+    assert_eq!(
+        ts.lines().count() - 1,
+        s["counters"]["time_steps"].as_u64().unwrap() as usize
+    );
+    for f in ["profile.csv", "plots/net_pressure.png", "maps/pressure.png"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+}
