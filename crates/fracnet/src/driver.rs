@@ -466,7 +466,9 @@ impl ScenarioRun {
                         st.half_length_m = st.half_length_m.max(d);
                         st.max_width_m = st.max_width_m.max(g[j]);
                         if itf.vertices[j] == v {
-                            inlet.0 += g[j];
+                            // A shut fracture in contact has a slightly negative gap
+                            // (the penalty's overlap): its width is zero.
+                            inlet.0 += g[j].max(0.0);
                             inlet.1 += 1;
                         }
                     }
@@ -498,7 +500,7 @@ impl ScenarioRun {
                 } else {
                     1
                 };
-                sum += self.opening(2 * k + j);
+                sum += self.opening(2 * k + j).max(0.0);
             }
             sum / ks.len().max(1) as f64
         };

@@ -601,6 +601,30 @@ impl Resolver<'_> {
         }
     }
 
+    /// `rock.elasticity` with its moduli (E, G of any kind) written with units read as Pa,
+    /// so that `e_h = "40 GPa"` reads like `youngs_modulus = "40 GPa"`; ratios and angles
+    /// stay as written.
+    fn moduli_in_pa(&mut self, v: &toml::Value) -> toml::Value {
+        let mut v = v.clone();
+        if let Some(t) = v.as_table_mut() {
+            for (key, x) in t.iter_mut() {
+                let modulus =
+                    key == "youngs_modulus" || key.starts_with("e_") || key.starts_with("g_");
+                if let (true, Some(text)) = (modulus, x.as_str()) {
+                    let q = Quantity::Text(text.to_string());
+                    let pa = self.q(
+                        &format!("rock.elasticity.{key}"),
+                        &q,
+                        Dimension::Pressure,
+                        Range::Positive,
+                    );
+                    *x = toml::Value::Float(pa);
+                }
+            }
+        }
+        v
+    }
+
     fn num(&mut self, path: &str, v: f64, range: Range) -> f64 {
         if !v.is_finite() {
             self.err(path, "the value is not a finite number".into());
@@ -658,11 +682,18 @@ impl Resolver<'_> {
             raw.friction_angle,
             base.strength.friction_angle_deg,
         );
+        // Unset, the residual angle is this level's friction angle when the level sets
+        // one, else the residual angle of the level above.
+        let residual_default = if raw.friction_angle.is_some() {
+            friction
+        } else {
+            base.strength.residual_friction_angle_deg
+        };
         let residual = angle(
             self,
             "residual_friction_angle",
             raw.residual_friction_angle,
-            friction,
+            residual_default,
         );
         let dilation = angle(
             self,
@@ -759,10 +790,16 @@ impl Resolver<'_> {
         );
         let rock = &raw.rock;
         let elasticity = match (&rock.elasticity, &rock.youngs_modulus, rock.poisson_ratio) {
-            (Some(v), None, None) => match v.clone().try_into::<Elasticity>() {
+            (Some(v), None, None) => match self.moduli_in_pa(v).try_into::<Elasticity>() {
                 Ok(e) => e,
                 Err(e) => {
-                    self.err("rock.elasticity", format!("{} (kinds: isotropic, transversely_isotropic, orthotropic; moduli in Pa as numbers)", e.message()));
+                    self.err(
+                        "rock.elasticity",
+                        format!(
+                            "{} (kinds: isotropic, transversely_isotropic, orthotropic)",
+                            e.message()
+                        ),
+                    );
                     Elasticity::isotropic(1.0, 0.0)
                 }
             },
@@ -1221,6 +1258,70 @@ mod tests {
         assert_eq!(s.solver, SolverKind::Implicit);
         // Default flaw normal to σ_min = σ_xx: vertical.
         assert!((s.clusters[0].flaw_angle_deg - 90.0).abs() < 1e-9);
+    }
+
+    /// The contract's form `elasticity = { kind = ..., e_h = "40 GPa", ... }`: moduli with
+    /// units read as Pa, bare numbers as Pa, and a wrong unit refused at its key.
+    #[test]
+    fn elasticity_moduli_take_units() {
+        let with = |e: &str| {
+            DEFAULT_SCENARIO.replace(
+                "youngs_modulus = \"50.33 GPa\"\npoisson_ratio = 0.2",
+                &format!("elasticity = {e}"),
+            )
+        };
+        let text = with(
+            r#"{ kind = "transversely_isotropic", e_h = "40 GPa", e_v = 32e9, nu_h = 0.25, nu_v = 0.2, dip = 0.0 }"#,
+        );
+        assert_ne!(text, DEFAULT_SCENARIO);
+        let s = Scenario::from_str(&text, "ti.toml").unwrap();
+        let Elasticity::TransverselyIsotropic { e_h, e_v, .. } = s.elasticity else {
+            panic!("{:?}", s.elasticity)
+        };
+        assert_eq!((e_h, e_v), (40e9, 32e9));
+        let bad = with(r#"{ kind = "isotropic", youngs_modulus = "40 m", poisson_ratio = 0.2 }"#);
+        let errors = Scenario::from_str(&bad, "bad.toml").unwrap_err();
+        assert!(
+            errors
+                .iter()
+                .any(|e| e.key == "rock.elasticity.youngs_modulus"),
+            "{errors:?}"
+        );
+    }
+
+    /// The residual friction angle: a fracture setting neither angle takes both from
+    /// `[natural_fracture_properties]`; one setting only its friction angle has that as
+    /// its residual angle.
+    #[test]
+    fn residual_friction_angles_inherit_level_by_level() {
+        let text = format!(
+            "{DEFAULT_SCENARIO}
+[natural_fracture_properties]
+friction_angle = 30.0
+residual_friction_angle = 20.0
+
+[[natural_fractures]]
+from = [20.0, 10.0]
+to = [30.0, 12.0]
+
+[[natural_fractures]]
+from = [20.0, 60.0]
+to = [30.0, 62.0]
+friction_angle = 35.0
+"
+        );
+        let s = Scenario::from_str(&text, "nf.toml").unwrap();
+        let angles: Vec<(f64, f64)> = s
+            .natural_fractures
+            .iter()
+            .map(|(_, _, p)| {
+                (
+                    p.strength.friction_angle_deg,
+                    p.strength.residual_friction_angle_deg,
+                )
+            })
+            .collect();
+        assert_eq!(angles, vec![(30.0, 20.0), (35.0, 35.0)]);
     }
 
     #[test]
