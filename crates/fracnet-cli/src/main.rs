@@ -29,6 +29,7 @@ enum Command {
     /// Examples:
     ///   fracnet verify
     ///   fracnet verify --case sneddon --json sneddon.json
+    #[command(verbatim_doc_comment)]
     Verify {
         /// Write the checks as a JSON list to FILE.
         #[arg(long, value_name = "FILE")]
@@ -44,20 +45,23 @@ enum Command {
     /// Builds the mesh and the pre-stressed rock, cuts each cluster's initial flaw and pumps
     /// the schedule: fluid flow in the fracture network coupled to the rock's deformation
     /// and failure. Writes DIR/summary.json, DIR/timeseries.csv (a row per time step),
-    /// DIR/profile.csv (pressure and opening along each cluster's fracture) and, with
-    /// `[output] vtk`, DIR/vtk/*.vtu + fracnet.pvd every output interval. A run that stops
-    /// on an error keeps what it wrote and exits with status 1.
+    /// DIR/profile.csv (pressure and opening along each cluster's fracture), DIR/plots/
+    /// and DIR/maps/ (PNG) and, with `[output] vtk`, DIR/vtk/*.vtu + fracnet.pvd every
+    /// output interval. A run that stops on an error keeps what it wrote and exits with
+    /// status 1; Ctrl-C stops it after the current step the same way (status 130).
+    /// Scenario keys: docs/scenario-reference.md.
     ///
     /// Examples:
     ///   fracnet run
     ///   fracnet run scenarios/default.toml --out results/base
+    #[command(verbatim_doc_comment)]
     Run {
-        /// Scenario file (TOML, see SCENARIO.md); default: the built-in Table 3 case.
+        /// Scenario file (TOML); default: the built-in Table 3 case.
         scenario: Option<PathBuf>,
         /// Output folder.
         #[arg(long, default_value = "fracnet-out")]
         out: PathBuf,
-        /// Print plain lines only.
+        /// No progress: print only errors (without a terminal, progress is a plain line every 5 s).
         #[arg(long)]
         quiet: bool,
     },
@@ -68,6 +72,7 @@ enum Command {
     ///
     /// Example:
     ///   fracnet check scenarios/default.toml
+    #[command(verbatim_doc_comment)]
     Check {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -80,6 +85,7 @@ enum Command {
     ///
     /// Example:
     ///   fracnet plot fracnet-out
+    #[command(verbatim_doc_comment)]
     Plot {
         /// The run's output folder.
         dir: PathBuf,
@@ -90,6 +96,7 @@ enum Command {
     /// Examples:
     ///   fracnet bench --elements-per-half-length 16 32
     ///   fracnet bench --coupled --budget-seconds 300
+    #[command(verbatim_doc_comment)]
     Bench {
         /// Time the coupled cases instead of the Sneddon solves.
         #[arg(long)]

@@ -390,8 +390,15 @@ impl Outputs {
         }
         times.push(r.sim.time);
         let dir = self.dir.join("vtk");
-        fracnet::output::vtk::write_frame(&dir, times.len() - 1, times, &r.sim.model, &r.sim.state)
-            .map_err(|e| format!("cannot write {}: {e}", dir.display()))
+        fracnet::output::vtk::write_frame(
+            &dir,
+            times.len() - 1,
+            times,
+            &r.sim.model,
+            &r.sim.state,
+            &r.interface_pressures(),
+        )
+        .map_err(|e| format!("cannot write {}: {e}", dir.display()))
     }
 
     /// The `[output] maps` of the current state, in `DIR/maps/`.

@@ -479,6 +479,21 @@ impl ScenarioRun {
             .collect()
     }
 
+    /// Fluid pressure of each interface, Pa: the mean of its two vertices' on the fluid
+    /// network, the pore pressure elsewhere.
+    pub fn interface_pressures(&self) -> Vec<f64> {
+        let pore = self.scenario.pore_pressure;
+        let mut out = vec![pore; self.sim.model.mesh.interfaces.len()];
+        for e in &self.sim.network.elements {
+            let itf = &self.sim.model.mesh.interfaces[e.interface as usize];
+            let [a, b] = itf
+                .vertices
+                .map(|v| self.sim.vertex_pressure(v).unwrap_or(pore));
+            out[e.interface as usize] = 0.5 * (a + b);
+        }
+        out
+    }
+
     /// Pressure and opening along the main fracture of each cluster: from the cluster, each
     /// wing follows the broken interface best aligned with its current direction; the first
     /// wing has s < 0, the second s > 0. Rows (cluster, s, x, y, pressure, width).

@@ -100,9 +100,14 @@ pub fn mesh_vtu(model: &MechModel, state: &MechState) -> std::io::Result<Vec<u8>
 }
 
 /// The interfaces as lines between their two vertices, with cell data `broken` (0/1),
-/// `opening_m` (mean of the two springs, ≥ 0), `failure_mode` (0 none, 1 tensile, 2 shear,
-/// 3 pre-existing) and `tag` (0 matrix, 1 natural fracture, 2 bedding plane).
-pub fn interfaces_vtu(model: &MechModel, state: &MechState) -> std::io::Result<Vec<u8>> {
+/// `opening_m` (mean of the two springs, ≥ 0), `pressure_pa` (fluid pressure, one value per
+/// interface as given), `failure_mode` (0 none, 1 tensile, 2 shear, 3 pre-existing) and
+/// `tag` (0 matrix, 1 natural fracture, 2 bedding plane).
+pub fn interfaces_vtu(
+    model: &MechModel,
+    state: &MechState,
+    pressure: &[f64],
+) -> std::io::Result<Vec<u8>> {
     let mesh = &model.mesh;
     let points: Vec<f64> = mesh
         .vertices
@@ -142,6 +147,7 @@ pub fn interfaces_vtu(model: &MechModel, state: &MechState) -> std::io::Result<V
         cell: vec![
             scalars("broken", broken),
             scalars("opening_m", opening),
+            scalars("pressure_pa", pressure.to_vec()),
             scalars("failure_mode", mode),
             scalars("tag", tag),
         ],
@@ -157,14 +163,15 @@ pub fn interfaces_vtu(model: &MechModel, state: &MechState) -> std::io::Result<V
     ))
 }
 
-/// Writes frame `index` at simulated `time` into `dir` (both .vtu files) and rewrites the
-/// `fracnet.pvd` series with every frame listed in `times`.
+/// Writes frame `index` at simulated `time` into `dir` (both .vtu files, `pressure` per
+/// interface) and rewrites the `fracnet.pvd` series with every frame listed in `times`.
 pub fn write_frame(
     dir: &Path,
     index: usize,
     times: &[f64],
     model: &MechModel,
     state: &MechState,
+    pressure: &[f64],
 ) -> std::io::Result<()> {
     super::write_atomic(
         &dir.join(format!("mesh_{index:04}.vtu")),
@@ -172,7 +179,7 @@ pub fn write_frame(
     )?;
     super::write_atomic(
         &dir.join(format!("interfaces_{index:04}.vtu")),
-        &interfaces_vtu(model, state)?,
+        &interfaces_vtu(model, state, pressure)?,
     )?;
     let mut pvd = String::from(
         "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n",
@@ -199,7 +206,8 @@ mod tests {
         let model = crate::mechanics::test_model(5.0, 4.0, 2, 5e6, 6e6);
         let state = MechState::initial(&model);
         let dir = std::env::temp_dir().join(format!("fracnet-vtk-{}", std::process::id()));
-        write_frame(&dir, 0, &[0.0], &model, &state).unwrap();
+        let pressure = vec![1e6; model.mesh.interfaces.len()];
+        write_frame(&dir, 0, &[0.0], &model, &state, &pressure).unwrap();
         let back = Vtk::import(dir.join("mesh_0000.vtu")).unwrap();
         match back.data {
             DataSet::UnstructuredGrid { pieces, .. } => match &pieces[0] {
@@ -213,7 +221,17 @@ mod tests {
             _ => panic!("unstructured grid expected"),
         }
         let lines = Vtk::import(dir.join("interfaces_0000.vtu")).unwrap();
-        assert!(matches!(lines.data, DataSet::UnstructuredGrid { .. }));
+        match lines.data {
+            DataSet::UnstructuredGrid { pieces, .. } => match &pieces[0] {
+                Piece::Inline(p) => {
+                    assert_eq!(p.cells.types.len(), model.mesh.interfaces.len());
+                    // broken, opening, pressure, failure mode, tag.
+                    assert_eq!(p.data.cell.len(), 5);
+                }
+                _ => panic!("inline piece expected"),
+            },
+            _ => panic!("unstructured grid expected"),
+        }
         assert!(std::fs::read_to_string(dir.join("fracnet.pvd"))
             .unwrap()
             .contains("interfaces_0000.vtu"));
