@@ -5,6 +5,7 @@
 //! spring states: mutable) → solvers → analysis. See ARCHITECTURE.md.
 
 pub mod coupling;
+pub mod dfn;
 pub mod driver;
 pub mod flow;
 pub mod material;
