@@ -96,6 +96,25 @@ enum Command {
     /// Examples:
     ///   fracnet bench --elements-per-half-length 16 32
     ///   fracnet bench --coupled --budget-seconds 300
+    /// Build only a scenario's natural-fracture network and write it out.
+    ///
+    /// Writes DIR/natural_fractures.csv (x1_m, y1_m, x2_m, y2_m, length_m, strike_deg, set,
+    /// drawn_length_m), DIR/natural_fractures.vtu, DIR/natural_fractures.png (the network
+    /// by set over the domain), DIR/lengths.png (each generated set's drawn lengths per bin
+    /// against its power law) and DIR/dfn.json (counts, drawn and inserted lengths,
+    /// realised densities per set, region and zone). Nothing is meshed or pumped.
+    /// Exit status 0 when written, 2 when the scenario is refused.
+    ///
+    /// Example:
+    ///   fracnet dfn scenarios/regional_nf.toml --out nf
+    #[command(verbatim_doc_comment)]
+    Dfn {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = "fracnet-dfn")]
+        out: PathBuf,
+    },
     #[command(verbatim_doc_comment)]
     Bench {
         /// Time the coupled cases instead of the Sneddon solves.
@@ -125,6 +144,7 @@ fn main() -> ExitCode {
         } => run::run(scenario.as_deref(), &out, quiet),
         Command::Check { scenario } => run::check(&scenario),
         Command::Plot { dir } => run::plot(&dir),
+        Command::Dfn { scenario, out } => run::dfn(&scenario, &out),
         Command::Bench {
             coupled: true,
             budget_seconds,

@@ -105,6 +105,46 @@ pub fn plot(dir: &Path) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// `fracnet dfn SCENARIO --out DIR`: the natural-fracture network only.
+pub fn dfn(path: &Path, out: &Path) -> ExitCode {
+    let s = match load(Some(path)) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    if let Err(e) = fracnet::output::dfn::write_network(out, &s) {
+        eprintln!("error: {e}");
+        return ExitCode::from(1);
+    }
+    let explicit = s.natural_fractures.len() - s.dfn.len();
+    eprintln!(
+        "{}: {explicit} explicit and {} generated natural fractures ({} candidates redrawn to keep clear of other segments); written to {}",
+        s.name,
+        s.dfn.len(),
+        s.dfn_redrawn,
+        out.display()
+    );
+    for (k, set) in s.dfn_sets.iter().enumerate() {
+        let of: Vec<_> = s.dfn.iter().filter(|f| f.set == k).cloned().collect();
+        eprintln!(
+            "  set {k}: {} fractures, realised density {:.4} m/m² in its region{}",
+            of.len(),
+            fracnet::dfn::realised_density(&of, set.region),
+            set.zones
+                .iter()
+                .map(|z| format!(
+                    ", {:.4} m/m² in zone [{}, {}]–[{}, {}] m",
+                    fracnet::dfn::realised_density(&of, z.rect),
+                    z.rect.min[0],
+                    z.rect.min[1],
+                    z.rect.max[0],
+                    z.rect.max[1]
+                ))
+                .collect::<String>()
+        );
+    }
+    ExitCode::SUCCESS
+}
+
 pub fn check(path: &Path) -> ExitCode {
     let s = match load(Some(path)) {
         Ok(s) => s,

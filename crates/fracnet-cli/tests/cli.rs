@@ -271,6 +271,52 @@ fn bad_scenarios_are_refused_with_file_line_key() {
         "output.maps",
         "unknown map 'stress_zz'",
     );
+    // Generated natural-fracture sets (`[[dfn_sets]]`).
+    let set = |body: &str| format!("[[dfn_sets]]\n{body}\n\n[[wells]]");
+    let good_length = "length = { min = 8.0, max = 36.0, exponent = 2.0 }";
+    refused(
+        "dfn_inverted_length",
+        "[[wells]]",
+        &set(
+            "count = 10\nstrike = [40.0, 60.0]\nlength = { min = 36.0, max = 8.0, exponent = 2.0 }",
+        ),
+        "dfn_sets[0].length.max",
+        "empty or inverted",
+    );
+    refused(
+        "dfn_pareto_exponent",
+        "[[wells]]",
+        &set("count = 10\nstrike = [40.0, 60.0]\nlength = { min = 8.0, max = 36.0, exponent = 1.0, form = \"pareto\" }"),
+        "dfn_sets[0].length.exponent",
+        "exponent > 1",
+    );
+    refused(
+        "dfn_strike",
+        "[[wells]]",
+        &set(&format!(
+            "count = 10\nstrike = [40.0, 260.0]\n{good_length}"
+        )),
+        "dfn_sets[0].strike",
+        "[-180, 180]",
+    );
+    refused(
+        "dfn_count_and_density",
+        "[[wells]]",
+        &set(&format!(
+            "count = 10\ndensity = 0.06\nstrike = [40.0, 60.0]\n{good_length}"
+        )),
+        "dfn_sets[0].count",
+        "not both",
+    );
+    refused(
+        "dfn_too_dense",
+        "[[wells]]",
+        &set(&format!(
+            "density = 3.0\nstrike = [40.0, 40.0]\n{good_length}"
+        )),
+        "dfn_sets[0]",
+        "too dense for the mesh",
+    );
     refused(
         "porosity",
         "porosity = 0.05",
@@ -511,6 +557,58 @@ fn an_interrupted_run_keeps_its_outputs_and_says_why() {
         s["counters"]["time_steps"].as_u64().unwrap() as usize
     );
     for f in ["profile.csv", "plots/net_pressure.png", "maps/pressure.png"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+}
+
+/// `fracnet dfn` writes the network alone: the CSV with a row per fracture and the
+/// contract's columns, the VTK, the map, the length histogram and dfn.json with the counts
+/// (the section 5.4 scenario: 200 fractures, strikes 40–60°, lengths 8–36 m).
+#[test]
+fn dfn_writes_the_network_alone() {
+    let dir = scratch("dfn");
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/regional_nf.toml");
+    let out = fracnet()
+        .args(["dfn", "--out"])
+        .arg(&dir)
+        .arg(&scenario)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("natural_fractures.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "x1_m,y1_m,x2_m,y2_m,length_m,strike_deg,set,drawn_length_m"
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 200);
+    for r in &rows {
+        assert!(
+            (40.0 - 1e-9..=60.0 + 1e-9).contains(&r[5]),
+            "strike {}",
+            r[5]
+        );
+        assert!((8.0..=36.0).contains(&r[7]), "drawn length {}", r[7]);
+        assert!(r[4] <= r[7] + 1e-9, "inserted longer than drawn");
+        assert!([r[0], r[2]].iter().all(|x| (0.0..=200.0).contains(x)));
+        assert!([r[1], r[3]].iter().all(|y| (0.0..=300.0).contains(y)));
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("dfn.json")).unwrap()).unwrap();
+    assert_eq!(summary["generated_fractures"], 200);
+    assert_eq!(summary["sets"][0]["fractures"], 200);
+    for f in [
+        "natural_fractures.vtu",
+        "natural_fractures.png",
+        "lengths.png",
+    ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
 }

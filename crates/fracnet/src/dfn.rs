@@ -17,14 +17,14 @@ type Point = [f64; 2];
 
 /// Which equation of the dissertation the length law is written after: both are the
 /// truncated power law n(l) ∝ l^(−a); the Pareto form (eq. 5.1) requires a > 1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum LengthForm {
     Pareto,
     Frequency,
 }
 
 /// A rectangle of the domain, m.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Rect {
     pub min: Point,
     pub max: Point,
@@ -59,17 +59,19 @@ impl Rect {
                 }
             }
         }
-        (t1 > t0).then(|| {
-            (
-                [a[0] + t0 * d[0], a[1] + t0 * d[1]],
-                [a[0] + t1 * d[0], a[1] + t1 * d[1]],
-            )
-        })
+        // Clamped so that round-off never leaves an end outside the rectangle.
+        let at = |t: f64| {
+            [
+                (a[0] + t * d[0]).clamp(self.min[0], self.max[0]),
+                (a[1] + t * d[1]).clamp(self.min[1], self.max[1]),
+            ]
+        };
+        (t1 > t0).then(|| (at(t0), at(t1)))
     }
 }
 
 /// How many fractures a zone receives.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub enum Abundance {
     /// This many fractures, centres uniform in the zone.
     Count(usize),
@@ -78,7 +80,7 @@ pub enum Abundance {
 }
 
 /// A zone of a set with its own density (clustering, the dissertation's Table 10).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct DensityZone {
     pub rect: Rect,
     /// Fracture length per area inside the zone, m/m².
@@ -86,7 +88,7 @@ pub struct DensityZone {
 }
 
 /// One generated set, in SI units (m, degrees).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct DfnSet {
     pub abundance: Abundance,
     /// Strike range, degrees counter-clockwise from +x, min ≤ max.
@@ -104,7 +106,7 @@ pub struct DfnSet {
 
 /// A generated fracture: the segment inserted into the mesh (clipped to the domain) and
 /// what was drawn.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Fracture {
     pub from: Point,
     pub to: Point,
@@ -175,7 +177,7 @@ fn clearance_between(a: (Point, Point), b: (Point, Point)) -> f64 {
 }
 
 /// Most candidates drawn per fracture kept before the set is given up as too dense.
-const MAX_DRAWS_PER_FRACTURE: usize = 50;
+pub const MAX_DRAWS_PER_FRACTURE: usize = 50;
 
 /// Why a set could not be generated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

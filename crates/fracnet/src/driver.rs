@@ -194,18 +194,7 @@ impl ScenarioRun {
     /// Builds the mesh, the model and the simulation of `s`.
     pub fn new(s: &Scenario) -> Result<Self, RunError> {
         let mut spec = s.mesh_spec();
-        let flaws: Vec<([f64; 2], [f64; 2])> = s
-            .clusters
-            .iter()
-            .map(|c| {
-                let (sn, cs) = c.flaw_angle_deg.to_radians().sin_cos();
-                let h = c.flaw_half_length;
-                (
-                    [c.at[0] - h * cs, c.at[1] - h * sn],
-                    [c.at[0] + h * cs, c.at[1] + h * sn],
-                )
-            })
-            .collect();
+        let flaws: Vec<([f64; 2], [f64; 2])> = s.clusters.iter().map(|c| c.flaw()).collect();
         spec.constraints
             .extend(flaws.iter().map(|&(from, to)| ConstraintSegment {
                 from,

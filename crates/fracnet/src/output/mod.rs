@@ -42,6 +42,7 @@ mod tests {
     }
 }
 
+pub mod dfn;
 pub mod maps;
 pub mod plots;
 pub mod tables;

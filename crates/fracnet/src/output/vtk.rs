@@ -163,6 +163,27 @@ pub fn interfaces_vtu(
     ))
 }
 
+/// Line segments (natural fractures) with cell data `set` (one value per segment).
+pub fn segments_vtu(segments: &[([f64; 2], [f64; 2])], set: &[f64]) -> std::io::Result<Vec<u8>> {
+    let points: Vec<f64> = segments
+        .iter()
+        .flat_map(|(a, b)| [a[0], a[1], 0.0, b[0], b[1], 0.0])
+        .collect();
+    let n = segments.len() as u64;
+    let data = Attributes {
+        point: Vec::new(),
+        cell: vec![scalars("set", set.to_vec())],
+    };
+    encode(grid(
+        "fracnet natural fractures",
+        points,
+        (0..2 * n).collect(),
+        (1..=n).map(|i| 2 * i).collect(),
+        vec![CellType::Line; segments.len()],
+        data,
+    ))
+}
+
 /// Writes frame `index` at simulated `time` into `dir` (both .vtu files, `pressure` per
 /// interface) and rewrites the `fracnet.pvd` series with every frame listed in `times`.
 pub fn write_frame(
