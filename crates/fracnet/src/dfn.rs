@@ -127,8 +127,10 @@ impl Fracture {
 /// What the generator did beyond the fractures it kept.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DfnStats {
-    /// Candidates redrawn because they would have run closer than `clearance` to another
-    /// segment without crossing it (the mesh cannot honour that without slivers).
+    /// Candidates redrawn because they would have come closer than `clearance` to another
+    /// segment without crossing it, or put two mesh vertices (ends, crossings) closer
+    /// than that on a segment or the boundary (the mesh cannot honour either without
+    /// slivers or tiny edges).
     pub redrawn: usize,
 }
 
@@ -176,6 +178,112 @@ fn clearance_between(a: (Point, Point), b: (Point, Point)) -> f64 {
     .fold(f64::INFINITY, f64::min)
 }
 
+/// The network placed so far, with the points the mesh will make vertices of on each
+/// segment (its ends and its crossings) and on the domain boundary.
+struct Placed {
+    segments: Vec<(Point, Point)>,
+    marks: Vec<Vec<Point>>,
+    boundary: Vec<Point>,
+    domain: Rect,
+}
+
+impl Placed {
+    fn new(domain: Rect, existing: &[(Point, Point)]) -> Self {
+        let mut p = Placed {
+            segments: Vec::new(),
+            marks: Vec::new(),
+            boundary: vec![
+                domain.min,
+                [domain.max[0], domain.min[1]],
+                domain.max,
+                [domain.min[0], domain.max[1]],
+            ],
+            domain,
+        };
+        for &seg in existing {
+            let crossings = p.crossings(seg);
+            p.add(seg, crossings);
+        }
+        p
+    }
+
+    fn on_boundary(&self, q: Point) -> bool {
+        let tol = 1e-9
+            * (self.domain.max[0] - self.domain.min[0])
+                .max(self.domain.max[1] - self.domain.min[1]);
+        (q[0] - self.domain.min[0]).abs() <= tol
+            || (q[0] - self.domain.max[0]).abs() <= tol
+            || (q[1] - self.domain.min[1]).abs() <= tol
+            || (q[1] - self.domain.max[1]).abs() <= tol
+    }
+
+    /// Where `seg` crosses or touches the placed segments: (segment, point).
+    fn crossings(&self, seg: (Point, Point)) -> Vec<(usize, Point)> {
+        use crate::mesh::geometry::{intersect, Meeting};
+        self.segments
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| match intersect(seg.0, seg.1, o.0, o.1, 1e-9) {
+                Meeting::Point { t, .. } => Some((
+                    i,
+                    [
+                        seg.0[0] + t * (seg.1[0] - seg.0[0]),
+                        seg.0[1] + t * (seg.1[1] - seg.0[1]),
+                    ],
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The crossings of `seg` when it keeps `clearance` from everything placed: from the
+    /// segments it does not cross, and between any two vertices the mesh would have on a
+    /// segment or on the boundary (so no edge shorter than the clearance). `None` when
+    /// it does not (overlapping segments included).
+    fn fits(&self, seg: (Point, Point), clearance: f64) -> Option<Vec<(usize, Point)>> {
+        use crate::mesh::geometry::{intersect, Meeting};
+        let dist = |a: Point, b: Point| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        for o in &self.segments {
+            if matches!(intersect(seg.0, seg.1, o.0, o.1, 1e-9), Meeting::Overlap)
+                || clearance_between(seg, *o) < clearance
+            {
+                return None;
+            }
+        }
+        let crossings = self.crossings(seg);
+        let mut own = vec![seg.0, seg.1];
+        for &(i, x) in &crossings {
+            if self.marks[i].iter().any(|&m| dist(m, x) < clearance)
+                || own.iter().any(|&m| dist(m, x) < clearance)
+            {
+                return None;
+            }
+            own.push(x);
+        }
+        for end in [seg.0, seg.1] {
+            if self.on_boundary(end) && self.boundary.iter().any(|&m| dist(m, end) < clearance) {
+                return None;
+            }
+        }
+        Some(crossings)
+    }
+
+    fn add(&mut self, seg: (Point, Point), crossings: Vec<(usize, Point)>) {
+        let mut own = vec![seg.0, seg.1];
+        for (i, x) in crossings {
+            self.marks[i].push(x);
+            own.push(x);
+        }
+        for end in [seg.0, seg.1] {
+            if self.on_boundary(end) {
+                self.boundary.push(end);
+            }
+        }
+        self.segments.push(seg);
+        self.marks.push(own);
+    }
+}
+
 /// Most candidates drawn per fracture kept before the set is given up as too dense.
 pub const MAX_DRAWS_PER_FRACTURE: usize = 50;
 
@@ -183,7 +291,7 @@ pub const MAX_DRAWS_PER_FRACTURE: usize = 50;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DfnError {
     #[error(
-        "set {set}: {kept} fractures placed, then {MAX_DRAWS_PER_FRACTURE} candidates in a row ran closer than {clearance} m to another segment without crossing it; lower the density or the element size"
+        "set {set}: {kept} fractures placed, then {MAX_DRAWS_PER_FRACTURE} candidates in a row would have come closer than {clearance} m to another segment, a crossing or an end; lower the density or the element size"
     )]
     TooDense {
         set: usize,
@@ -204,7 +312,7 @@ pub fn generate(
     seed: u64,
 ) -> Result<(Vec<Fracture>, DfnStats), DfnError> {
     let mut out: Vec<Fracture> = Vec::new();
-    let mut placed: Vec<(Point, Point)> = existing.to_vec();
+    let mut placed = Placed::new(domain, existing);
     let mut stats = DfnStats::default();
     for (k, set) in sets.iter().enumerate() {
         let mut rng =
@@ -253,14 +361,10 @@ pub fn generate(
                 let clipped = domain.clip(a, b).filter(|(p, q)| {
                     ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() > clearance
                 });
-                let ok = clipped.filter(|seg| {
-                    placed
-                        .iter()
-                        .all(|&o| clearance_between(*seg, o) >= clearance)
-                });
+                let ok = clipped.and_then(|seg| placed.fits(seg, clearance).map(|x| (seg, x)));
                 match ok {
-                    Some((p, q)) => {
-                        placed.push((p, q));
+                    Some(((p, q), crossings)) => {
+                        placed.add((p, q), crossings);
                         out.push(Fracture {
                             from: p,
                             to: q,

@@ -628,6 +628,13 @@ impl ScenarioRun {
             domain: [self.scenario.width, self.scenario.height],
             segments,
             triangles,
+            weaknesses: self
+                .scenario
+                .natural_fractures
+                .iter()
+                .map(|(a, b, _)| (*a, *b))
+                .chain(self.scenario.bedding_planes.iter().copied())
+                .collect(),
             wells: self.scenario.wells.iter().map(|w| w.path.clone()).collect(),
             clusters: self.scenario.clusters.iter().map(|c| c.at).collect(),
             far_field_pa: [

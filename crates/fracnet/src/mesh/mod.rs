@@ -266,22 +266,23 @@ impl Mesh {
         let tol = 1e-9 * w.max(h);
         for side in 0..4 {
             let (a, b) = (corners[side], corners[(side + 1) % 4]);
-            let mut ts: Vec<f64> = vec![0.0, 1.0];
+            // The side's vertices: its corners and the piece ends on it, those exactly
+            // (a point recomputed from its parameter would sit 1e-14 m beside the piece's
+            // own end: an edge of zero length).
+            let mut ts: Vec<(f64, Point)> = vec![(0.0, a), (1.0, b)];
             for pc in &pieces {
                 for p in [pc.from, pc.to] {
                     if point_segment_distance(p, a, b) <= tol {
-                        ts.push(
-                            geometry::dot(sub(p, a), sub(b, a))
-                                / geometry::dot(sub(b, a), sub(b, a)),
-                        );
+                        let t = geometry::dot(sub(p, a), sub(b, a))
+                            / geometry::dot(sub(b, a), sub(b, a));
+                        ts.push((t, p));
                     }
                 }
             }
-            ts.sort_by(f64::total_cmp);
-            ts.dedup_by(|x, y| (*x - *y).abs() < 1e-12);
+            ts.sort_by(|x, y| x.0.total_cmp(&y.0));
+            ts.dedup_by(|x, y| (x.0 - y.0).abs() < 1e-12);
             for k in 0..ts.len() - 1 {
-                let (p, q) = (lerp(a, b, ts[k]), lerp(a, b, ts[k + 1]));
-                builder.chain(p, q, spec, &mut constraint_edges);
+                builder.chain(ts[k].1, ts[k + 1].1, spec, &mut constraint_edges);
             }
         }
         for pc in &pieces {
@@ -370,9 +371,25 @@ struct Piece {
 
 /// Checks the constraint segments and splits them where they cross.
 fn split_constraints(spec: &MeshSpec) -> Result<Vec<Piece>, MeshError> {
-    let segs = &spec.constraints;
     let (w, h) = (spec.width, spec.height);
     let tol = 1e-9 * w.max(h);
+    // Ends within round-off of a side are put on it: a piece ending 1e-14 m inside the
+    // boundary would otherwise leave a vertex beside the boundary's own (an edge of zero
+    // length).
+    let snap = |x: f64, side: f64| if (x - side).abs() <= tol { side } else { x };
+    let segs: Vec<ConstraintSegment> = spec
+        .constraints
+        .iter()
+        .map(|c| {
+            let on = |p: Point| [snap(snap(p[0], 0.0), w), snap(snap(p[1], 0.0), h)];
+            ConstraintSegment {
+                from: on(c.from),
+                to: on(c.to),
+                ..*c
+            }
+        })
+        .collect();
+    let segs = &segs;
     for (index, s) in segs.iter().enumerate() {
         for p in [s.from, s.to] {
             let inside = p.iter().all(|c| c.is_finite())
@@ -842,6 +859,28 @@ mod tests {
                     "offset {offset}: {p:?} not on the chain"
                 );
             }
+        }
+    }
+
+    /// A constraint ending on the boundary, exactly or within round-off, shares the
+    /// boundary's vertex there (a clipped natural fracture ending 1e-14 m inside x = 0
+    /// made four edges of 1e-14 m before).
+    #[test]
+    fn constraints_ending_on_the_boundary_share_its_vertex() {
+        for x0 in [0.0, 1e-14, -1e-14] {
+            let mut spec = MeshSpec::rectangle(20.0, 20.0, 1.0, 4);
+            spec.constraints.push(ConstraintSegment {
+                from: [x0, 26.863040880075978 / 2.0],
+                to: [14.8, 19.5],
+                tag: InterfaceTag::NaturalFracture(0),
+            });
+            let m = Mesh::build(&spec).unwrap();
+            let shortest = m
+                .interfaces
+                .iter()
+                .map(|i| i.length)
+                .fold(f64::INFINITY, f64::min);
+            assert!(shortest > 0.2, "x0 = {x0:e}: an edge of {shortest:e} m");
         }
     }
 

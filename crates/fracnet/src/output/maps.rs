@@ -39,6 +39,9 @@ pub struct MapData {
     pub domain: [f64; 2],
     pub segments: Vec<MapSegment>,
     pub triangles: Vec<MapTriangle>,
+    /// Natural fractures and bedding planes as given (m), drawn thin under the network.
+    #[serde(default)]
+    pub weaknesses: Vec<([f64; 2], [f64; 2])>,
     /// Well paths (polylines, m) and cluster points (m).
     pub wells: Vec<Vec<[f64; 2]>>,
     pub clusters: Vec<[f64; 2]>,
@@ -259,6 +262,24 @@ fn draw_map(path: &Path, name: &str, d: &MapData) -> Result<(), String> {
         }))
         .map_err(|e| err(&e))?;
     }
+    // Natural fractures and bedding planes (thin, light) under everything else drawn.
+    // Clipped to the window: the backend would draw the parts outside along its edges.
+    let view = crate::dfn::Rect {
+        min: [x0, y0],
+        max: [x1, y1],
+    };
+    ctx.draw_series(
+        d.weaknesses
+            .iter()
+            .filter_map(|(a, b)| view.clip(*a, *b))
+            .map(|(a, b)| {
+                PathElement::new(
+                    vec![(a[0], a[1]), (b[0], b[1])],
+                    RGBColor(150, 170, 200).stroke_width(1),
+                )
+            }),
+    )
+    .map_err(|e| err(&e))?;
     // Wells (grey) and clusters (black rings) under the network.
     for well in &d.wells {
         ctx.draw_series(std::iter::once(PathElement::new(
@@ -428,6 +449,7 @@ mod tests {
                     opening_m: 1e-5,
                 },
             ],
+            weaknesses: vec![([2.0, 2.0], [8.0, 6.0])],
             triangles: vec![MapTriangle {
                 corners: [[0.0, 0.0], [20.0, 0.0], [0.0, 10.0]],
                 sxx_pa: 3e6,
