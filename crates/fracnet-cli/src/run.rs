@@ -488,6 +488,7 @@ impl Outputs {
         let h = s.thickness;
         let stats = &r.sim.model.mesh.stats;
         let (tensile, shear, initial) = r.lengths_by_mode();
+        let outcomes = r.natural_fracture_outcomes();
         let (wide, total) = r.length_wider_than(s.effective_width);
         let clusters = r.cluster_states();
         let p_final = r.wellbore_pressure();
@@ -546,6 +547,14 @@ impl Outputs {
             "tensile_length_m": tensile,
             "shear_length_m": shear,
             "initial_flaw_length_m": initial,
+            "natural_fractures": {
+                "count": outcomes.len(),
+                "opened": outcomes.iter().filter(|o| o.opened).count(),
+                "crossed": outcomes.iter().filter(|o| o.crossed).count(),
+                "arrested": outcomes.iter().filter(|o| o.arrested()).count(),
+                "untouched": outcomes.iter().filter(|o| !o.touched).count(),
+                "opened_length_m": outcomes.iter().map(|o| o.opened_length_m).sum::<f64>(),
+            },
             "effective_fracture_area_m2": wide * h,
             "unpropped_fraction": if total > 0.0 { 1.0 - wide / total } else { 0.0 },
             "clusters": clusters,

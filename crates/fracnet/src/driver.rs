@@ -137,6 +137,28 @@ pub struct Record {
     pub clusters: Vec<ClusterState>,
 }
 
+/// What the stimulated network did to one natural fracture
+/// (`ScenarioRun::natural_fracture_outcomes`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct NaturalFractureOutcome {
+    pub touched: bool,
+    pub opened: bool,
+    pub crossed: bool,
+    /// Network matrix fractures reach it from the left / right of its from → to line.
+    #[serde(skip)]
+    pub left: bool,
+    #[serde(skip)]
+    pub right: bool,
+    /// Length of its own failed interfaces in the network, m.
+    pub opened_length_m: f64,
+}
+
+impl NaturalFractureOutcome {
+    pub fn arrested(&self) -> bool {
+        self.touched && !self.opened && !self.crossed
+    }
+}
+
 /// Counters of the whole run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Counters {
@@ -666,6 +688,73 @@ impl ScenarioRun {
     }
 
     /// Fracture length by failure mode (tensile, shear, initial flaw), m.
+    /// What happened to each natural fracture, from the fractured interfaces connected to
+    /// a cluster (the stimulated network):
+    /// - `opened`: interfaces of the natural fracture itself failed (in tension or shear)
+    ///   and belong to that network — fluid entered it and it failed along its length;
+    /// - `crossed`: matrix fractures of the network reach its line from both sides;
+    /// - `arrested`: the network reaches it, from one side only, without opening it;
+    /// - `untouched`: the network does not reach it.
+    ///
+    /// A fracture may be both opened and crossed.
+    pub fn natural_fracture_outcomes(&self) -> Vec<NaturalFractureOutcome> {
+        let mesh = &self.sim.model.mesh;
+        let mut network: BTreeSet<usize> = BTreeSet::new();
+        for &v in &self.cluster_vertices {
+            network.extend(self.component(v));
+        }
+        let n = self.scenario.natural_fractures.len();
+        let mut out = vec![NaturalFractureOutcome::default(); n];
+        // The vertices of each natural fracture's chain.
+        let mut chain: Vec<BTreeSet<u32>> = vec![BTreeSet::new(); n];
+        for itf in &mesh.interfaces {
+            if let InterfaceTag::NaturalFracture(j) = itf.tag {
+                if let Some(c) = chain.get_mut(j as usize) {
+                    c.extend(itf.vertices);
+                }
+            }
+        }
+        for &k in &network {
+            let itf = &mesh.interfaces[k];
+            match itf.tag {
+                InterfaceTag::NaturalFracture(j) => {
+                    let o = &mut out[j as usize];
+                    o.touched = true;
+                    if self.sim.state.failures[k].is_some() {
+                        o.opened_length_m += itf.length;
+                    }
+                }
+                _ => {
+                    // A network edge with one end on a natural fracture: which side of
+                    // its line the other end lies on.
+                    for (j, c) in chain.iter().enumerate() {
+                        for e in 0..2 {
+                            if !c.contains(&itf.vertices[e]) || c.contains(&itf.vertices[1 - e]) {
+                                continue;
+                            }
+                            let (a, b, _) = &self.scenario.natural_fractures[j];
+                            let p = mesh.vertices[itf.vertices[1 - e] as usize];
+                            let side =
+                                (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+                            let o = &mut out[j];
+                            o.touched = true;
+                            if side > 0.0 {
+                                o.left = true;
+                            } else if side < 0.0 {
+                                o.right = true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        for o in &mut out {
+            o.opened = o.opened_length_m > 0.0;
+            o.crossed = o.left && o.right;
+        }
+        out
+    }
+
     pub fn lengths_by_mode(&self) -> (f64, f64, f64) {
         let mesh = &self.sim.model.mesh;
         let mut out = (0.0, 0.0, 0.0);
@@ -706,4 +795,66 @@ fn sources_of(p: &Phase, cluster_vertices: &[u32], thickness: f64) -> Vec<Source
         vertices: p.clusters.iter().map(|&c| cluster_vertices[c]).collect(),
         rate: p.rate / thickness,
     }]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The outcome of each natural fracture on a network made by hand: the smoke case's
+    /// vertical flaw (x = 20 m, y = 18.5–21.5 m) crosses A at y = 21 and B at y = 19 and
+    /// ends on D at y = 21.5; B's own interfaces are cut; C lies far away.
+    #[test]
+    fn natural_fracture_outcomes_on_a_network_made_by_hand() {
+        let smoke = include_str!("../../../scenarios/smoke.toml");
+        let text = smoke.replace(
+            r#"clusters = [{ name = "C1", at = [20.0, 20.0] }]"#,
+            r#"clusters = [{ name = "C1", at = [20.0, 20.0], initial_fracture = { half_length = 1.5, angle = 90.0 } }]"#,
+        ) + r#"
+[[natural_fractures]]
+from = [18.0, 21.0]
+to = [22.0, 21.0]
+
+[[natural_fractures]]
+from = [18.0, 19.0]
+to = [22.0, 19.0]
+
+[[natural_fractures]]
+from = [5.0, 5.0]
+to = [9.0, 7.0]
+
+[[natural_fractures]]
+from = [18.5, 21.5]
+to = [21.5, 21.5]
+"#;
+        assert!(text.contains("half_length = 1.5"));
+        let s = Scenario::from_str(&text, "outcomes.toml").unwrap();
+        let mut r = ScenarioRun::new(&s).unwrap();
+        let model = r.sim.model.clone();
+        let cut = r.sim.state.precut_where(&model, |k| {
+            let itf = &model.mesh.interfaces[k];
+            itf.tag == InterfaceTag::NaturalFracture(1)
+                && itf
+                    .vertices
+                    .iter()
+                    .all(|&v| (model.mesh.vertices[v as usize][0] - 20.0).abs() <= 1.0)
+        });
+        assert!(!cut.is_empty());
+        let o = r.natural_fracture_outcomes();
+        let flags: Vec<(bool, bool, bool, bool)> = o
+            .iter()
+            .map(|o| (o.touched, o.opened, o.crossed, o.arrested()))
+            .collect();
+        assert_eq!(
+            flags,
+            vec![
+                (true, false, true, false),
+                (true, true, true, false),
+                (false, false, false, false),
+                (true, false, false, true),
+            ]
+        );
+        let cut_length: f64 = cut.iter().map(|&k| model.mesh.interfaces[k].length).sum();
+        assert!((o[1].opened_length_m - cut_length).abs() < 1e-9);
+    }
 }
