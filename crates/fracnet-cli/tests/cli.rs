@@ -18,14 +18,18 @@ fn run_quiet(dir: &Path, scenario: &Path) -> std::process::Output {
         .unwrap()
 }
 
-/// `fracnet run` that must succeed.
-fn run_ok(dir: &Path, scenario: &Path) {
-    let out = run_quiet(dir, scenario);
+/// A command that must have succeeded (its stderr shown when it did not).
+fn assert_ok(out: &std::process::Output) {
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// `fracnet run` that must succeed.
+fn run_ok(dir: &Path, scenario: &Path) {
+    assert_ok(&run_quiet(dir, scenario));
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -45,11 +49,7 @@ fn verify_writes_json_with_the_contract_fields() {
         .arg(&json)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let list = v.as_array().unwrap();
@@ -423,11 +423,7 @@ fn run_writes_the_contract_files_of_a_coupled_case() {
     let map = dir.join("maps/width.png");
     std::fs::remove_file(&map).unwrap();
     let out = fracnet().arg("plot").arg(&dir).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     assert_eq!(&std::fs::read(&map).unwrap()[1..4], b"PNG");
     assert!(dir.join("plots/net_pressure.png").exists());
     let missing = fracnet()
@@ -574,11 +570,7 @@ fn dfn_writes_the_network_alone() {
         .arg(&scenario)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let csv = std::fs::read_to_string(dir.join("natural_fractures.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(

@@ -2,7 +2,9 @@
 //! generated) as CSV, VTK and a PNG map, the drawn lengths of each generated set against
 //! the power law it was drawn from, and the realised densities.
 
-use super::plots::{register_font, write_chart, Axes, Chart, Corner, Line, PlotError, Series};
+use super::plots::{
+    register_font, write_chart, Axes, Chart, Corner, Line, PlotError, Series, PALETTE,
+};
 use crate::dfn::{power_law_cdf, realised_density, Abundance, Fracture, Rect};
 use crate::scenario::Scenario;
 use plotters::prelude::*;
@@ -186,15 +188,6 @@ pub fn length_histogram(s: &Scenario) -> Chart {
     }
 }
 
-const SET_COLOURS: [RGBColor; 6] = [
-    RGBColor(0, 90, 181),
-    RGBColor(220, 50, 32),
-    RGBColor(0, 140, 70),
-    RGBColor(120, 60, 160),
-    RGBColor(200, 130, 0),
-    RGBColor(90, 90, 90),
-];
-
 /// The network over the domain, one colour per set (explicit fractures black), with the
 /// wells, the clusters and each set's region and zones outlined.
 pub fn write_network_map(path: &Path, s: &Scenario) -> Result<(), PlotError> {
@@ -245,7 +238,7 @@ pub fn write_network_map(path: &Path, s: &Scenario) -> Result<(), PlotError> {
                 (BLACK, "explicit".to_string())
             } else {
                 let k = s.dfn[i - explicit].set;
-                (SET_COLOURS[k % SET_COLOURS.len()], format!("set {k}"))
+                (PALETTE[k % PALETTE.len()], format!("set {k}"))
             };
             let anno = ctx
                 .draw_series(std::iter::once(PathElement::new(

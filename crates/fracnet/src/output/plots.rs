@@ -81,7 +81,8 @@ pub struct Chart {
     pub axes: Axes,
 }
 
-const PALETTE: [RGBColor; 5] = [
+/// The line colours, in order (shared with the natural-fracture map's sets).
+pub(crate) const PALETTE: [RGBColor; 5] = [
     RGBColor(0, 90, 181),
     RGBColor(220, 50, 32),
     RGBColor(0, 140, 70),
