@@ -72,12 +72,14 @@ pub fn plot(dir: &Path) -> ExitCode {
         Ok(r) => r,
         Err(code) => return code,
     };
-    if let Err(e) =
-        fracnet::output::plots::write_histories(&dir.join("plots"), &s, &records, &profile)
-    {
-        eprintln!("error: {e}");
-        return ExitCode::from(1);
-    }
+    let charts =
+        match fracnet::output::plots::write_histories(&dir.join("plots"), &s, &records, &profile) {
+            Ok(n) => n,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(1);
+            }
+        };
     let md = dir.join("maps/map_data.json");
     let data: fracnet::output::maps::MapData = match std::fs::read(&md)
         .map_err(|e| e.to_string())
@@ -95,7 +97,7 @@ pub fn plot(dir: &Path) -> ExitCode {
     }
     eprintln!(
         "redrew {} charts and {} maps of {} ({} time steps, t = {:.3} s) in {}",
-        fracnet::output::plots::CHARTS.len(),
+        charts,
         s.maps.len(),
         s.name,
         records.len(),
@@ -466,6 +468,7 @@ impl Outputs {
             records,
             &profile,
         )
+        .map(|_| ())
         .map_err(|e| e.to_string())
     }
 

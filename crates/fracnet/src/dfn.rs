@@ -163,11 +163,19 @@ pub fn power_law_cdf(min: f64, max: f64, exponent: f64, l: f64) -> f64 {
 
 /// The smallest distance between segments a and b when they do not cross (∞ when they
 /// cross or touch).
+#[cfg(test)]
 fn clearance_between(a: (Point, Point), b: (Point, Point)) -> f64 {
-    use crate::mesh::geometry::{intersect, point_segment_distance, Meeting};
+    use crate::mesh::geometry::{intersect, Meeting};
     if !matches!(intersect(a.0, a.1, b.0, b.1, 1e-9), Meeting::None) {
         return f64::INFINITY;
     }
+    end_gap(a, b)
+}
+
+/// The smallest distance from an end of either segment to the other segment: their gap
+/// when they do not meet.
+fn end_gap(a: (Point, Point), b: (Point, Point)) -> f64 {
+    use crate::mesh::geometry::point_segment_distance;
     [
         point_segment_distance(a.0, b.0, b.1),
         point_segment_distance(a.1, b.0, b.1),
@@ -176,6 +184,14 @@ fn clearance_between(a: (Point, Point), b: (Point, Point)) -> f64 {
     ]
     .into_iter()
     .fold(f64::INFINITY, f64::min)
+}
+
+/// The point at parameter t of segment seg.
+fn at(seg: (Point, Point), t: f64) -> Point {
+    [
+        seg.0[0] + t * (seg.1[0] - seg.0[0]),
+        seg.0[1] + t * (seg.1[1] - seg.0[1]),
+    ]
 }
 
 /// The network placed so far, with the points the mesh will make vertices of on each
@@ -224,13 +240,7 @@ impl Placed {
             .iter()
             .enumerate()
             .filter_map(|(i, o)| match intersect(seg.0, seg.1, o.0, o.1, 1e-9) {
-                Meeting::Point { t, .. } => Some((
-                    i,
-                    [
-                        seg.0[0] + t * (seg.1[0] - seg.0[0]),
-                        seg.0[1] + t * (seg.1[1] - seg.0[1]),
-                    ],
-                )),
+                Meeting::Point { t, .. } => Some((i, at(seg, t))),
                 _ => None,
             })
             .collect()
@@ -243,14 +253,15 @@ impl Placed {
     fn fits(&self, seg: (Point, Point), clearance: f64) -> Option<Vec<(usize, Point)>> {
         use crate::mesh::geometry::{intersect, Meeting};
         let dist = |a: Point, b: Point| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-        for o in &self.segments {
-            if matches!(intersect(seg.0, seg.1, o.0, o.1, 1e-9), Meeting::Overlap)
-                || clearance_between(seg, *o) < clearance
-            {
-                return None;
+        let mut crossings = Vec::new();
+        for (i, o) in self.segments.iter().enumerate() {
+            match intersect(seg.0, seg.1, o.0, o.1, 1e-9) {
+                Meeting::Overlap => return None,
+                Meeting::Point { t, .. } => crossings.push((i, at(seg, t))),
+                Meeting::None if end_gap(seg, *o) < clearance => return None,
+                Meeting::None => {}
             }
         }
-        let crossings = self.crossings(seg);
         let mut own = vec![seg.0, seg.1];
         for &(i, x) in &crossings {
             if self.marks[i].iter().any(|&m| dist(m, x) < clearance)

@@ -612,18 +612,13 @@ impl ScenarioRun {
             .iter()
             .map(|e| e.interface)
             .collect();
+        let pressures = self.interface_pressures();
         let segments = (0..mesh.interfaces.len())
             .filter(|&k| self.is_fractured(k))
             .map(|k| {
                 let itf = &mesh.interfaces[k];
                 let [a, b] = itf.vertices.map(|v| mesh.vertices[v as usize]);
-                let pressure_pa = in_network.contains(&(k as u32)).then(|| {
-                    let p = |v: u32| self.sim.vertex_pressure(v);
-                    let [pa, pb] = itf
-                        .vertices
-                        .map(|v| p(v).unwrap_or(self.scenario.pore_pressure));
-                    0.5 * (pa + pb)
-                });
+                let pressure_pa = in_network.contains(&(k as u32)).then(|| pressures[k]);
                 MapSegment {
                     a,
                     b,
@@ -705,15 +700,17 @@ impl ScenarioRun {
         }
         let n = self.scenario.natural_fractures.len();
         let mut out = vec![NaturalFractureOutcome::default(); n];
-        // The vertices of each natural fracture's chain.
-        let mut chain: Vec<BTreeSet<u32>> = vec![BTreeSet::new(); n];
+        // The natural fractures whose chain passes through each vertex.
+        let mut on: BTreeMap<u32, BTreeSet<usize>> = BTreeMap::new();
         for itf in &mesh.interfaces {
             if let InterfaceTag::NaturalFracture(j) = itf.tag {
-                if let Some(c) = chain.get_mut(j as usize) {
-                    c.extend(itf.vertices);
+                for v in itf.vertices {
+                    on.entry(v).or_default().insert(j as usize);
                 }
             }
         }
+        let none = BTreeSet::new();
+        let on_at = |v: u32| on.get(&v).unwrap_or(&none);
         for &k in &network {
             let itf = &mesh.interfaces[k];
             match itf.tag {
@@ -727,11 +724,9 @@ impl ScenarioRun {
                 _ => {
                     // A network edge with one end on a natural fracture: which side of
                     // its line the other end lies on.
-                    for (j, c) in chain.iter().enumerate() {
-                        for e in 0..2 {
-                            if !c.contains(&itf.vertices[e]) || c.contains(&itf.vertices[1 - e]) {
-                                continue;
-                            }
+                    for e in 0..2 {
+                        let far = on_at(itf.vertices[1 - e]);
+                        for &j in on_at(itf.vertices[e]).iter().filter(|j| !far.contains(j)) {
                             let (a, b, _) = &self.scenario.natural_fractures[j];
                             let p = mesh.vertices[itf.vertices[1 - e] as usize];
                             let side =

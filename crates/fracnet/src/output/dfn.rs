@@ -10,15 +10,16 @@ use crate::scenario::Scenario;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// The set label of the natural fracture at `i` of `s.natural_fractures`: "explicit" or
-/// the generated set's index.
-fn set_label(s: &Scenario, i: usize) -> String {
+/// The generated fracture behind natural fracture `i` of `s.natural_fractures` (the
+/// generated ones follow the explicit ones), `None` for an explicit one.
+fn generated(s: &Scenario, i: usize) -> Option<&Fracture> {
     let explicit = s.natural_fractures.len() - s.dfn.len();
-    if i < explicit {
-        "explicit".into()
-    } else {
-        s.dfn[i - explicit].set.to_string()
-    }
+    i.checked_sub(explicit).map(|j| &s.dfn[j])
+}
+
+/// The set label of natural fracture `i`: "explicit" or the generated set's index.
+fn set_label(s: &Scenario, i: usize) -> String {
+    generated(s, i).map_or("explicit".into(), |f| f.set.to_string())
 }
 
 fn strike_deg(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -47,14 +48,9 @@ pub fn network_csv(s: &Scenario) -> csv::Result<Vec<u8>> {
         "set",
         "drawn_length_m",
     ])?;
-    let explicit = s.natural_fractures.len() - s.dfn.len();
     for (i, (a, b, _)) in s.natural_fractures.iter().enumerate() {
         let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        let drawn = if i < explicit {
-            String::new()
-        } else {
-            format!("{}", s.dfn[i - explicit].drawn_length)
-        };
+        let drawn = generated(s, i).map_or(String::new(), |f| format!("{}", f.drawn_length));
         w.write_record([
             format!("{}", a[0]),
             format!("{}", a[1]),
@@ -231,14 +227,11 @@ pub fn write_network_map(path: &Path, s: &Scenario) -> Result<(), PlotError> {
                 .map_err(|e| err(&e))?;
             }
         }
-        let explicit = s.natural_fractures.len() - s.dfn.len();
         let mut labelled = std::collections::BTreeSet::new();
         for (i, (a, b, _)) in s.natural_fractures.iter().enumerate() {
-            let (colour, label) = if i < explicit {
-                (BLACK, "explicit".to_string())
-            } else {
-                let k = s.dfn[i - explicit].set;
-                (PALETTE[k % PALETTE.len()], format!("set {k}"))
+            let (colour, label) = match generated(s, i) {
+                None => (BLACK, "explicit".to_string()),
+                Some(f) => (PALETTE[f.set % PALETTE.len()], format!("set {}", f.set)),
             };
             let anno = ctx
                 .draw_series(std::iter::once(PathElement::new(
@@ -296,15 +289,8 @@ pub fn write_network(dir: &Path, s: &Scenario) -> Result<(), String> {
         .iter()
         .map(|(a, b, _)| (*a, *b))
         .collect();
-    let explicit = s.natural_fractures.len() - s.dfn.len();
     let sets: Vec<f64> = (0..segments.len())
-        .map(|i| {
-            if i < explicit {
-                -1.0
-            } else {
-                s.dfn[i - explicit].set as f64
-            }
-        })
+        .map(|i| generated(s, i).map_or(-1.0, |f| f.set as f64))
         .collect();
     write(
         "natural_fractures.vtu",

@@ -273,17 +273,6 @@ where
     Ok(())
 }
 
-/// The files `write_histories` writes in `plots/`.
-pub const CHARTS: [&str; 7] = [
-    "half_length.png",
-    "wellbore_width.png",
-    "net_pressure.png",
-    "wellbore_pressure.png",
-    "nolte_smith.png",
-    "profile_pressure.png",
-    "profile_width.png",
-];
-
 /// One history chart: its file, title, y label, legend corner, display scale of the SI
 /// value, and the value in a record.
 struct History {
@@ -517,21 +506,22 @@ pub fn profile_charts(
 }
 
 /// Writes the history charts of a run and, given `profile.csv`'s rows, its profile charts
-/// into `dir` (800 × 520 px each).
+/// into `dir` (800 × 520 px each); returns how many.
 pub fn write_histories(
     dir: &Path,
     s: &Scenario,
     records: &[Record],
     profile: &[ProfileRow],
-) -> Result<(), PlotError> {
+) -> Result<usize, PlotError> {
     let time = records.last().map_or(0.0, |r| r.time_s);
-    for (file, chart) in history_charts(s, records)
+    let charts: Vec<_> = history_charts(s, records)
         .into_iter()
         .chain(profile_charts(s, profile, time))
-    {
-        write_chart(&dir.join(file), &chart, (800, 520))?;
+        .collect();
+    for (file, chart) in &charts {
+        write_chart(&dir.join(file), chart, (800, 520))?;
     }
-    Ok(())
+    Ok(charts.len())
 }
 
 #[cfg(test)]
