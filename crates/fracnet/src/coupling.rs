@@ -129,6 +129,34 @@ pub struct HydraulicInput {
     pub leakoff: Vec<Leakoff>,
     /// Minimum hydraulic width w_ini = √(12 k), m.
     pub min_width: f64,
+    /// Aperture √(12 k) of each interface that lies on a permeable plane (a natural
+    /// fracture or bedding plane), 0 elsewhere; empty: no such planes. While such an
+    /// interface is intact and the network touches one of its vertices, fluid leaks from
+    /// that node into the plane (`PlaneSink`).
+    pub plane_apertures: Vec<f64>,
+}
+
+/// Leak-off from a network node into an intact permeable plane (a natural fracture or
+/// bedding plane not yet broken there) along one of its interfaces: eq. 2.2's q_lnf and
+/// q_lbp.
+///
+/// The plane is a porous channel of aperture b = √(12 k) (eq. 2.8: the cubic law of an
+/// aperture b carries what a layer of permeability k and thickness b carries) and the
+/// plane's own k and φ. The node holds its pressure at the channel's mouth from the time τ
+/// the network first touched it, so the fluid displaces the reservoir fluid along the
+/// channel as it does normal to a fracture face (Dean et al., the combined coefficient C
+/// of eq. 2.4–2.7): the flux into the channel is b C / √(t − τ) per unit height, and over
+/// [t0, t1] the volume is 2 b C (√(t1 − τ) − √(t0 − τ)). Leak-off from the channel's own
+/// faces into the matrix is left out (the plane's k exceeds the matrix's in every
+/// dissertation case). Unlike a charge on some length of the plane, the sink does not
+/// depend on the mesh. Once the interface breaks it joins the network, which wets it, and
+/// its faces leak instead.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlaneSink {
+    /// The intact interface on the plane.
+    pub interface: u32,
+    /// Its vertex on the network.
+    pub vertex: u32,
 }
 
 /// Figures of one accepted step.
@@ -175,6 +203,8 @@ pub struct StageTimes {
 struct Attempt {
     p: Vec<f64>,
     leaked: Vec<f64>,
+    /// Leaked by each plane sink (`Simulation::sinks`) over the step, m² per unit height.
+    sink_leaked: Vec<f64>,
     /// Pore fluid drawn into lag nodes over the step, m² per unit height.
     drawn: f64,
     iterations: usize,
@@ -202,8 +232,18 @@ pub struct Simulation {
     /// or the opening they had when they broke), m² per unit height: counted as initial
     /// content of the network, not as injected fluid.
     pub joined: f64,
-    /// Leaked volume of each interface so far, m² per unit height.
+    /// Volume leaked through the faces of each interface so far, m² per unit height.
     pub leaked_by_interface: BTreeMap<u32, f64>,
+    /// Of `leaked`, the volume that went into intact permeable planes, m² per unit height.
+    pub plane_leaked: f64,
+    /// The same by the plane's interface.
+    pub plane_leaked_by_interface: BTreeMap<u32, f64>,
+    /// Where the network touches intact permeable planes now.
+    pub sinks: Vec<PlaneSink>,
+    /// When each sink (interface, vertex) first appeared: its leak-off clock τ.
+    pub sink_opened_at: BTreeMap<(u32, u32), f64>,
+    /// Interfaces with a plane aperture (`HydraulicInput::plane_apertures`).
+    planes: Vec<u32>,
     /// Pore fluid drawn from the formation into the fluid lag (nodes held at the pore
     /// pressure), m² per unit height.
     pub drawn: f64,
@@ -233,9 +273,17 @@ impl Simulation {
             leaked: 0.0,
             joined: 0.0,
             leaked_by_interface: BTreeMap::new(),
+            plane_leaked: 0.0,
+            plane_leaked_by_interface: BTreeMap::new(),
+            sinks: Vec::new(),
+            sink_opened_at: BTreeMap::new(),
+            planes: Vec::new(),
             drawn: 0.0,
             times: StageTimes::default(),
         };
+        sim.planes = (0..sim.input.plane_apertures.len() as u32)
+            .filter(|&k| sim.input.plane_apertures[k as usize] > 0.0)
+            .collect();
         sim.refresh_network();
         sim
     }
@@ -270,6 +318,28 @@ impl Simulation {
         for e in &self.network.elements {
             self.opened_at.entry(e.interface).or_insert(self.time);
         }
+        let net = &self.network;
+        let sinks: Vec<PlaneSink> = self
+            .planes
+            .iter()
+            .filter(|&&k| !self.is_open(k as usize))
+            .flat_map(|&k| {
+                self.model.mesh.interfaces[k as usize]
+                    .vertices
+                    .into_iter()
+                    .filter(|v| net.node_of_vertex.contains_key(v))
+                    .map(move |vertex| PlaneSink {
+                        interface: k,
+                        vertex,
+                    })
+            })
+            .collect();
+        for s in &sinks {
+            self.sink_opened_at
+                .entry((s.interface, s.vertex))
+                .or_insert(self.time);
+        }
+        self.sinks = sinks;
     }
 
     /// Elongations (g, s) of spring `s` now: from the implicit solver's pending solution
@@ -408,6 +478,34 @@ impl Simulation {
         }
     }
 
+    /// Volume leaked over [t0, t1] by each plane sink at pressures p (`out`), its
+    /// derivative with respect to its node's pressure (`slope`, m²/Pa), and both summed
+    /// per node (`node_out`, `node_slope`).
+    fn sinks_in_step(&self, p: &[f64], t0: f64, t1: f64, out: &mut [f64], slope: &mut [f64]) {
+        for (i, sink) in self.sinks.iter().enumerate() {
+            let k = sink.interface as usize;
+            let node = self.network.node_of_vertex[&sink.vertex] as usize;
+            let (c, dc) =
+                self.input.leakoff[k].coefficient_and_slope(p[node] - self.input.pore_pressure);
+            let tau = self.sink_opened_at[&(sink.interface, sink.vertex)];
+            // leaked_volume counts both faces of a fracture (4 C ...); a channel's mouth
+            // is one cross-section of aperture b (2 C b ...).
+            let per_c = 0.5 * leaked_volume(1.0, tau, t0, t1) * self.input.plane_apertures[k];
+            (out[i], slope[i]) = (c * per_c, dc * per_c);
+        }
+    }
+
+    /// Per-node sums of the plane sinks' volumes and slopes.
+    fn sinks_by_node(&self, n: usize, out: &[f64], slope: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let (mut v, mut d) = (vec![0.0; n], vec![0.0; n]);
+        for (i, sink) in self.sinks.iter().enumerate() {
+            let node = self.network.node_of_vertex[&sink.vertex] as usize;
+            v[node] += out[i];
+            d[node] += slope[i];
+        }
+        (v, d)
+    }
+
     /// ∂w/∂p: the hydraulic width of each element end (2e + j) per unit pressure at each
     /// flow node, with the mechanics' Newton tangent at the current state (condensed onto
     /// the network's springs: the consistent load of a unit pressure at an element end is
@@ -501,6 +599,8 @@ impl Simulation {
         let (t0, t1) = (self.time, self.time + dt);
         let mut leaked = vec![0.0; net.elements.len()];
         let mut leak_slope = vec![0.0; net.elements.len()];
+        let mut sink_leaked = vec![0.0; self.sinks.len()];
+        let mut sink_slope = vec![0.0; self.sinks.len()];
         let newton =
             self.settings.scheme == CouplingScheme::Newton && self.solver.implicit().is_some();
         if newton {
@@ -576,6 +676,8 @@ impl Simulation {
             let clock = Instant::now();
             let w = self.widths();
             self.leaked_in_step(&p, t0, t1, &mut leaked, &mut leak_slope);
+            self.sinks_in_step(&p, t0, t1, &mut sink_leaked, &mut sink_slope);
+            let (node_leaked, node_slope) = self.sinks_by_node(n, &sink_leaked, &sink_slope);
             let flow = LubricationStep {
                 network: &net,
                 viscosity: self.input.viscosity,
@@ -583,6 +685,7 @@ impl Simulation {
                 width: &w,
                 width_old: &w_old,
                 leaked: &leaked,
+                node_leaked: &node_leaked,
                 sources: &sources,
             };
             let r = flow.residual(&p);
@@ -612,6 +715,7 @@ impl Simulation {
                     return Ok(Attempt {
                         p,
                         leaked,
+                        sink_leaked,
                         drawn: 0.0,
                         iterations: it,
                         mechanics_iterations: mech_its,
@@ -663,6 +767,7 @@ impl Simulation {
                     return Ok(Attempt {
                         p,
                         leaked,
+                        sink_leaked,
                         drawn,
                         iterations: it,
                         mechanics_iterations: mech_its,
@@ -689,7 +794,16 @@ impl Simulation {
                 unreachable!("Newton runs with the implicit solver only")
             };
             let clock = Instant::now();
-            let mut dp = newton_step(&flow, &p, &w, c, &leak_slope, &r, floor, &is_source);
+            let mut dp = newton_step(
+                &flow,
+                &p,
+                &w,
+                c,
+                (&leak_slope, &node_slope),
+                &r,
+                floor,
+                &is_source,
+            );
             self.times.flow += clock.elapsed().as_secs_f64();
             // Trust region: a shut network has almost no storage, and its first Newton
             // corrections overshoot by orders of magnitude (measured: 1e11 Pa from a
@@ -871,7 +985,15 @@ impl Simulation {
         for (e, el) in self.network.elements.iter().enumerate() {
             *self.leaked_by_interface.entry(el.interface).or_insert(0.0) += attempt.leaked[e];
         }
-        self.leaked += attempt.leaked.iter().sum::<f64>();
+        for (sink, v) in self.sinks.iter().zip(&attempt.sink_leaked) {
+            *self
+                .plane_leaked_by_interface
+                .entry(sink.interface)
+                .or_insert(0.0) += v;
+        }
+        let into_planes: f64 = attempt.sink_leaked.iter().sum();
+        self.plane_leaked += into_planes;
+        self.leaked += attempt.leaked.iter().sum::<f64>() + into_planes;
         self.drawn += attempt.drawn;
         self.time += dt;
         commit(&self.model, &mut self.state, self.time);
@@ -946,7 +1068,8 @@ fn relative_change(p: &[f64], q: &[f64]) -> f64 {
 /// The Newton correction δp solving J δp = −R with J = Δt K(w) + (∂R/∂w) C + ∂R/∂p|_leak.
 ///
 /// Leak-off: element e leaks V_e(p̄_e) with p̄_e the mean of its nodes' pressures, half
-/// to each node, so ∂R_a/∂p_b = ¼ dV_e/dp̄ for a, b its nodes (`leak_slope`).
+/// to each node, so ∂R_a/∂p_b = ¼ dV_e/dp̄ for a, b its nodes (`leak_slope.0`); a node's
+/// own sinks add their slope to its diagonal (`leak_slope.1`, per node, may be empty).
 ///
 /// ∂R/∂w of element end (e, j): the storage h_e/2 on its own node, and the change of
 /// the conductance c_e = w̄³/(12 μ h_e) (`element_cube`), times Δt (p_P − p_Q) on both
@@ -957,7 +1080,7 @@ fn newton_step(
     p: &[f64],
     w: &[[f64; 2]],
     c: &faer::Mat<f64>,
-    leak_slope: &[f64],
+    leak_slope: (&[f64], &[f64]),
     r: &[f64],
     floor: f64,
     is_source: &[bool],
@@ -979,7 +1102,7 @@ fn newton_step(
         jac[(j, j)] += cond;
         jac[(i, j)] -= cond;
         jac[(j, i)] -= cond;
-        let dl = 0.25 * leak_slope[e];
+        let dl = 0.25 * leak_slope.0[e];
         for a in [i, j] {
             for b in [i, j] {
                 jac[(a, b)] += dl;
@@ -1000,6 +1123,9 @@ fn newton_step(
                 opening[(j, col)] -= dcond * cs;
             }
         }
+    }
+    for (i, d) in leak_slope.1.iter().enumerate() {
+        jac[(i, i)] += d;
     }
     // Full Newton, except in rows where opening a shut element toward a much higher
     // pressure draws in more than the node stores: there R_i falls as p_i rises (the
@@ -1251,11 +1377,12 @@ mod tests {
                 width: &w,
                 width_old: &w_old,
                 leaked: &leaked,
+                node_leaked: &[],
                 sources: &sources,
             };
             let r = flow.residual(&p);
             let is_source: Vec<bool> = (0..n).map(|i| i == 0).collect();
-            let dp = newton_step(&flow, &p, &w, &c, &leaked, &r, floor, &is_source);
+            let dp = newton_step(&flow, &p, &w, &c, (&leaked, &[]), &r, floor, &is_source);
             for i in 1..n {
                 assert!(
                     p[i] + dp[i] >= floor - 1e-6,
@@ -1313,12 +1440,13 @@ mod tests {
             width: &w,
             width_old: &w_old,
             leaked: &leaked,
+            node_leaked: &[],
             sources: &sources,
         };
         let r = flow.residual(&p);
         assert!(r[2] < 0.0, "the tip must receive a surplus: r = {:e}", r[2]);
         let is_source = [true, false, false];
-        let dp = newton_step(&flow, &p, &w, &c, &leaked, &r, floor, &is_source);
+        let dp = newton_step(&flow, &p, &w, &c, (&leaked, &[]), &r, floor, &is_source);
         assert!(dp[2] > 0.0, "tip correction {:e} Pa", dp[2]);
     }
 }

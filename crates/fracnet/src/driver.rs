@@ -151,6 +151,13 @@ pub struct NaturalFractureOutcome {
     pub right: bool,
     /// Length of its own failed interfaces in the network, m.
     pub opened_length_m: f64,
+    /// Of that, failed in tension and in shear, m (the rest were broken from the start).
+    pub tensile_length_m: f64,
+    pub shear_length_m: f64,
+    /// Volume leaked through it per unit height, m²: through the faces of its opened
+    /// interfaces and into its intact part where the network touched it.
+    #[serde(skip)]
+    pub leaked: f64,
 }
 
 impl NaturalFractureOutcome {
@@ -280,6 +287,18 @@ impl ScenarioRun {
                     None => Leakoff::None,
                 },
             })
+            .collect::<Vec<_>>();
+        // Natural fractures and bedding planes are permeable planes (eq. 2.8).
+        let plane_apertures = model
+            .mesh
+            .interfaces
+            .iter()
+            .zip(&leakoff)
+            .map(|(i, lk)| match (i.tag, lk) {
+                (InterfaceTag::Matrix, _) => 0.0,
+                (_, Leakoff::Dean(p)) => (12.0 * p.permeability).sqrt(),
+                _ => 0.0,
+            })
             .collect();
         let w_ini = (12.0 * s.matrix.permeability).sqrt();
         let ph = phases(s);
@@ -289,6 +308,7 @@ impl ScenarioRun {
             pore_pressure: s.pore_pressure,
             leakoff,
             min_width: w_ini.max(s.min_width),
+            plane_apertures,
         };
         let settings = CouplingSettings {
             relaxation: s.picard_relaxation,
@@ -717,8 +737,13 @@ impl ScenarioRun {
                 InterfaceTag::NaturalFracture(j) => {
                     let o = &mut out[j as usize];
                     o.touched = true;
-                    if self.sim.state.failures[k].is_some() {
+                    if let Some(f) = &self.sim.state.failures[k] {
                         o.opened_length_m += itf.length;
+                        match f.mode {
+                            FailureMode::Tensile => o.tensile_length_m += itf.length,
+                            FailureMode::Shear => o.shear_length_m += itf.length,
+                            FailureMode::Initial => {}
+                        }
                     }
                 }
                 _ => {
@@ -741,6 +766,15 @@ impl ScenarioRun {
                         }
                     }
                 }
+            }
+        }
+        let leaks = [
+            &self.sim.leaked_by_interface,
+            &self.sim.plane_leaked_by_interface,
+        ];
+        for (&k, v) in leaks.into_iter().flatten() {
+            if let InterfaceTag::NaturalFracture(j) = mesh.interfaces[k as usize].tag {
+                out[j as usize].leaked += v;
             }
         }
         for o in &mut out {
@@ -851,5 +885,69 @@ to = [21.5, 21.5]
         );
         let cut_length: f64 = cut.iter().map(|&k| model.mesh.interfaces[k].length).sum();
         assert!((o[1].opened_length_m - cut_length).abs() < 1e-9);
+    }
+
+    /// Leak-off into an intact natural fracture that passes through the pumped cluster
+    /// (eq. 2.2's q_lnf, `PlaneSink`): the volume balance holds with it (1e-6, the
+    /// coupling's tolerance), and what the run reports as leaked into planes equals the
+    /// channel law 2 b C(p − p_pore) (√(t1 − τ) − √(t0 − τ)) summed over the steps and the
+    /// sinks present at each step's start, recomputed here from the accepted pressures
+    /// (1e-9 relative: the same sums in another order). The fracture is made very
+    /// permeable (10⁻⁹ m², b = 0.11 mm) so that the sink takes a visible share.
+    #[test]
+    fn intact_natural_fractures_touched_by_the_network_take_leak_off() {
+        let smoke = include_str!("../../../scenarios/smoke.toml");
+        let text = smoke.to_owned()
+            + r#"
+[[natural_fractures]]
+from = [14.0, 20.0]
+to = [26.0, 20.0]
+
+[natural_fracture_properties]
+tensile_strength = "5 MPa"
+cohesion = "8 MPa"
+friction_angle = 30.0
+permeability = "1e-9 m2"
+porosity = 0.2
+"#;
+        let s = Scenario::from_str(&text, "plane_sink.toml").unwrap();
+        let mut r = ScenarioRun::new(&s).unwrap();
+        let mut expected = 0.0;
+        let mut steps_with_sinks = 0;
+        while !r.finished() {
+            let sinks = r.sim.sinks.clone();
+            let t0 = r.sim.time;
+            r.step().unwrap();
+            let t1 = r.sim.time;
+            assert!(
+                r.sim.balance_error() <= 1e-6,
+                "balance {:e}",
+                r.sim.balance_error()
+            );
+            steps_with_sinks += usize::from(!sinks.is_empty());
+            for sink in sinks {
+                let k = sink.interface as usize;
+                let Leakoff::Dean(props) = r.sim.input.leakoff[k] else {
+                    panic!("a natural fracture leaks through its k and phi");
+                };
+                assert!((props.permeability - 1e-9).abs() < 1e-21);
+                let b = (12.0 * props.permeability).sqrt();
+                let p = r.sim.vertex_pressure(sink.vertex).unwrap();
+                let c = props.coefficient(p - s.pore_pressure);
+                let tau = r.sim.sink_opened_at[&(sink.interface, sink.vertex)];
+                expected += 2.0 * b * c * ((t1 - tau).sqrt() - (t0 - tau).sqrt());
+            }
+        }
+        assert!(steps_with_sinks > 0);
+        let got = r.sim.plane_leaked;
+        assert!(
+            got > 1e-3 * r.sim.injected,
+            "{got:e} of {:e}",
+            r.sim.injected
+        );
+        assert!(
+            (got - expected).abs() <= 1e-9 * expected,
+            "{got:e} vs {expected:e}"
+        );
     }
 }

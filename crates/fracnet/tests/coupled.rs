@@ -57,6 +57,7 @@ fn pumped_flaw_grows_with_volume_balance() {
         pore_pressure: 5e6,
         leakoff: Vec::new(),
         min_width: 1e-6,
+        plane_apertures: Vec::new(),
     };
     let mut sim = Simulation::new(
         model,

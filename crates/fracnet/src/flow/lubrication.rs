@@ -4,7 +4,7 @@
 //! Mass balance at node i over a step Δt:
 //!
 //! ```text
-//!   Δt Σ_e K_e p  +  Σ_e (h_e/2) (w_e,i − w⁰_e,i)  +  Σ_e V_L,e / 2  =  Q_i Δt
+//!   Δt Σ_e K_e p  +  Σ_e (h_e/2) (w_e,i − w⁰_e,i)  +  Σ_e V_L,e / 2  +  V_L,i  =  Q_i Δt
 //!   K_e = w̄³ / (12 μ h_e) [1 −1; −1 1],   w̄³ = 2 w_P² w_Q² / (w_P + w_Q)
 //! ```
 //!
@@ -16,7 +16,8 @@
 //! case the half-length came out 13–19 % long at h = 0.5 m and 10–14 % at h = 0.25 m;
 //! with the series form −6 % and +2.6 % (see `verify::hydraulic`).
 //!
-//! (consistent storage lumped to the nodes: the stored volume is the trapezoid
+//! (V_L,i: leak-off at the node itself, into intact permeable planes it touches;
+//! consistent storage lumped to the nodes: the stored volume is the trapezoid
 //! Σ_e h_e (w_P + w_Q) / 2). The rows of K sum to zero, so summing the node equations
 //! gives injected = Δ stored + leaked exactly whatever p is, once each equation holds.
 //! With the width fixed the system is a pure Neumann problem; [`LubricationStep::solve`]
@@ -52,6 +53,9 @@ pub struct LubricationStep<'a> {
     pub width_old: &'a [[f64; 2]],
     /// Volume leaked by each element over the step, m² (per unit height).
     pub leaked: &'a [f64],
+    /// Volume leaked at each node over the step by sinks other than the elements' faces
+    /// (intact permeable planes the node touches), m²; empty: none.
+    pub node_leaked: &'a [f64],
     /// Injection: (flow node, rate per unit height, m²/s).
     pub sources: &'a [(u32, f64)],
 }
@@ -97,6 +101,9 @@ impl LubricationStep<'_> {
                 b[n] -= 0.5 * el.length * (self.width[e][j] - self.width_old[e][j]);
                 b[n] -= 0.5 * self.leaked[e];
             }
+        }
+        for (bn, v) in b.iter_mut().zip(self.node_leaked) {
+            *bn -= v;
         }
         b
     }
@@ -196,6 +203,7 @@ mod tests {
             width: &widths,
             width_old: &widths,
             leaked: &leaked,
+            node_leaked: &[],
             sources: &sources,
         };
         let storage: Vec<f64> = storage_len.iter().map(|l| c * l).collect();
@@ -263,6 +271,7 @@ mod tests {
             width: &width,
             width_old: &old,
             leaked: &leaked,
+            node_leaked: &[],
             sources: &sources,
         };
         let p: Vec<f64> = (0..11).map(|i| 1e6 * (i as f64).sin()).collect();

@@ -181,6 +181,7 @@ pub fn kgd_simulation(case: &KgdCase) -> Result<Simulation, VerifyError> {
         pore_pressure: 0.0,
         leakoff,
         min_width: 1e-5,
+        plane_apertures: Vec::new(),
     };
     let settings = CouplingSettings {
         max_breaks_per_step: 2,
