@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 mod bench;
 mod run;
+mod study;
 
 #[derive(Parser)]
 #[command(
@@ -90,12 +91,6 @@ enum Command {
         /// The run's output folder.
         dir: PathBuf,
     },
-    /// Time whole solves of the Sneddon case with each solver (one run each), or with
-    /// --coupled the coupled kgd_viscosity case (h = 0.5 m) and the Table 3 default.
-    ///
-    /// Examples:
-    ///   fracnet bench --elements-per-half-length 16 32
-    ///   fracnet bench --coupled --budget-seconds 300
     /// Build only a scenario's natural-fracture network and write it out.
     ///
     /// Writes DIR/natural_fractures.csv (x1_m, y1_m, x2_m, y2_m, length_m, strike_deg, set,
@@ -115,6 +110,39 @@ enum Command {
         #[arg(long, default_value = "fracnet-dfn")]
         out: PathBuf,
     },
+    /// Run a study: a base scenario and named variants of it, in parallel, compared.
+    ///
+    /// Each variant runs into DIR/<variant>/ as `fracnet run` would. Then DIR/study.md (the
+    /// cases with their metrics, the claims with their verdicts, the charts and maps),
+    /// DIR/study.json, DIR/chart_<metric>.png (bar charts) and DIR/maps_<map>.png (the
+    /// variants' maps side by side). A study file that does not check (an override of a
+    /// key that does not exist, a variant that is not a valid scenario, a claim naming an
+    /// unknown variant) is refused before any case runs, with exit status 2; a case that
+    /// stops makes the status 1 (the others still run). Study keys: docs/guide.md.
+    ///
+    /// Examples:
+    ///   fracnet study scenarios/studies/nf_stress_angle.toml --out results/nf52
+    ///   fracnet study scenarios/studies/nf_stress_angle.toml --smoke --jobs 2
+    #[command(verbatim_doc_comment)]
+    Study {
+        /// Study file (TOML).
+        study: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = "fracnet-study")]
+        out: PathBuf,
+        /// Apply the study's `smoke` overrides (smaller meshes, shorter pumping) to every case.
+        #[arg(long)]
+        smoke: bool,
+        /// Cases run at a time (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+    },
+    /// Time whole solves of the Sneddon case with each solver (one run each), or with
+    /// --coupled the coupled kgd_viscosity case (h = 0.5 m) and the Table 3 default.
+    ///
+    /// Examples:
+    ///   fracnet bench --elements-per-half-length 16 32
+    ///   fracnet bench --coupled --budget-seconds 300
     #[command(verbatim_doc_comment)]
     Bench {
         /// Time the coupled cases instead of the Sneddon solves.
@@ -145,6 +173,12 @@ fn main() -> ExitCode {
         Command::Check { scenario } => run::check(&scenario),
         Command::Plot { dir } => run::plot(&dir),
         Command::Dfn { scenario, out } => run::dfn(&scenario, &out),
+        Command::Study {
+            study,
+            out,
+            smoke,
+            jobs,
+        } => study::study(&study, &out, smoke, jobs),
         Command::Bench {
             coupled: true,
             budget_seconds,

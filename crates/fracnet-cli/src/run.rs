@@ -193,33 +193,61 @@ pub fn check(path: &Path) -> ExitCode {
     }
 }
 
+/// Sets the Ctrl-C / SIGTERM handler (`on_interrupt`): set before anything is written,
+/// so that a run folder with its scenario.toml always has the handler behind it. Without
+/// one (already set) a Ctrl-C ends the process at once.
+pub fn handle_interrupts() {
+    let _ = ctrlc::set_handler(on_interrupt);
+}
+
+/// Whether the user asked to stop (Ctrl-C or SIGTERM).
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(Ordering::SeqCst)
+}
+
+/// The global thread pool with `threads` threads (0: every core). Results do not depend
+/// on it (the sweeps and the factorisation split their work in a fixed way).
+pub fn set_threads(threads: usize) {
+    if rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()
+        .is_err()
+    {
+        eprintln!("warning: the thread pool was already set up; [solver] threads ignored");
+    }
+}
+
 pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
     let start = Instant::now();
-    // Set before anything is written, so that a run folder with its scenario.toml always
-    // has the handler behind it. Without one (already set) a Ctrl-C ends the run at once.
-    let _ = ctrlc::set_handler(on_interrupt);
+    handle_interrupts();
     let s = match load(path) {
         Ok(s) => s,
         Err(code) => return code,
     };
+    if !quiet {
+        eprintln!("scenario: {} ({})", s.name, s.file);
+    }
+    set_threads(s.threads);
+    // The run's own copy of its scenario, from which `fracnet plot` redraws it.
+    let text = match path {
+        None => fracnet::scenario::DEFAULT_SCENARIO.to_string(),
+        Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
+    };
+    execute(&s, &text, out, quiet, start)
+}
+
+/// Runs scenario `s` (its file's text `text`) into `out`, every output written as the run
+/// goes; `quiet` prints only errors. The exit status: 0 completed, 1 stopped on an error
+/// (outputs kept), 2 refused, 130 interrupted.
+pub fn execute(s: &Scenario, text: &str, out: &Path, quiet: bool, start: Instant) -> ExitCode {
     let plain = quiet || !std::io::stderr().is_terminal();
     let say = |msg: &str| {
         if !quiet {
             eprintln!("{msg}");
         }
     };
-    say(&format!("scenario: {} ({})", s.name, s.file));
-    // `[solver] threads`: 0 uses every core. Results do not depend on it (the sweeps and
-    // the factorisation split their work in a fixed way).
-    if rayon::ThreadPoolBuilder::new()
-        .num_threads(s.threads)
-        .build_global()
-        .is_err()
-    {
-        eprintln!("warning: the thread pool was already set up; [solver] threads ignored");
-    }
     let t_setup = Instant::now();
-    let mut r = match ScenarioRun::new(&s) {
+    let mut r = match ScenarioRun::new(s) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {}: {e}", s.file);
@@ -236,12 +264,7 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
         s.end_time,
         r.phases.len()
     ));
-    let out_files = Outputs::new(out, &s);
-    // The run's own copy of its scenario, from which `fracnet plot` redraws it.
-    let text = match path {
-        None => fracnet::scenario::DEFAULT_SCENARIO.to_string(),
-        Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
-    };
+    let out_files = Outputs::new(out, s);
     if let Err(e) = out_files.write("scenario.toml", text.as_bytes()) {
         eprintln!("error: {e}");
         return ExitCode::from(1);
@@ -549,6 +572,7 @@ impl Outputs {
             "total_fracture_length_m": total,
             "tensile_length_m": tensile,
             "shear_length_m": shear,
+            "shear_fraction": if tensile + shear > 0.0 { shear / (tensile + shear) } else { 0.0 },
             "initial_flaw_length_m": initial,
             "natural_fractures": {
                 "count": outcomes.len(),
@@ -565,6 +589,7 @@ impl Outputs {
             "effective_fracture_area_m2": wide * h,
             "unpropped_fraction": if total > 0.0 { 1.0 - wide / total } else { 0.0 },
             "clusters": clusters,
+            "cluster_length_spread": fracnet::driver::spread(clusters.iter().map(|c| c.fracture_length_m)),
             "counters": {
                 "time_steps": r.counters.time_steps,
                 "picard_iterations": r.counters.picard_iterations,

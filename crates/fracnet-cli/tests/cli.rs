@@ -604,3 +604,84 @@ fn dfn_writes_the_network_alone() {
         assert!(dir.join(f).exists(), "{f} missing");
     }
 }
+
+/// `fracnet study`: two variants of the smoke case (viscosity 0.1 and 1 Pa·s) run in
+/// parallel, each into its folder; the report carries the metrics and the claim's verdict
+/// computed from the two summaries (whatever it is, it must match them); a study whose
+/// variant overrides a key that does not exist is refused with exit status 2 and runs
+/// nothing.
+#[test]
+fn study_runs_variants_and_judges_claims_from_their_summaries() {
+    let dir = scratch("study");
+    let smoke = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/smoke.toml");
+    std::fs::copy(&smoke, dir.join("base.toml")).unwrap();
+    let study = r#"
+[study]
+name = "viscosity"
+base = "base.toml"
+metrics = ["total_fracture_length_m", "clusters.C1.max_width_m"]
+charts = ["clusters.C1.max_width_m"]
+maps = ["width"]
+
+[[variants]]
+name = "thin"
+
+[[variants]]
+name = "thick"
+set = { "fluid.viscosity" = "1 Pa s" }
+
+[[claims]]
+claim = "thicker fluid, wider fracture"
+metric = "clusters.C1.max_width_m"
+increasing = ["thin", "thick"]
+"#;
+    std::fs::write(dir.join("study.toml"), study).unwrap();
+    let out = fracnet()
+        .args(["study", "--jobs", "2", "--out"])
+        .arg(dir.join("out"))
+        .arg(dir.join("study.toml"))
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    let width = |case: &str| {
+        let s: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("out").join(case).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(s["status"], "completed");
+        s["clusters"][0]["max_width_m"].as_f64().unwrap()
+    };
+    let (thin, thick) = (width("thin"), width("thick"));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/study.json")).unwrap())
+            .unwrap();
+    let expect = if thick > thin { "agrees" } else { "disagrees" };
+    assert_eq!(report["claims"][0]["verdict"], expect);
+    assert_eq!(
+        report["cases"][1]["metrics"]["clusters.C1.max_width_m"],
+        thick
+    );
+    let md = std::fs::read_to_string(dir.join("out/study.md")).unwrap();
+    assert!(md.contains("| thick | completed |") && md.contains(&format!("**{expect}**")));
+    for f in ["maps_width.png", "chart_clusters-c1-max-width-m.png"] {
+        assert!(dir.join("out").join(f).exists(), "{f} missing");
+    }
+    std::fs::write(
+        dir.join("bad.toml"),
+        study.replace("fluid.viscosity", "fluid.viscosty"),
+    )
+    .unwrap();
+    let out = fracnet()
+        .args(["study", "--out"])
+        .arg(dir.join("bad"))
+        .arg(dir.join("bad.toml"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("viscosty") && err.contains("bad.toml:"),
+        "{err}"
+    );
+    assert!(!dir.join("bad").exists(), "nothing may run");
+}

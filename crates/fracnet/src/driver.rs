@@ -166,6 +166,19 @@ impl NaturalFractureOutcome {
     }
 }
 
+/// Coefficient of variation (population standard deviation over the mean) of `values`;
+/// 0 for fewer than two values or a zero mean. Of the clusters' fracture lengths it says
+/// how evenly they share the fluid (0: equally).
+pub fn spread(values: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = values.collect();
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    if v.len() < 2 || mean == 0.0 {
+        return 0.0;
+    }
+    (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt() / mean
+}
+
 /// Counters of the whole run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Counters {

@@ -14,4 +14,5 @@ pub mod mesh;
 pub mod output;
 pub mod reference;
 pub mod scenario;
+pub mod study;
 pub mod verify;

@@ -88,6 +88,72 @@ pub fn write_maps(dir: &Path, names: &[String], data: &MapData) -> Result<(), Pl
     Ok(())
 }
 
+/// Puts the PNG images `inputs` side by side, `columns` to a row, into one PNG at `out`
+/// (atomically), each scaled to the width of the first; a missing image leaves its cell
+/// blank. Each map carries its own title (the case's name), axes and colour bar.
+pub fn montage(inputs: &[std::path::PathBuf], columns: usize, out: &Path) -> Result<(), PlotError> {
+    let io = |e: std::io::Error| PlotError::Io(out.display().to_string(), e);
+    let draw = |m: String| PlotError::Draw(out.display().to_string(), m);
+    let images: Vec<Option<image::RgbImage>> = inputs
+        .iter()
+        .map(|p| image::open(p).ok().map(|i| i.to_rgb8()))
+        .collect();
+    let Some(first) = images.iter().flatten().next() else {
+        return Err(draw("none of the maps to put side by side exists".into()));
+    };
+    let cell_w = first.width();
+    let scaled: Vec<Option<image::RgbImage>> = images
+        .iter()
+        .map(|i| {
+            i.as_ref().map(|i| {
+                let h = (f64::from(i.height()) * f64::from(cell_w) / f64::from(i.width())) as u32;
+                image::imageops::resize(i, cell_w, h.max(1), image::imageops::FilterType::Triangle)
+            })
+        })
+        .collect();
+    let columns = columns.clamp(1, inputs.len().max(1));
+    let rows = inputs.len().div_ceil(columns);
+    let row_h: Vec<u32> = (0..rows)
+        .map(|r| {
+            scaled[r * columns..((r + 1) * columns).min(scaled.len())]
+                .iter()
+                .flatten()
+                .map(|i| i.height())
+                .max()
+                .unwrap_or(1)
+        })
+        .collect();
+    let mut canvas = image::RgbImage::from_pixel(
+        cell_w * columns as u32,
+        row_h.iter().sum::<u32>().max(1),
+        image::Rgb([255, 255, 255]),
+    );
+    let mut y = 0;
+    for (r, h) in row_h.iter().enumerate() {
+        for c in 0..columns {
+            if let Some(Some(img)) = scaled.get(r * columns + c) {
+                image::imageops::overlay(
+                    &mut canvas,
+                    img,
+                    i64::from(c as u32 * cell_w),
+                    i64::from(y),
+                );
+            }
+        }
+        y += h;
+    }
+    let dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let tmp = dir.join(format!(".montage.tmp{}.png", std::process::id()));
+    canvas
+        .save_with_format(&tmp, image::ImageFormat::Png)
+        .map_err(|e| draw(e.to_string()))?;
+    std::fs::rename(&tmp, out).map_err(io)
+}
+
 /// A continuous colour scale: value range, unit label, and how a value maps to a colour.
 struct Scale {
     lo: f64,

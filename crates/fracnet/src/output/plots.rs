@@ -220,6 +220,113 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
     Ok(())
 }
 
+/// A bar chart: one bar per (label, value), the value written above each bar; a label
+/// under each bar (smaller when the labels are long).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bars {
+    pub title: String,
+    pub y_label: String,
+    pub bars: Vec<(String, f64)>,
+}
+
+/// Writes `bars` as a PNG of `size` pixels to `path`, atomically.
+pub fn write_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), PlotError> {
+    register_font();
+    let name = path.display().to_string();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| PlotError::Io(name.clone(), e))?;
+    let tmp = dir.join(format!(".bars.tmp{}.png", std::process::id()));
+    draw_bars(&tmp, bars, size).map_err(|e| PlotError::Draw(name.clone(), e))?;
+    std::fs::rename(&tmp, path).map_err(|e| PlotError::Io(name, e))
+}
+
+fn draw_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), String> {
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let full = BitMapBackend::new(path, size).into_drawing_area();
+    full.fill(&WHITE).map_err(|e| err(&e))?;
+    let chars = bars.title.chars().count().max(1) as f64;
+    let title_size = (f64::from(size.0.saturating_sub(24)) / (0.55 * chars)).min(22.0);
+    let root = full
+        .titled(&bars.title, ("sans-serif", title_size))
+        .map_err(|e| err(&e))?;
+    let n = bars.bars.len().max(1);
+    let finite = || bars.bars.iter().map(|b| b.1).filter(|v| v.is_finite());
+    let hi = finite().fold(0.0f64, f64::max);
+    let lo = finite().fold(0.0f64, f64::min);
+    let pad = 0.12 * (hi - lo).max(f64::MIN_POSITIVE);
+    let (y0, y1) = if hi == lo {
+        (lo - 1.0, hi + 1.0)
+    } else {
+        (lo - if lo < 0.0 { pad } else { 0.0 }, hi + pad)
+    };
+    let longest = bars
+        .bars
+        .iter()
+        .map(|b| b.0.chars().count())
+        .max()
+        .unwrap_or(1) as f64;
+    let slot = f64::from(size.0.saturating_sub(100)) / n as f64;
+    let label_size = (slot / (0.55 * longest)).clamp(9.0, 14.0);
+    let mut ctx = ChartBuilder::on(&root)
+        .margin(14)
+        .margin_top(26)
+        .x_label_area_size(30)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..n as f64, y0..y1)
+        .map_err(|e| err(&e))?;
+    ctx.configure_mesh()
+        .disable_x_mesh()
+        .disable_x_axis()
+        .label_style(("sans-serif", 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(&e))?;
+    for (i, (label, v)) in bars.bars.iter().enumerate() {
+        let x = i as f64;
+        let color = PALETTE[i % PALETTE.len()];
+        if v.is_finite() {
+            ctx.draw_series(std::iter::once(Rectangle::new(
+                [(x + 0.15, 0.0f64.clamp(y0, y1)), (x + 0.85, *v)],
+                color.filled(),
+            )))
+            .map_err(|e| err(&e))?;
+        }
+        let shown = if v.is_finite() {
+            format!("{:.4}", v)
+                .trim_end_matches('0')
+                .trim_end_matches('.')
+                .to_string()
+        } else {
+            "no value".into()
+        };
+        let top = if v.is_finite() { v.max(0.0) } else { 0.0 };
+        ctx.draw_series(std::iter::once(Text::new(
+            shown,
+            (x + 0.2, top + 0.02 * (y1 - y0)),
+            ("sans-serif", 13).into_font(),
+        )))
+        .map_err(|e| err(&e))?;
+        let (px, _) = ctx.backend_coord(&(x + 0.05, y0));
+        root.draw(&Text::new(
+            label.clone(),
+            (px - 14, size.1 as i32 - 58),
+            ("sans-serif", label_size).into_font(),
+        ))
+        .map_err(|e| err(&e))?;
+    }
+    root.draw(&Text::new(
+        bars.y_label.clone(),
+        (10, 4),
+        ("sans-serif", 15).into_font(),
+    ))
+    .map_err(|e| err(&e))?;
+    full.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
 /// The grid, the series and the legend of `chart` in a built coordinate system.
 fn draw_series<'a, DB, X, Y>(
     mut ctx: ChartContext<'a, DB, Cartesian2d<X, Y>>,

@@ -519,7 +519,7 @@ fn line_of(text: &str, pos: usize) -> usize {
     text[..pos.min(text.len())].matches('\n').count() + 1
 }
 
-fn toml_error(e: toml::de::Error, text: &str, file: &str) -> ScenarioError {
+pub(crate) fn toml_error(e: toml::de::Error, text: &str, file: &str) -> ScenarioError {
     let line = e.span().map(|s| line_of(text, s.start));
     let message = e.message().trim().replace('\n', " ");
     // The enclosing table: the nearest header at or above the error's line.

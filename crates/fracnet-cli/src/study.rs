@@ -1,0 +1,218 @@
+//! `fracnet study STUDY [--out DIR] [--smoke] [--jobs N]`: runs a study's variants in
+//! parallel, each into its own folder, and writes the comparison.
+
+use crate::run;
+use fracnet::study::{CaseResult, Study};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// Reads the summary a case left, if any.
+fn read_summary(dir: &Path) -> Option<serde_json::Value> {
+    let bytes = std::fs::read(dir.join("summary.json")).ok()?;
+    serde_json::from_slice(&bytes).ok()
+}
+
+pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize) -> ExitCode {
+    let start = Instant::now();
+    run::handle_interrupts();
+    let st = match Study::from_file(path, smoke) {
+        Ok(s) => s,
+        Err(errors) => {
+            for e in &errors {
+                eprintln!("error: {e}");
+            }
+            eprintln!(
+                "{} refused: {} problem(s); no case was run",
+                path.display(),
+                errors.len()
+            );
+            return ExitCode::from(2);
+        }
+    };
+    let n = st.cases.len();
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let jobs = if jobs == 0 { cores } else { jobs }.clamp(1, n);
+    // The cases share one pool of every core: a case alone on the machine (the last one
+    // running) still uses them all.
+    run::set_threads(0);
+    eprintln!(
+        "study: {} — {n} cases{}, {jobs} at a time; outputs in {}",
+        st.name,
+        if smoke { " (smoke size)" } else { "" },
+        out.display()
+    );
+    let next = AtomicUsize::new(0);
+    let running = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<CaseResult>>> = Mutex::new(vec![None; n]);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| loop {
+                if run::interrupted() {
+                    break;
+                }
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(case) = st.cases.get(i) else {
+                    break;
+                };
+                let now = running.fetch_add(1, Ordering::SeqCst) + 1;
+                eprintln!(
+                    "[{}/{n} done, {now} running] {}: started",
+                    done.load(Ordering::SeqCst),
+                    case.name
+                );
+                let dir = out.join(&case.slug);
+                let t = Instant::now();
+                let code = run::execute(&case.scenario, &case.text, &dir, true, t);
+                let wall = t.elapsed().as_secs_f64();
+                let summary = read_summary(&dir);
+                let (status, reason) = match &summary {
+                    Some(s) => (
+                        s["status"].as_str().unwrap_or("unknown").to_string(),
+                        s["stop_reason"].as_str().map(str::to_string),
+                    ),
+                    None => (
+                        "failed".to_string(),
+                        Some(format!("no summary.json ({code:?})")),
+                    ),
+                };
+                let left = running.fetch_sub(1, Ordering::SeqCst) - 1;
+                let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
+                eprintln!(
+                    "[{finished}/{n} done, {left} running] {}: {status} in {wall:.1} s{}",
+                    case.name,
+                    reason
+                        .as_deref()
+                        .map(|r| format!(" ({r})"))
+                        .unwrap_or_default()
+                );
+                results.lock().expect("results lock")[i] = Some(CaseResult {
+                    name: case.name.clone(),
+                    slug: case.slug.clone(),
+                    status,
+                    reason,
+                    wall_time_s: wall,
+                    summary,
+                });
+            });
+        }
+    });
+    let results: Vec<CaseResult> = results
+        .into_inner()
+        .expect("results lock")
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r.unwrap_or_else(|| CaseResult {
+                name: st.cases[i].name.clone(),
+                slug: st.cases[i].slug.clone(),
+                status: "not run".into(),
+                reason: Some("interrupted before it started".into()),
+                wall_time_s: 0.0,
+                summary: None,
+            })
+        })
+        .collect();
+    let wall = start.elapsed().as_secs_f64();
+    let images = match write_figures(&st, &results, out) {
+        Ok(i) => i,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let md = fracnet::study::report_markdown(&st, &results, &images, wall);
+    let json = serde_json::json!({
+        "study": st.name,
+        "study_file": st.file,
+        "smoke": smoke,
+        "wall_time_s": wall,
+        "case_wall_time_sum_s": results.iter().map(|r| r.wall_time_s).sum::<f64>(),
+        "cases": results.iter().map(|r| serde_json::json!({
+            "name": r.name, "folder": r.slug, "status": r.status, "stop_reason": r.reason,
+            "wall_time_s": r.wall_time_s,
+            "metrics": st.metrics.iter().map(|m| (m.clone(), r.summary.as_ref().and_then(|s| fracnet::study::metric(s, m)).into())).collect::<serde_json::Map<String, serde_json::Value>>(),
+        })).collect::<Vec<_>>(),
+        "claims": st.claims.iter().map(|c| {
+            let (verdict, values) = fracnet::study::judge(c, &results);
+            serde_json::json!({"claim": c.claim, "source": c.source, "metric": c.metric,
+                "comparison": c.comparison, "verdict": verdict, "values": values})
+        }).collect::<Vec<_>>(),
+    });
+    for (name, bytes) in [
+        ("study.md", md.into_bytes()),
+        (
+            "study.json",
+            serde_json::to_vec_pretty(&json).expect("json"),
+        ),
+    ] {
+        if let Err(e) = fracnet::output::write_atomic(&out.join(name), &bytes) {
+            eprintln!("error: cannot write {}: {e}", out.join(name).display());
+            return ExitCode::from(1);
+        }
+    }
+    let completed = results.iter().filter(|r| r.status == "completed").count();
+    eprintln!(
+        "study done in {wall:.1} s ({:.1} s summed over the cases): {completed}/{n} completed; report in {}",
+        results.iter().map(|r| r.wall_time_s).sum::<f64>(),
+        out.join("study.md").display()
+    );
+    if run::interrupted() {
+        ExitCode::from(130)
+    } else if completed < n {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+/// The bar charts of the study's `charts` metrics and the `maps` side by side; returns
+/// their file names in `out`.
+fn write_figures(st: &Study, results: &[CaseResult], out: &Path) -> Result<Vec<String>, String> {
+    let mut images = Vec::new();
+    for m in &st.charts {
+        let bars = fracnet::output::plots::Bars {
+            title: format!("{} — {m}", st.name),
+            y_label: m.clone(),
+            bars: results
+                .iter()
+                .map(|r| {
+                    let v = r
+                        .summary
+                        .as_ref()
+                        .and_then(|s| fracnet::study::metric(s, m));
+                    (r.name.clone(), v.unwrap_or(f64::NAN))
+                })
+                .collect(),
+        };
+        let file = format!("chart_{}.png", fracnet::study::slug(m));
+        fracnet::output::plots::write_bars(&out.join(&file), &bars, (960, 540))
+            .map_err(|e| e.to_string())?;
+        images.push(file);
+    }
+    let columns = if results.len() == 4 {
+        2
+    } else {
+        results.len().min(3)
+    };
+    for map in &st.maps {
+        let Some((_, file)) = fracnet::output::maps::MAPS.iter().find(|(n, _)| n == map) else {
+            continue;
+        };
+        let inputs: Vec<PathBuf> = results
+            .iter()
+            .map(|r| out.join(&r.slug).join("maps").join(file))
+            .collect();
+        if inputs.iter().all(|p| !p.exists()) {
+            continue;
+        }
+        let name = format!("maps_{map}.png");
+        fracnet::output::maps::montage(&inputs, columns, &out.join(&name))
+            .map_err(|e| e.to_string())?;
+        images.push(name);
+    }
+    Ok(images)
+}
