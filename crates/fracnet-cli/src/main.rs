@@ -136,6 +136,10 @@ enum Command {
         /// Cases run at a time (0: one per core).
         #[arg(long, default_value_t = 0)]
         jobs: usize,
+        /// Run nothing: rebuild the report from the case folders already in DIR (after
+        /// editing the claims or metrics, say).
+        #[arg(long)]
+        report_only: bool,
     },
     /// Time whole solves of the Sneddon case with each solver (one run each), or with
     /// --coupled the coupled kgd_viscosity case (h = 0.5 m) and the Table 3 default.
@@ -178,7 +182,8 @@ fn main() -> ExitCode {
             out,
             smoke,
             jobs,
-        } => study::study(&study, &out, smoke, jobs),
+            report_only,
+        } => study::study(&study, &out, smoke, jobs, report_only),
         Command::Bench {
             coupled: true,
             budget_seconds,

@@ -15,7 +15,40 @@ fn read_summary(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_slice(&bytes).ok()
 }
 
-pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize) -> ExitCode {
+/// What became of a case, from the folder it left.
+fn case_result(
+    case: &fracnet::study::Case,
+    dir: &Path,
+    wall: f64,
+    code: Option<ExitCode>,
+) -> CaseResult {
+    let summary = read_summary(dir);
+    let (status, reason) = match &summary {
+        Some(s) => (
+            s["status"].as_str().unwrap_or("unknown").to_string(),
+            s["stop_reason"].as_str().map(str::to_string),
+        ),
+        None => (
+            "failed".to_string(),
+            Some(match code {
+                Some(code) => format!("no summary.json ({code:?})"),
+                None => "no summary.json".into(),
+            }),
+        ),
+    };
+    CaseResult {
+        name: case.name.clone(),
+        slug: case.slug.clone(),
+        status,
+        reason,
+        wall_time_s: wall,
+        summary,
+    }
+}
+
+/// `fracnet study`; with `report_only` the cases are not run: the report is rebuilt from
+/// the folders they left in `out`.
+pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: bool) -> ExitCode {
     let start = Instant::now();
     run::handle_interrupts();
     let st = match Study::from_file(path, smoke) {
@@ -48,6 +81,19 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize) -> ExitCode {
     let running = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<CaseResult>>> = Mutex::new(vec![None; n]);
+    if report_only {
+        let mut r = results.lock().expect("results lock");
+        for (i, case) in st.cases.iter().enumerate() {
+            let mut res = case_result(case, &out.join(&case.slug), 0.0, None);
+            res.wall_time_s = res
+                .summary
+                .as_ref()
+                .and_then(|s| s["wall_time_s"].as_f64())
+                .unwrap_or(0.0);
+            r[i] = Some(res);
+        }
+        next.store(n, Ordering::SeqCst);
+    }
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| loop {
@@ -68,35 +114,19 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize) -> ExitCode {
                 let t = Instant::now();
                 let code = run::execute(&case.scenario, &case.text, &dir, true, t);
                 let wall = t.elapsed().as_secs_f64();
-                let summary = read_summary(&dir);
-                let (status, reason) = match &summary {
-                    Some(s) => (
-                        s["status"].as_str().unwrap_or("unknown").to_string(),
-                        s["stop_reason"].as_str().map(str::to_string),
-                    ),
-                    None => (
-                        "failed".to_string(),
-                        Some(format!("no summary.json ({code:?})")),
-                    ),
-                };
+                let res = case_result(case, &dir, wall, Some(code));
                 let left = running.fetch_sub(1, Ordering::SeqCst) - 1;
                 let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
                 eprintln!(
-                    "[{finished}/{n} done, {left} running] {}: {status} in {wall:.1} s{}",
+                    "[{finished}/{n} done, {left} running] {}: {} in {wall:.1} s{}",
                     case.name,
-                    reason
+                    res.status,
+                    res.reason
                         .as_deref()
                         .map(|r| format!(" ({r})"))
                         .unwrap_or_default()
                 );
-                results.lock().expect("results lock")[i] = Some(CaseResult {
-                    name: case.name.clone(),
-                    slug: case.slug.clone(),
-                    status,
-                    reason,
-                    wall_time_s: wall,
-                    summary,
-                });
+                results.lock().expect("results lock")[i] = Some(res);
             });
         }
     });
@@ -116,7 +146,11 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize) -> ExitCode {
             })
         })
         .collect();
-    let wall = start.elapsed().as_secs_f64();
+    let wall = if report_only {
+        results.iter().map(|r| r.wall_time_s).sum()
+    } else {
+        start.elapsed().as_secs_f64()
+    };
     let images = match write_figures(&st, &results, out) {
         Ok(i) => i,
         Err(e) => {

@@ -36,7 +36,7 @@
 //! A claim compares one metric across variants: `increasing` (strictly, in the order
 //! given), `decreasing`, or `larger` / `smaller` (every variant in `larger` above every
 //! one in `smaller`). It agrees, disagrees, or is undetermined when a variant left no
-//! value. The verdict is computed from the runs, never written by hand.
+//! value or its run did not complete. The verdict is computed from the runs, never written by hand.
 
 use crate::scenario::{Scenario, ScenarioError};
 use serde::{Deserialize, Serialize};
@@ -563,7 +563,7 @@ pub struct CaseResult {
 pub enum Verdict {
     Agrees,
     Disagrees,
-    /// A variant left no value of the metric.
+    /// A variant left no value of the metric, or its run did not complete.
     Undetermined,
 }
 
@@ -578,12 +578,13 @@ impl std::fmt::Display for Verdict {
 }
 
 /// The verdict of `claim` on the results, with the values it compared (in the claim's
-/// order; `None` where a variant left no value).
+/// order; `None` where a variant left no value). Only completed runs count: a run that
+/// stopped early holds the values of an earlier time, so a claim on it is undetermined
+/// (its values are still shown).
 pub fn judge(claim: &Claim, results: &[CaseResult]) -> (Verdict, Vec<(String, Option<f64>)>) {
+    let case = |name: &String| results.iter().find(|r| &r.name == name);
     let value = |name: &String| {
-        results
-            .iter()
-            .find(|r| &r.name == name)
+        case(name)
             .and_then(|r| r.summary.as_ref())
             .and_then(|s| metric(s, &claim.metric))
     };
@@ -593,9 +594,17 @@ pub fn judge(claim: &Claim, results: &[CaseResult]) -> (Verdict, Vec<(String, Op
         .into_iter()
         .map(|n| (n.clone(), value(n)))
         .collect();
+    let completed = claim
+        .comparison
+        .variants()
+        .into_iter()
+        .all(|n| case(n).is_some_and(|r| r.status == "completed"));
     let Some(xs) = values.iter().map(|v| v.1).collect::<Option<Vec<f64>>>() else {
         return (Verdict::Undetermined, values);
     };
+    if !completed {
+        return (Verdict::Undetermined, values);
+    }
     let agrees = match &claim.comparison {
         Comparison::Increasing(_) => xs.windows(2).all(|w| w[1] > w[0]),
         Comparison::Decreasing(_) => xs.windows(2).all(|w| w[1] < w[0]),
@@ -806,6 +815,10 @@ name = "base"
             result("b", Some(summary(2.0, 0.0))),
             result("c", Some(summary(2.0, 0.0))),
             result("d", None),
+            CaseResult {
+                status: "stopped".into(),
+                ..result("e", Some(summary(9.0, 0.0)))
+            },
         ];
         let claim = |comparison| Claim {
             claim: "x".into(),
@@ -831,6 +844,10 @@ name = "base"
             ),
             (
                 Comparison::Increasing(names(&["a", "d"])),
+                Verdict::Undetermined,
+            ),
+            (
+                Comparison::Increasing(names(&["a", "e"])),
                 Verdict::Undetermined,
             ),
         ];
