@@ -146,11 +146,7 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
             })
         })
         .collect();
-    let wall = if report_only {
-        results.iter().map(|r| r.wall_time_s).sum()
-    } else {
-        start.elapsed().as_secs_f64()
-    };
+    let wall = start.elapsed().as_secs_f64();
     let images = match write_figures(&st, &results, out) {
         Ok(i) => i,
         Err(e) => {
@@ -158,12 +154,13 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
             return ExitCode::from(1);
         }
     };
-    let md = fracnet::study::report_markdown(&st, &results, &images, wall);
+    let md =
+        fracnet::study::report_markdown(&st, &results, &images, (!report_only).then_some(wall));
     let json = serde_json::json!({
         "study": st.name,
         "study_file": st.file,
         "smoke": smoke,
-        "wall_time_s": wall,
+        "wall_time_s": (!report_only).then_some(wall),
         "case_wall_time_sum_s": results.iter().map(|r| r.wall_time_s).sum::<f64>(),
         "cases": results.iter().map(|r| serde_json::json!({
             "name": r.name, "folder": r.slug, "status": r.status, "stop_reason": r.reason,

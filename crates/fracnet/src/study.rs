@@ -639,11 +639,12 @@ fn fmt_value(v: f64) -> String {
 
 /// The study's report in markdown: the cases with their status and metrics, the claims
 /// with their verdicts, the charts and maps side by side (file names in the study folder).
+/// `wall_time_s`: the study's wall time, `None` for a report rebuilt from case folders.
 pub fn report_markdown(
     study: &Study,
     results: &[CaseResult],
     images: &[String],
-    wall_time_s: f64,
+    wall_time_s: Option<f64>,
 ) -> String {
     use std::fmt::Write;
     let mut md = String::new();
@@ -652,15 +653,17 @@ pub fn report_markdown(
         let _ = writeln!(md, "{d}\n");
     }
     let sum: f64 = results.iter().map(|r| r.wall_time_s).sum();
+    let timing = match wall_time_s {
+        Some(w) => format!("{w:.1} s of wall time ({sum:.1} s summed over the cases)"),
+        None => format!("{sum:.1} s summed over the cases (report rebuilt from their folders)"),
+    };
     let _ = writeln!(
         md,
-        "Study file `{}`, base scenario `{}`{}. {} cases in {:.1} s of wall time ({:.1} s summed over the cases).\n",
+        "Study file `{}`, base scenario `{}`{}. {} cases in {timing}.\n",
         study.file,
         study.base.display(),
         if study.smoke { ", smoke size" } else { "" },
         results.len(),
-        wall_time_s,
-        sum
     );
     let _ = writeln!(md, "## Cases\n");
     let mut header = "| case | status | wall s |".to_string();

@@ -93,6 +93,11 @@ pub(crate) const PALETTE: [RGBColor; 5] = [
 /// Writes `chart` as a PNG of `size` pixels to `path` atomically (drawn to a temporary
 /// sibling, then renamed).
 pub fn write_chart(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), PlotError> {
+    write_png(path, |tmp| draw(tmp, chart, size))
+}
+
+/// Draws a PNG with `draw` into a temporary sibling of `path`, then renames it into place.
+fn write_png(path: &Path, draw: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), PlotError> {
     register_font();
     let name = path.display().to_string();
     let dir = path
@@ -107,8 +112,14 @@ pub fn write_chart(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), P
             .unwrap_or_default(),
         std::process::id()
     ));
-    draw(&tmp, chart, size).map_err(|e| PlotError::Draw(name.clone(), e))?;
+    draw(&tmp).map_err(|e| PlotError::Draw(name.clone(), e))?;
     std::fs::rename(&tmp, path).map_err(|e| PlotError::Io(name, e))
+}
+
+/// Font size of a title that fits `width` pixels (about 0.55 em per character), at most 22.
+fn title_size(width: u32, title: &str) -> f64 {
+    let chars = title.chars().count().max(1) as f64;
+    (f64::from(width.saturating_sub(24)) / (0.55 * chars)).min(22.0)
 }
 
 /// Whether a point can be drawn on the chart's axes (finite; positive on log axes).
@@ -181,11 +192,12 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
     let full = BitMapBackend::new(path, size).into_drawing_area();
     full.fill(&WHITE).map_err(|e| err(&e))?;
     // The title on its own row, then the y quantity and unit on the next, above the axis.
-    // A long title is set smaller to fit the width (about 0.55 em per character).
-    let chars = chart.title.chars().count().max(1) as f64;
-    let title_size = (f64::from(size.0.saturating_sub(24)) / (0.55 * chars)).min(22.0);
+    // A long title is set smaller to fit the width.
     let root = full
-        .titled(&chart.title, ("sans-serif", title_size))
+        .titled(
+            &chart.title,
+            ("sans-serif", title_size(size.0, &chart.title)),
+        )
         .map_err(|e| err(&e))?;
     let ((x0, x1), (y0, y1)) = bounds(chart);
     let mut builder = ChartBuilder::on(&root);
@@ -231,26 +243,15 @@ pub struct Bars {
 
 /// Writes `bars` as a PNG of `size` pixels to `path`, atomically.
 pub fn write_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), PlotError> {
-    register_font();
-    let name = path.display().to_string();
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| PlotError::Io(name.clone(), e))?;
-    let tmp = dir.join(format!(".bars.tmp{}.png", std::process::id()));
-    draw_bars(&tmp, bars, size).map_err(|e| PlotError::Draw(name.clone(), e))?;
-    std::fs::rename(&tmp, path).map_err(|e| PlotError::Io(name, e))
+    write_png(path, |tmp| draw_bars(tmp, bars, size))
 }
 
 fn draw_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), String> {
     let err = |e: &dyn std::fmt::Display| e.to_string();
     let full = BitMapBackend::new(path, size).into_drawing_area();
     full.fill(&WHITE).map_err(|e| err(&e))?;
-    let chars = bars.title.chars().count().max(1) as f64;
-    let title_size = (f64::from(size.0.saturating_sub(24)) / (0.55 * chars)).min(22.0);
     let root = full
-        .titled(&bars.title, ("sans-serif", title_size))
+        .titled(&bars.title, ("sans-serif", title_size(size.0, &bars.title)))
         .map_err(|e| err(&e))?;
     let n = bars.bars.len().max(1);
     let finite = || bars.bars.iter().map(|b| b.1).filter(|v| v.is_finite());
