@@ -187,7 +187,7 @@ pub struct StepReport {
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct StageTimes {
     /// Mechanical equilibria (residuals, factorisations, Newton corrections).
     pub mechanics: f64,
@@ -209,6 +209,33 @@ struct Attempt {
     drawn: f64,
     iterations: usize,
     mechanics_iterations: usize,
+}
+
+/// What of a [`Simulation`] changes as it runs: enough, with the model and input it was
+/// built from, to continue it exactly (`Simulation::save_state`, `Simulation::restore`).
+/// The network, its plane sinks and the solver's factors follow from it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SimState {
+    pub state: MechState,
+    pub time: f64,
+    pub pressure: BTreeMap<u32, f64>,
+    pub opened_at: BTreeMap<u32, f64>,
+    pub injected: f64,
+    pub leaked: f64,
+    pub joined: f64,
+    pub leaked_by_interface: BTreeMap<u32, f64>,
+    pub plane_leaked: f64,
+    pub plane_leaked_by_interface: BTreeMap<u32, f64>,
+    /// (interface, vertex, τ) of every plane sink seen.
+    pub sink_opened_at: Vec<(u32, u32, f64)>,
+    pub drawn: f64,
+    pub times: StageTimes,
+    /// The implicit solver's slot batches (`ImplicitSolver::slot_batches`) and its work
+    /// counts (factorisations, back-substitutions); empty and zero with dynamic relaxation.
+    #[serde(default)]
+    pub slot_batches: Vec<Vec<usize>>,
+    #[serde(default)]
+    pub solver_counts: (usize, usize),
 }
 
 /// The coupled simulation state.
@@ -286,6 +313,72 @@ impl Simulation {
             .collect();
         sim.refresh_network();
         sim
+    }
+
+    /// The state that changes as the simulation runs.
+    pub fn save_state(&self) -> SimState {
+        SimState {
+            state: self.state.clone(),
+            time: self.time,
+            pressure: self.pressure.clone(),
+            opened_at: self.opened_at.clone(),
+            injected: self.injected,
+            leaked: self.leaked,
+            joined: self.joined,
+            leaked_by_interface: self.leaked_by_interface.clone(),
+            plane_leaked: self.plane_leaked,
+            plane_leaked_by_interface: self.plane_leaked_by_interface.clone(),
+            sink_opened_at: self
+                .sink_opened_at
+                .iter()
+                .map(|(&(k, v), &t)| (k, v, t))
+                .collect(),
+            drawn: self.drawn,
+            times: self.times,
+            slot_batches: self
+                .solver
+                .implicit()
+                .map(|i| i.slot_batches().to_vec())
+                .unwrap_or_default(),
+            solver_counts: self
+                .solver
+                .implicit()
+                .map_or((0, 0), |i| (i.total_factorizations, i.total_solves)),
+        }
+    }
+
+    /// Continues from `saved` (taken from a simulation of the same model and input) with
+    /// the injection `sources` of its phase: the network and its sinks are rebuilt from
+    /// the mechanical state, the solver starts afresh from it.
+    pub fn restore(&mut self, saved: SimState, sources: Vec<Source>) -> Result<(), MechError> {
+        self.solver = Solver::new(self.solver.kind());
+        self.state = saved.state;
+        if let Some(i) = self.solver.implicit_mut() {
+            i.replay_slots(&self.model, &self.state, &saved.slot_batches)?;
+            (i.total_factorizations, i.total_solves) = saved.solver_counts;
+        }
+        self.time = saved.time;
+        self.pressure = saved.pressure;
+        self.opened_at = saved.opened_at;
+        self.injected = saved.injected;
+        self.leaked = saved.leaked;
+        self.leaked_by_interface = saved.leaked_by_interface;
+        self.plane_leaked = saved.plane_leaked;
+        self.plane_leaked_by_interface = saved.plane_leaked_by_interface;
+        self.sink_opened_at = saved
+            .sink_opened_at
+            .into_iter()
+            .map(|(k, v, t)| ((k, v), t))
+            .collect();
+        self.drawn = saved.drawn;
+        self.times = saved.times;
+        self.input.sources = sources;
+        self.network = FlowNetwork::default();
+        self.refresh_network();
+        // refresh_network counts what the network holds as joined; the saved figure
+        // already does.
+        self.joined = saved.joined;
+        Ok(())
     }
 
     /// Replaces the injection sources (a new pumping phase) and rebuilds the network.

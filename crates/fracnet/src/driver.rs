@@ -15,14 +15,14 @@
 //!   perforation friction yet): the total rate splits among them by that condition.
 
 use crate::coupling::{
-    CouplingError, CouplingSettings, HydraulicInput, Simulation, Source, StepReport,
+    CouplingError, CouplingSettings, HydraulicInput, SimState, Simulation, Source, StepReport,
 };
 use crate::flow::leakoff::{Leakoff, LeakoffProperties};
 use crate::mechanics::{spring_kinematics, FailureMode, MechModel, MechState, Solver, Stress};
 use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshError};
 use crate::output::maps::{MapData, MapSegment, MapTriangle};
 use crate::scenario::Scenario;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
 /// Why a run could not start or stopped.
@@ -44,6 +44,19 @@ pub enum RunError {
         #[source]
         source: CouplingError,
     },
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
+}
+
+/// The mutable state of a run (a checkpoint's content): the simulation's and the
+/// driver's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    pub phase: usize,
+    pub next_dt: f64,
+    pub counters: Counters,
+    pub max_pressure: Vec<f64>,
+    pub sim: SimState,
 }
 
 /// One phase of the pumping schedule: [start, end) with the clusters fed and the total
@@ -101,7 +114,7 @@ pub fn phases(s: &Scenario) -> Vec<Phase> {
 }
 
 /// A cluster's fracture at one instant.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ClusterState {
     pub name: String,
     /// Fluid volume in the cluster's fractures and leaked from them, m³.
@@ -117,7 +130,7 @@ pub struct ClusterState {
 }
 
 /// A row of timeseries.csv.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Record {
     pub time_s: f64,
     pub injected_m3: f64,
@@ -180,7 +193,7 @@ pub fn spread(values: impl Iterator<Item = f64>) -> f64 {
 }
 
 /// Counters of the whole run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counters {
     pub time_steps: usize,
     pub picard_iterations: usize,
@@ -348,6 +361,47 @@ impl ScenarioRun {
             next_dt: (s.max_time_step).min(s.end_time / 200.0),
         };
         run.next_dt = run.next_dt.max(run.sim.settings.min_dt);
+        Ok(run)
+    }
+
+    /// The run's mutable state, for a checkpoint.
+    pub fn save_state(&self) -> RunState {
+        RunState {
+            phase: self.phase,
+            next_dt: self.next_dt,
+            counters: self.counters,
+            max_pressure: self.max_pressure.clone(),
+            sim: self.sim.save_state(),
+        }
+    }
+
+    /// The run of `s` continued from a checkpoint's state: the model is built again from
+    /// the scenario (the same mesh and flaws: both are seeded), then the state replaces
+    /// the initial one.
+    pub fn restore(s: &Scenario, state: RunState) -> Result<Self, RunError> {
+        let mut run = Self::new(s)?;
+        if state.phase >= run.phases.len().max(1)
+            || state.max_pressure.len() != run.max_pressure.len()
+            || state.sim.state.springs.len() != run.sim.state.springs.len()
+            || state.sim.state.u.len() != run.sim.state.u.len()
+        {
+            return Err(RunError::Checkpoint(
+                "the checkpoint does not fit this scenario's model (another mesh or schedule)"
+                    .into(),
+            ));
+        }
+        run.phase = state.phase;
+        run.next_dt = state.next_dt;
+        run.counters = state.counters;
+        run.max_pressure = state.max_pressure;
+        let sources = run
+            .phases
+            .get(run.phase)
+            .map(|p| sources_of(p, &run.cluster_vertices, s.thickness))
+            .unwrap_or_default();
+        run.sim
+            .restore(state.sim, sources)
+            .map_err(|e| RunError::Checkpoint(format!("the solver could not be rebuilt: {e}")))?;
         Ok(run)
     }
 

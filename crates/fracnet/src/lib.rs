@@ -4,6 +4,7 @@
 //! Data flows one way: scenario → model (mesh, materials: immutable) → state (displacements,
 //! spring states: mutable) → solvers → analysis. See ARCHITECTURE.md.
 
+pub mod checkpoint;
 pub mod coupling;
 pub mod dfn;
 pub mod driver;

@@ -127,6 +127,10 @@ pub struct ImplicitSolver {
     pub total_factorizations: usize,
     /// Sparse back-substitutions (columns) over all solves.
     pub total_solves: usize,
+    /// The springs made slots, batch by batch, in order: the Green's matrix's round-off
+    /// depends on how its columns were added, so a restored run replays them
+    /// (`replay_slots`) to continue bit for bit.
+    slot_batches: Vec<Vec<usize>>,
 }
 
 /// Rounds of (condensed Newton, reconstruction, true residual) a solve may take.
@@ -219,6 +223,7 @@ impl ImplicitSolver {
         let key = (model.dof_count(), model.springs.len());
         if self.base.as_ref().is_none_or(|b| b.key != key) {
             self.slots = Slots::default();
+            self.slot_batches.clear();
             self.base = Some(factor_bonded(model)?);
             self.total_factorizations += 1;
         }
@@ -273,9 +278,46 @@ impl ImplicitSolver {
             .collect();
         new.sort_unstable();
         new.dedup();
+        self.add_slots(model, state, new)
+    }
+
+    /// The slot batches so far (`slot_batches`).
+    pub fn slot_batches(&self) -> &[Vec<usize>] {
+        &self.slot_batches
+    }
+
+    /// Adds the slot `batches` of another solver of the same model, in their order, to
+    /// a fresh solver: its Green's matrix then equals the other's bit for bit.
+    pub fn replay_slots(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+        batches: &[Vec<usize>],
+    ) -> Result<(), MechError> {
+        self.ensure_base(model)?;
+        for b in batches {
+            let new: Vec<usize> = b
+                .iter()
+                .copied()
+                .filter(|s| !self.slots.index.contains_key(s))
+                .collect();
+            self.add_slots(model, state, new)?;
+        }
+        Ok(())
+    }
+
+    /// Makes the springs `new` (none a slot yet) slots: new columns of G by block
+    /// back-substitution.
+    fn add_slots(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+        new: Vec<usize>,
+    ) -> Result<(), MechError> {
         if new.is_empty() {
             return Ok(());
         }
+        self.slot_batches.push(new.clone());
         let old = self.slots.springs.len();
         let total = old + new.len();
         let mut green = Mat::<f64>::zeros(2 * total, 2 * total);
