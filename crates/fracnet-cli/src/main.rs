@@ -48,13 +48,15 @@ enum Command {
     /// and failure. Writes DIR/summary.json, DIR/timeseries.csv (a row per time step),
     /// DIR/profile.csv (pressure and opening along each cluster's fracture), DIR/plots/
     /// and DIR/maps/ (PNG) and, with `[output] vtk`, DIR/vtk/*.vtu + fracnet.pvd every
-    /// output interval. A run that stops on an error keeps what it wrote and exits with
-    /// status 1; Ctrl-C stops it after the current step the same way (status 130).
+    /// output interval, and DIR/checkpoint/state.cbor (the whole state, for `fracnet
+    /// resume`). A run that stops on an error keeps what it wrote and exits with status 1;
+    /// Ctrl-C stops it after the current step the same way (status 130).
     /// Scenario keys: docs/scenario-reference.md.
     ///
     /// Examples:
     ///   fracnet run
     ///   fracnet run scenarios/default.toml --out results/base
+    ///   fracnet run scenarios/regional_nf.toml --out results/regional --checkpoint-every "10 s"
     #[command(verbatim_doc_comment)]
     Run {
         /// Scenario file (TOML); default: the built-in Table 3 case.
@@ -65,6 +67,31 @@ enum Command {
         /// No progress: print only errors (without a terminal, progress is a plain line every 5 s).
         #[arg(long)]
         quiet: bool,
+        /// Simulated time between checkpoints ("10 s", "2 min", or seconds; 0: none).
+        /// Default: the scenario's output interval. One is also written when the run ends
+        /// or stops.
+        #[arg(long, value_name = "TIME")]
+        checkpoint_every: Option<String>,
+    },
+    /// Continue a stopped, interrupted or killed run from its last checkpoint.
+    ///
+    /// Reads DIR/scenario.toml and DIR/checkpoint/state.cbor, refuses a checkpoint written
+    /// by another fracnet version or for another scenario (exit status 2), and goes on
+    /// from the checkpoint's time: timeseries.csv is written again with every row (none
+    /// missing, none twice), the maps, VTK frames and summary as `fracnet run` writes them.
+    ///
+    /// Example:
+    ///   fracnet resume results/regional
+    #[command(verbatim_doc_comment)]
+    Resume {
+        /// The run's output folder.
+        dir: PathBuf,
+        /// No progress: print only errors.
+        #[arg(long)]
+        quiet: bool,
+        /// Simulated time between checkpoints from here on (default: the output interval).
+        #[arg(long, value_name = "TIME")]
+        checkpoint_every: Option<String>,
     },
     /// Validate a scenario and print it resolved to SI with its mesh statistics.
     ///
@@ -173,7 +200,18 @@ fn main() -> ExitCode {
             scenario,
             out,
             quiet,
-        } => run::run(scenario.as_deref(), &out, quiet),
+            checkpoint_every,
+        } => run::run(
+            scenario.as_deref(),
+            &out,
+            quiet,
+            checkpoint_every.as_deref(),
+        ),
+        Command::Resume {
+            dir,
+            quiet,
+            checkpoint_every,
+        } => run::resume(&dir, quiet, checkpoint_every.as_deref()),
         Command::Check { scenario } => run::check(&scenario),
         Command::Plot { dir } => run::plot(&dir),
         Command::Dfn { scenario, out } => run::dfn(&scenario, &out),

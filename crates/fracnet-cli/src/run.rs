@@ -217,7 +217,31 @@ pub fn set_threads(threads: usize) {
     }
 }
 
-pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
+/// How often a run writes its checkpoint: `--checkpoint-every` (a time: `"10 s"`, `"2 min"`,
+/// or seconds; 0 turns checkpoints off), by default every output interval.
+pub fn checkpoint_interval(arg: Option<&str>, s: &Scenario) -> Result<f64, String> {
+    let Some(text) = arg else {
+        return Ok(s.output_interval);
+    };
+    let q = match text.trim().parse::<f64>() {
+        Ok(v) => fracnet::scenario::units::Quantity::Number(v),
+        Err(_) => fracnet::scenario::units::Quantity::Text(text.to_string()),
+    };
+    match q.si(fracnet::scenario::units::Dimension::Time) {
+        Ok(v) if v >= 0.0 => Ok(v),
+        Ok(_) => Err(format!(
+            "--checkpoint-every {text}: must be ≥ 0 (0 turns checkpoints off)"
+        )),
+        Err(e) => Err(format!("--checkpoint-every {text}: {e}")),
+    }
+}
+
+pub fn run(
+    path: Option<&Path>,
+    out: &Path,
+    quiet: bool,
+    checkpoint_every: Option<&str>,
+) -> ExitCode {
     let start = Instant::now();
     handle_interrupts();
     let s = match load(path) {
@@ -228,18 +252,89 @@ pub fn run(path: Option<&Path>, out: &Path, quiet: bool) -> ExitCode {
         eprintln!("scenario: {} ({})", s.name, s.file);
     }
     set_threads(s.threads);
+    let every = match checkpoint_interval(checkpoint_every, &s) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     // The run's own copy of its scenario, from which `fracnet plot` redraws it.
     let text = match path {
         None => fracnet::scenario::DEFAULT_SCENARIO.to_string(),
         Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
     };
-    execute(&s, &text, out, quiet, start)
+    execute(&s, &text, out, quiet, start, every, None)
+}
+
+/// `fracnet resume DIR`: continues the run in DIR from its checkpoint.
+pub fn resume(dir: &Path, quiet: bool, checkpoint_every: Option<&str>) -> ExitCode {
+    let start = Instant::now();
+    handle_interrupts();
+    let scenario_path = dir.join("scenario.toml");
+    let text = match std::fs::read_to_string(&scenario_path) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!(
+                "error: {}: {e} (is {} a run folder?)",
+                scenario_path.display(),
+                dir.display()
+            );
+            return ExitCode::from(2);
+        }
+    };
+    let ckpt_path = fracnet::checkpoint::path_in(dir);
+    let c = match fracnet::checkpoint::read(&ckpt_path, &text, &scenario_path.display().to_string())
+    {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            eprintln!("nothing was resumed");
+            return ExitCode::from(2);
+        }
+    };
+    let s = match Scenario::from_str(&text, &c.scenario_file) {
+        Ok(s) => s,
+        Err(errors) => {
+            for e in &errors {
+                eprintln!("error: {e}");
+            }
+            return ExitCode::from(2);
+        }
+    };
+    let every = match checkpoint_interval(checkpoint_every, &s) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if !quiet {
+        eprintln!(
+            "resuming {} ({}) at t = {:.4} s from {}",
+            s.name,
+            c.scenario_file,
+            c.run.sim.time,
+            ckpt_path.display()
+        );
+    }
+    set_threads(s.threads);
+    execute(&s, &text, dir, quiet, start, every, Some(c))
 }
 
 /// Runs scenario `s` (its file's text `text`) into `out`, every output written as the run
-/// goes; `quiet` prints only errors. The exit status: 0 completed, 1 stopped on an error
-/// (outputs kept), 2 refused, 130 interrupted.
-pub fn execute(s: &Scenario, text: &str, out: &Path, quiet: bool, start: Instant) -> ExitCode {
+/// goes, a checkpoint every `checkpoint_every` of simulated time (0: none) and at the
+/// end; from `resume` when given. `quiet` prints only errors. The exit status: 0
+/// completed, 1 stopped on an error (outputs kept), 2 refused, 130 interrupted.
+pub fn execute(
+    s: &Scenario,
+    text: &str,
+    out: &Path,
+    quiet: bool,
+    start: Instant,
+    checkpoint_every: f64,
+    resume: Option<fracnet::checkpoint::Checkpoint>,
+) -> ExitCode {
     let plain = quiet || !std::io::stderr().is_terminal();
     let say = |msg: &str| {
         if !quiet {
@@ -247,13 +342,58 @@ pub fn execute(s: &Scenario, text: &str, out: &Path, quiet: bool, start: Instant
         }
     };
     let t_setup = Instant::now();
-    let mut r = match ScenarioRun::new(s) {
+    let resumed = resume.is_some();
+    let (built, mut records, mut frame_times, mut next_frame, mut next_checkpoint, wall_before) =
+        match resume {
+            Some(c) => (
+                ScenarioRun::restore(s, c.run),
+                c.records,
+                c.frame_times,
+                c.next_frame,
+                c.next_checkpoint,
+                c.wall_s,
+            ),
+            None => (
+                ScenarioRun::new(s),
+                Vec::new(),
+                Vec::new(),
+                s.output_interval,
+                checkpoint_every,
+                0.0,
+            ),
+        };
+    let mut r = match built {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {}: {e}", s.file);
             return ExitCode::from(2);
         }
     };
+    if next_checkpoint <= 0.0 || checkpoint_every <= 0.0 {
+        next_checkpoint = f64::INFINITY;
+    }
+    // Wall time of the whole run, the part before a resume included.
+    let wall_now = || wall_before + start.elapsed().as_secs_f64();
+    let checkpoint =
+        |r: &ScenarioRun, records: &[Record], frames: &[f64], next_frame: f64, next: f64| {
+            if checkpoint_every <= 0.0 {
+                return Ok(());
+            }
+            let c = fracnet::checkpoint::Checkpoint {
+                format: fracnet::checkpoint::FORMAT,
+                fracnet_version: fracnet::checkpoint::this_version(),
+                scenario_text: text.to_string(),
+                scenario_file: s.file.clone(),
+                run: r.save_state(),
+                records: records.to_vec(),
+                frame_times: frames.to_vec(),
+                next_frame,
+                next_checkpoint: next,
+                wall_s: wall_now(),
+            };
+            fracnet::checkpoint::write(&fracnet::checkpoint::path_in(out), &c)
+                .map_err(|e| e.to_string())
+        };
     let setup_s = t_setup.elapsed().as_secs_f64();
     let stats = r.sim.model.mesh.stats.clone();
     say(&format!(
@@ -269,11 +409,11 @@ pub fn execute(s: &Scenario, text: &str, out: &Path, quiet: bool, start: Instant
         eprintln!("error: {e}");
         return ExitCode::from(1);
     }
-    let mut records: Vec<Record> = Vec::new();
-    let mut frame_times: Vec<f64> = Vec::new();
-    if let Err(e) = out_files.frame(&r, &mut frame_times) {
-        eprintln!("error: {e}");
-        return ExitCode::from(1);
+    if !resumed {
+        if let Err(e) = out_files.frame(&r, &mut frame_times) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
     }
     let bar = if plain {
         None
@@ -285,7 +425,6 @@ pub fn execute(s: &Scenario, text: &str, out: &Path, quiet: bool, start: Instant
         );
         Some(b)
     };
-    let mut next_frame = s.output_interval;
     let mut last_line = Instant::now();
     let mut last_write = Instant::now();
     let t_steps = Instant::now();
@@ -347,12 +486,23 @@ pub fn execute(s: &Scenario, text: &str, out: &Path, quiet: bool, start: Instant
                         }
                         res = out_files.frame(&r, &mut frame_times);
                     }
-                    let wall = start.elapsed().as_secs_f64();
+                    let wall = wall_now();
                     if let Err(e) = res.and_then(|_| out_files.progress(&r, &records, wall)) {
                         stop = Some(e);
                         break;
                     }
                     last_write = Instant::now();
+                }
+                if r.sim.time >= next_checkpoint * (1.0 - 1e-9) && !r.finished() {
+                    while next_checkpoint <= r.sim.time * (1.0 + 1e-9) {
+                        next_checkpoint += checkpoint_every;
+                    }
+                    if let Err(e) =
+                        checkpoint(&r, &records, &frame_times, next_frame, next_checkpoint)
+                    {
+                        stop = Some(e);
+                        break;
+                    }
                 }
             }
             Err(e) => {
@@ -365,7 +515,7 @@ pub fn execute(s: &Scenario, text: &str, out: &Path, quiet: bool, start: Instant
         b.finish_and_clear();
     }
     let steps_s = t_steps.elapsed().as_secs_f64();
-    let wall = start.elapsed().as_secs_f64();
+    let wall = wall_now();
     let status = if stop.is_some() {
         "stopped"
     } else {
@@ -389,6 +539,10 @@ pub fn execute(s: &Scenario, text: &str, out: &Path, quiet: bool, start: Instant
             stop.as_deref(),
             [("setup", setup_s), ("time_steps", steps_s)],
         );
+    }
+    // The last state too: a stopped run can be resumed from where it stopped.
+    if summary_res.is_ok() {
+        summary_res = checkpoint(&r, &records, &frame_times, next_frame, next_checkpoint);
     }
     if let Err(e) = summary_res {
         eprintln!("error: {e}");

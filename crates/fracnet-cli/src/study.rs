@@ -112,7 +112,8 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                 );
                 let dir = out.join(&case.slug);
                 let t = Instant::now();
-                let code = run::execute(&case.scenario, &case.text, &dir, true, t);
+                let every = case.scenario.output_interval;
+                let code = run::execute(&case.scenario, &case.text, &dir, true, t, every, None);
                 let wall = t.elapsed().as_secs_f64();
                 let res = case_result(case, &dir, wall, Some(code));
                 let left = running.fetch_sub(1, Ordering::SeqCst) - 1;

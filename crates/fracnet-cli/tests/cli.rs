@@ -685,3 +685,125 @@ increasing = ["thin", "thick"]
     );
     assert!(!dir.join("bad").exists(), "nothing may run");
 }
+
+/// Checkpoint and resume: a run killed with SIGKILL after its first checkpoint, then
+/// `fracnet resume`d, ends with the same time series (every row once) and the same summary
+/// as the run that was never interrupted, to 1e-12 relative (wall and stage times aside:
+/// they measure this machine). A run folder whose scenario.toml was edited afterwards is
+/// refused (exit status 2).
+#[test]
+fn a_killed_run_resumes_to_the_uninterrupted_result() {
+    let dir = scratch("resume");
+    let smoke = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/smoke.toml"),
+    )
+    .unwrap();
+    // 3 s of pumping on a finer mesh: about 5 s of wall time, 28 steps.
+    let text = smoke
+        .replace("duration = \"0.5 s\"", "duration = \"3 s\"")
+        .replace(
+            "radius = 10, element_size = 0.5",
+            "radius = 10, element_size = 0.25",
+        );
+    assert!(text.contains("\"3 s\"") && text.contains("element_size = 0.25"));
+    let scenario = dir.join("long.toml");
+    std::fs::write(&scenario, &text).unwrap();
+    let whole = dir.join("whole");
+    let cut = dir.join("cut");
+    let args = |out: &Path| {
+        let mut c = fracnet();
+        c.args(["run", "--quiet", "--checkpoint-every", "0.5 s", "--out"])
+            .arg(out)
+            .arg(&scenario);
+        c
+    };
+    assert_ok(&args(&whole).output().unwrap());
+    let mut child = args(&cut).spawn().unwrap();
+    let ckpt = cut.join("checkpoint/state.cbor");
+    while !ckpt.exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before its first checkpoint"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let status = std::fs::read_to_string(cut.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .map(|s| s["status"].clone());
+    assert_ne!(
+        status,
+        Some(serde_json::json!("completed")),
+        "killed too late"
+    );
+    let out = fracnet()
+        .args(["resume", "--quiet"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-300);
+    let rows = |d: &Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(d.join("timeseries.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+            .collect()
+    };
+    let (a, b) = (rows(&whole), rows(&cut));
+    assert!(a.len() > 10);
+    assert_eq!(a.len(), b.len(), "rows missing or repeated");
+    for (ra, rb) in a.iter().zip(&b) {
+        assert!(
+            ra.iter().zip(rb).all(|(x, y)| close(*x, *y)),
+            "{ra:?}\n{rb:?}"
+        );
+    }
+    let summary = |d: &Path| -> serde_json::Value {
+        let mut s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap())
+                .unwrap();
+        s.as_object_mut().unwrap().remove("wall_time_s");
+        s["counters"]
+            .as_object_mut()
+            .unwrap()
+            .remove("stage_seconds");
+        s
+    };
+    fn same(
+        a: &serde_json::Value,
+        b: &serde_json::Value,
+        close: &dyn Fn(f64, f64) -> bool,
+    ) -> bool {
+        match (a, b) {
+            (serde_json::Value::Number(x), serde_json::Value::Number(y)) => {
+                close(x.as_f64().unwrap(), y.as_f64().unwrap())
+            }
+            (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+                x.len() == y.len()
+                    && x.iter()
+                        .all(|(k, v)| y.get(k).is_some_and(|w| same(v, w, close)))
+            }
+            (serde_json::Value::Array(x), serde_json::Value::Array(y)) => {
+                x.len() == y.len() && x.iter().zip(y).all(|(v, w)| same(v, w, close))
+            }
+            _ => a == b,
+        }
+    }
+    let (sa, sb) = (summary(&whole), summary(&cut));
+    assert_eq!(sa["status"], "completed");
+    assert!(same(&sa, &sb, &close), "{sa:#}\n{sb:#}");
+    // Another scenario in the folder: refused.
+    std::fs::write(
+        cut.join("scenario.toml"),
+        text.replace("seed = 7", "seed = 8"),
+    )
+    .unwrap();
+    let out = fracnet().args(["resume"]).arg(&cut).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("another scenario"), "{err}");
+}

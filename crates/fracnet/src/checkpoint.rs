@@ -36,6 +36,8 @@ pub struct Checkpoint {
     pub format: u32,
     pub fracnet_version: String,
     pub scenario_text: String,
+    /// The scenario file's name as the run gave it (summary.json's `scenario_file`).
+    pub scenario_file: String,
     pub run: RunState,
     pub records: Vec<Record>,
     pub frame_times: Vec<f64>,
@@ -151,6 +153,7 @@ mod tests {
             format: FORMAT,
             fracnet_version: this_version(),
             scenario_text: SMOKE.into(),
+            scenario_file: "smoke.toml".into(),
             run: a.save_state(),
             records: rows_a.clone(),
             frame_times: vec![],
