@@ -60,3 +60,50 @@ fn forces_and_implicit_solution_are_bit_identical_on_one_and_two_threads() {
         a.len()
     );
 }
+
+/// A whole coupled run with a generated natural-fracture network: the same scenario and
+/// seed give the same network, mesh, time series and final state bit for bit, on one
+/// thread and on two (the smoke case's refined zone is above the parallel sweep's size).
+#[test]
+fn a_coupled_run_with_generated_fractures_is_bit_identical_on_one_and_two_threads() {
+    let smoke = include_str!("../../../scenarios/smoke.toml");
+    let text = smoke.replace(
+        "radius = 10, element_size = 0.5",
+        "radius = 12, element_size = 0.2",
+    ) + r#"
+[[dfn_sets]]
+count = 12
+strike = [30.0, 60.0]
+length = { min = 2.0, max = 8.0, exponent = 2.0 }
+region = { min = [10.0, 10.0], max = [30.0, 30.0] }
+"#;
+    assert!(text.contains("element_size = 0.2"));
+    let run = |threads: usize| {
+        on_threads(threads, || {
+            let s = fracnet::scenario::Scenario::from_str(&text, "repro.toml").unwrap();
+            let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+            assert!(r.sim.model.mesh.triangles.len() >= fracnet::mechanics::PARALLEL_MIN_TRIANGLES);
+            let mut rows = Vec::new();
+            while !r.finished() {
+                rows.push(r.step().unwrap().1);
+            }
+            (
+                s.natural_fractures,
+                r.sim.model.mesh.vertices.clone(),
+                rows,
+                r.sim.state,
+            )
+        })
+    };
+    let one = run(1);
+    let two = run(2);
+    let again = run(2);
+    assert_eq!(one.0.len(), 12, "the generated set");
+    assert!(one.2.len() > 5);
+    assert_eq!(one.0, two.0, "natural fractures");
+    assert_eq!(one.1, two.1, "mesh");
+    assert_eq!(one.2, two.2, "time series, 1 vs 2 threads");
+    assert_eq!(one.3, two.3, "final state, 1 vs 2 threads");
+    assert_eq!(two.2, again.2, "time series, run to run");
+    assert_eq!(two.3, again.3);
+}
