@@ -46,7 +46,39 @@ pub enum RunError {
     },
     #[error("checkpoint: {0}")]
     Checkpoint(String),
+    #[error("stopped at t = {time:.6} s: {what} is {value} at ({x:.3}, {y:.3}) m ({place}): the solution broke down")]
+    NotFinite {
+        time: f64,
+        what: &'static str,
+        value: f64,
+        place: String,
+        x: f64,
+        y: f64,
+    },
+    #[error(
+        "stopped at t = {time:.6} s: the faces of interface {interface} at ({x:.3}, {y:.3}) m overlap by {overlap:.3e} m, beyond the contact penalty's reach ({limit:.1e} m): the solution broke down"
+    )]
+    Interpenetration {
+        time: f64,
+        interface: usize,
+        x: f64,
+        y: f64,
+        overlap: f64,
+        limit: f64,
+    },
+    #[error(
+        "stopped at t = {time:.6} s: the volume balance |injected − stored − leaked| / injected drifted to {error:.3e}, past {limit:.0e}"
+    )]
+    BalanceDrift { time: f64, error: f64, limit: f64 },
 }
+
+/// Largest volume balance error a run may reach (DESIGN.md: 1e-6 of the injected volume).
+pub const BALANCE_LIMIT: f64 = 1e-6;
+
+/// Overlap of a broken interface's faces, as a fraction of the element size, beyond which
+/// the contact penalty has failed: the penalty's own overlap under the far-field stress is
+/// about 2 B0 σ / E ≈ 2e-5 of the element size (B0 = 1 % of it, σ / E ≈ 1e-3).
+pub const OVERLAP_LIMIT: f64 = 1e-3;
 
 /// The mutable state of a run (a checkpoint's content): the simulation's and the
 /// driver's.
@@ -364,6 +396,76 @@ impl ScenarioRun {
         Ok(run)
     }
 
+    /// The state's guards, after each step: every displacement and fluid pressure finite,
+    /// no broken interface's faces overlapping beyond `OVERLAP_LIMIT` of the element size,
+    /// the volume balance within `BALANCE_LIMIT`. The first that fails is the error,
+    /// with what, where and when.
+    pub fn check_guards(&self) -> Result<(), RunError> {
+        let time = self.sim.time;
+        let mesh = &self.sim.model.mesh;
+        if let Some((i, &v)) = self
+            .sim
+            .state
+            .u
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+        {
+            let [x, y] = mesh.node_position(i / 2);
+            return Err(RunError::NotFinite {
+                time,
+                what: if i % 2 == 0 {
+                    "the x displacement"
+                } else {
+                    "the y displacement"
+                },
+                value: v,
+                place: format!("node {} of triangle {}", i / 2 % 3, i / 6),
+                x,
+                y,
+            });
+        }
+        if let Some((&vertex, &p)) = self.sim.pressure.iter().find(|(_, p)| !p.is_finite()) {
+            let [x, y] = mesh.vertices[vertex as usize];
+            return Err(RunError::NotFinite {
+                time,
+                what: "the fluid pressure",
+                value: p,
+                place: format!("vertex {vertex}"),
+                x,
+                y,
+            });
+        }
+        let limit = OVERLAP_LIMIT * self.scenario.element_size;
+        for e in &self.sim.network.elements {
+            let k = e.interface as usize;
+            for s in [2 * k, 2 * k + 1] {
+                let g = self.opening(s);
+                if g < -limit {
+                    let v = mesh.interfaces[k].vertices[s - 2 * k];
+                    let [x, y] = mesh.vertices[v as usize];
+                    return Err(RunError::Interpenetration {
+                        time,
+                        interface: k,
+                        x,
+                        y,
+                        overlap: -g,
+                        limit,
+                    });
+                }
+            }
+        }
+        let error = self.sim.balance_error();
+        if error.is_nan() || error > BALANCE_LIMIT {
+            return Err(RunError::BalanceDrift {
+                time,
+                error,
+                limit: BALANCE_LIMIT,
+            });
+        }
+        Ok(())
+    }
+
     /// The run's mutable state, for a checkpoint.
     pub fn save_state(&self) -> RunState {
         RunState {
@@ -441,6 +543,7 @@ impl ScenarioRun {
         self.counters.picard_iterations += rep.total_iterations;
         self.counters.mechanics_iterations += rep.mechanics_iterations;
         self.counters.cuts += rep.cuts;
+        self.check_guards()?;
         let rec = self.record(&rep);
         let well = self.scenario.clusters[self.phases[self.phase].clusters[0]].well;
         self.max_pressure[well] = self.max_pressure[well].max(rec.wellbore_pressure_pa);
@@ -896,6 +999,53 @@ fn sources_of(p: &Phase, cluster_vertices: &[u32], thickness: f64) -> Vec<Source
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Each guard of `check_guards` stops a broken state with what, where and when: a
+    /// displacement or pressure made NaN, faces made to overlap, the balance made to
+    /// drift (the smoke case after two good steps, one value spoiled at a time).
+    #[test]
+    fn guards_name_what_broke_where_and_when() {
+        let s = Scenario::from_str(include_str!("../../../scenarios/smoke.toml"), "smoke.toml")
+            .unwrap();
+        let mut r = ScenarioRun::new(&s).unwrap();
+        r.step().unwrap();
+        r.step().unwrap();
+        assert!(r.check_guards().is_ok());
+        let mut bad = ScenarioRun::restore(&s, r.save_state()).unwrap();
+        bad.sim.state.u[1234] = f64::NAN;
+        let e = bad.check_guards().unwrap_err().to_string();
+        assert!(
+            e.contains("x displacement is NaN") && e.contains("triangle 205"),
+            "{e}"
+        );
+        let mut bad = ScenarioRun::restore(&s, r.save_state()).unwrap();
+        let v = bad.sim.network.vertices[0];
+        bad.sim.pressure.insert(v, f64::INFINITY);
+        let e = bad.check_guards().unwrap_err().to_string();
+        assert!(
+            e.contains("fluid pressure is inf") && e.contains(&format!("vertex {v}")),
+            "{e}"
+        );
+        let mut bad = ScenarioRun::restore(&s, r.save_state()).unwrap();
+        bad.sim.injected *= 1.001;
+        let e = bad.check_guards().unwrap_err().to_string();
+        assert!(e.contains("volume balance") && e.contains("drifted"), "{e}");
+        let mut bad = ScenarioRun::restore(&s, r.save_state()).unwrap();
+        let k = bad.sim.network.elements[0].interface as usize;
+        let spring = &bad.sim.model.springs[2 * k];
+        let [a, b] = spring.nodes.map(|n| n as usize);
+        let n = spring.normal;
+        // Node b pushed into node a across the face by 1 % of the element size.
+        let push = 0.01 * s.element_size;
+        bad.sim.state.u[2 * b] -= push * n[0];
+        bad.sim.state.u[2 * b + 1] -= push * n[1];
+        let _ = a;
+        let e = bad.check_guards().unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("interface {k}")) && e.contains("overlap"),
+            "{e}"
+        );
+    }
 
     /// The outcome of each natural fracture on a network made by hand: the smoke case's
     /// vertical flaw (x = 20 m, y = 18.5–21.5 m) crosses A at y = 21 and B at y = 19 and
