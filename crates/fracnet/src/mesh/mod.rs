@@ -31,9 +31,31 @@ pub const SIZE_GROWTH: f64 = 0.25;
 /// Poisson-disk exclusion radius as a fraction of the target edge length; chosen so the
 /// mean Delaunay edge length matches the requested element size (checked by a test).
 pub const RADIUS_FRACTION: f64 = 0.72;
-/// Largest mesh accepted, triangles: beyond this the FDEM system (6 degrees of freedom
-/// per triangle, sparse factor) does not fit a 24 GiB machine.
-pub const MAX_TRIANGLES: usize = 2_000_000;
+/// Memory a run takes per triangle, bytes: measured peak resident memory of
+/// `scenarios/regional_nf.toml` (101 035 triangles, 1.59 GB: 15.7 kB per triangle, the
+/// sparse factor of the bonded mesh most of it), rounded up. A large fracture network
+/// adds its dense slot matrix on top (8 (2m)² bytes for m broken springs).
+pub const BYTES_PER_TRIANGLE: f64 = 16e3;
+
+/// This machine's memory, bytes (`MemTotal` of /proc/meminfo; 24 GiB where that cannot be
+/// read).
+pub fn machine_memory() -> f64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(24.0 * 1024f64.powi(3), |kb| kb * 1024.0)
+}
+
+/// Largest mesh accepted, triangles: what fits in 80 % of this machine's memory at
+/// `BYTES_PER_TRIANGLE`.
+pub fn max_triangles() -> usize {
+    (0.8 * machine_memory() / BYTES_PER_TRIANGLE) as usize
+}
 
 /// What an interface is made of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -154,7 +176,12 @@ pub enum MeshError {
     },
     #[error("point {index} at {point:?} lies outside the domain")]
     PointOutside { index: usize, point: Point },
-    #[error("the mesh would have about {estimate:.0} triangles, more than the limit of {limit}: raise element_size or shrink the refine zones")]
+    #[error(
+        "the mesh would have about {estimate:.0} triangles and need about {:.1} GB, more than the limit of {limit} triangles ({:.1} GB, 80 % of this machine's memory at {:.0} kB per triangle): raise element_size or shrink the refine zones",
+        estimate * BYTES_PER_TRIANGLE / 1e9,
+        *limit as f64 * BYTES_PER_TRIANGLE / 1e9,
+        BYTES_PER_TRIANGLE / 1e3
+    )]
     TooLarge { estimate: f64, limit: usize },
     #[error("triangulation failed: {0}")]
     Triangulation(String),
@@ -249,11 +276,9 @@ impl Mesh {
     pub fn build(spec: &MeshSpec) -> Result<Mesh, MeshError> {
         validate_domain(spec)?;
         let estimate = spec.estimated_triangles();
-        if estimate > MAX_TRIANGLES as f64 {
-            return Err(MeshError::TooLarge {
-                estimate,
-                limit: MAX_TRIANGLES,
-            });
+        let limit = max_triangles();
+        if estimate.is_nan() || estimate > limit as f64 {
+            return Err(MeshError::TooLarge { estimate, limit });
         }
         let pieces = split_constraints(spec)?;
         let (pieces, points) = split_at_points(spec, pieces)?;
@@ -948,6 +973,8 @@ mod tests {
         assert!(e.to_string().contains("segments 0 and 1"));
         let mut big = MeshSpec::rectangle(1e4, 1e4, 1.0, 1);
         big.element_size = 1.0;
-        assert!(matches!(Mesh::build(&big), Err(MeshError::TooLarge { .. })));
+        let e = Mesh::build(&big).unwrap_err();
+        assert!(matches!(e, MeshError::TooLarge { .. }), "{e}");
+        assert!(e.to_string().contains("GB") && e.to_string().contains("triangles"), "{e}");
     }
 }
