@@ -975,6 +975,9 @@ mod tests {
         big.element_size = 1.0;
         let e = Mesh::build(&big).unwrap_err();
         assert!(matches!(e, MeshError::TooLarge { .. }), "{e}");
-        assert!(e.to_string().contains("GB") && e.to_string().contains("triangles"), "{e}");
+        assert!(
+            e.to_string().contains("GB") && e.to_string().contains("triangles"),
+            "{e}"
+        );
     }
 }
