@@ -105,7 +105,8 @@ fn survive(text: &str) {
     let Ok(s) = Scenario::from_str(text, "mutated.toml") else {
         return;
     };
-    if !(s.mesh_spec().estimated_triangles() <= RUN_TRIANGLES) {
+    let triangles = s.mesh_spec().estimated_triangles();
+    if triangles.is_nan() || triangles > RUN_TRIANGLES {
         return;
     }
     let Ok(mut r) = ScenarioRun::new(&s) else {
