@@ -735,7 +735,10 @@ mod tests {
     const BASE: &str = include_str!("../../../scenarios/smoke.toml");
 
     fn study(body: &str) -> Result<Study, Vec<ScenarioError>> {
-        let dir = std::env::temp_dir().join(format!("fracnet-study-{}", std::process::id()));
+        // A folder per call: the tests run in parallel and each writes its base.
+        static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        let dir = std::env::temp_dir().join(format!("fracnet-study-{}-{call}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("base.toml"), BASE).unwrap();
         let text = format!(
