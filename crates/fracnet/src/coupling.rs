@@ -677,9 +677,13 @@ impl Simulation {
             })
             .collect();
         let injected: f64 = sources.iter().map(|s| s.1).sum::<f64>() * dt;
+        // Fed nodes are never held at the pore-pressure floor; a closed group (zero rate:
+        // an earlier stage's clusters) is an ordinary node.
         let mut is_source = vec![false; n];
-        for &(node, _) in &sources {
-            is_source[node as usize] = true;
+        for &(node, rate) in &sources {
+            if rate > 0.0 {
+                is_source[node as usize] = true;
+            }
         }
         // Fluid lag: no node pressure below the pore pressure (Newton only). Ahead of
         // the fluid the opening tip fills with pore fluid drained from the formation

@@ -376,12 +376,11 @@ impl ScenarioRun {
             ..CouplingSettings::default()
         };
         let mut sim = Simulation::new(model, state, Solver::new(s.solver), input, settings);
-        let first = ph.first().cloned();
         let mut run = Self {
             scenario: s.clone(),
             sim: {
-                if let Some(p) = &first {
-                    sim.set_sources(sources_of(p, &cluster_vertices, s.thickness));
+                if !ph.is_empty() {
+                    sim.set_sources(sources_of(&ph, 0, &cluster_vertices, s.thickness));
                 }
                 sim
             },
@@ -496,11 +495,11 @@ impl ScenarioRun {
         run.next_dt = state.next_dt;
         run.counters = state.counters;
         run.max_pressure = state.max_pressure;
-        let sources = run
-            .phases
-            .get(run.phase)
-            .map(|p| sources_of(p, &run.cluster_vertices, s.thickness))
-            .unwrap_or_default();
+        let sources = if run.phase < run.phases.len() {
+            sources_of(&run.phases, run.phase, &run.cluster_vertices, s.thickness)
+        } else {
+            Vec::new()
+        };
         run.sim
             .restore(state.sim, sources)
             .map_err(|e| RunError::Checkpoint(format!("the solver could not be rebuilt: {e}")))?;
@@ -521,9 +520,9 @@ impl ScenarioRun {
         while self.phase + 1 < self.phases.len() && t >= self.phases[self.phase].end * (1.0 - 1e-12)
         {
             self.phase += 1;
-            let p = self.phases[self.phase].clone();
             self.sim.set_sources(sources_of(
-                &p,
+                &self.phases,
+                self.phase,
                 &self.cluster_vertices,
                 self.scenario.thickness,
             ));
@@ -989,16 +988,96 @@ impl ScenarioRun {
 
 /// The flow sources of a phase: its clusters as one group sharing one node, fed with the
 /// phase's rate per unit height.
-fn sources_of(p: &Phase, cluster_vertices: &[u32], thickness: f64) -> Vec<Source> {
-    vec![Source {
+/// The injection sources of phase `i`: its own clusters first (one group, sharing the
+/// wellbore pressure, with the phase's rate), then the clusters of each earlier step not
+/// pumped now, a closed group per step at zero rate. An earlier stage's fractures keep
+/// their fluid (less what leaks off), their pressure and their stress shadow while later
+/// stages pump; without the closed groups they left the network, and their fluid with
+/// them. A cluster pumped in several earlier steps belongs to the latest.
+fn sources_of(phases: &[Phase], i: usize, cluster_vertices: &[u32], thickness: f64) -> Vec<Source> {
+    let p = &phases[i];
+    let mut out = vec![Source {
         vertices: p.clusters.iter().map(|&c| cluster_vertices[c]).collect(),
         rate: p.rate / thickness,
-    }]
+    }];
+    let mut taken: BTreeSet<usize> = p.clusters.iter().copied().collect();
+    let mut last_step = None;
+    for q in phases[..i].iter().rev() {
+        if Some(q.step) == last_step || q.step == p.step {
+            continue;
+        }
+        last_step = Some(q.step);
+        let closed: Vec<u32> = q
+            .clusters
+            .iter()
+            .filter(|&&c| taken.insert(c))
+            .map(|&c| cluster_vertices[c])
+            .collect();
+        if !closed.is_empty() {
+            out.push(Source {
+                vertices: closed,
+                rate: 0.0,
+            });
+        }
+    }
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Sequential staging: while the second step pumps C2, the first step's fracture (C1,
+    /// closed at zero rate) keeps its fluid: its content (stored plus leaked through its
+    /// faces, `ClusterState::volume_m3`) stays within 2 % of what it was when its step
+    /// ended (measured: +0.65 %; the content is taken from the mechanical openings, while
+    /// the flow conserves the hydraulic widths, which add the floor width of shut
+    /// elements, and the fluid lag draws pore fluid in at the tips), it keeps a pressure
+    /// above the closure stress, and the whole run's volume balance holds at every step.
+    /// Before, the first fracture left the network when its step ended: its pressure
+    /// load vanished at once and this case stopped at 0.5 s (the mechanics could not
+    /// converge).
+    #[test]
+    fn an_earlier_stage_keeps_its_fluid_while_a_later_one_pumps() {
+        let smoke = include_str!("../../../scenarios/smoke.toml");
+        let text = smoke
+            .replace(
+                r#"clusters = [{ name = "C1", at = [20.0, 20.0] }]"#,
+                r#"clusters = [{ name = "C1", at = [14.0, 20.0] }, { name = "C2", at = [26.0, 20.0] }]"#,
+            )
+            .replace(
+                "refine = [{ center = [20, 20], radius = 10, element_size = 0.5 }]",
+                "refine = [{ center = [20, 20], radius = 12, element_size = 0.5 }]",
+            )
+            .replace(
+                "[[schedule]]\nclusters = [\"C1\"]\nrate = \"0.01 m3/s\"\nduration = \"0.5 s\"",
+                "[[schedule]]\nclusters = [\"C1\"]\nrate = \"0.01 m3/s\"\nduration = \"0.5 s\"\n\n[[schedule]]\nclusters = [\"C2\"]\nrate = \"0.01 m3/s\"\nduration = \"0.5 s\"",
+            );
+        assert!(text.contains("clusters = [\"C2\"]"), "{text}");
+        let s = Scenario::from_str(&text, "stages.toml").unwrap();
+        let mut r = ScenarioRun::new(&s).unwrap();
+        let mut at_switch = None;
+        while !r.finished() {
+            r.step().unwrap();
+            assert!(r.sim.balance_error() <= 1e-6);
+            if at_switch.is_none() && r.sim.time >= 0.5 * (1.0 - 1e-12) {
+                at_switch = Some(r.cluster_states()[0].volume_m3);
+            }
+        }
+        let before = at_switch.unwrap();
+        let c = r.cluster_states();
+        assert!(before > 0.0 && c[1].volume_m3 > 0.0, "{c:?}");
+        assert!(
+            (c[0].volume_m3 - before).abs() <= 0.02 * before,
+            "the first stage held {before:e} m³ when it closed, {:e} m³ at the end",
+            c[0].volume_m3
+        );
+        let p1 = r.sim.vertex_pressure(r.cluster_vertices[0]).unwrap();
+        assert!(
+            p1 > s.sxx,
+            "C1's pressure {p1:e} Pa fell below the closure stress"
+        );
+    }
 
     /// Each guard of `check_guards` stops a broken state with what, where and when: a
     /// displacement or pressure made NaN, faces made to overlap, the balance made to
