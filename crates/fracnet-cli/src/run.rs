@@ -671,6 +671,7 @@ impl Outputs {
         let outcomes = r.natural_fracture_outcomes();
         let (wide, total) = r.length_wider_than(s.effective_width);
         let clusters = r.cluster_states();
+        let treatment = r.treatment();
         let p_final = r.wellbore_pressure();
         let wells: Vec<serde_json::Value> = s
             .wells
@@ -700,7 +701,7 @@ impl Outputs {
             .chain(&solver_stages)
             .map(|(k, v)| (k.to_string(), serde_json::json!(v)))
             .collect();
-        let summary = serde_json::json!({
+        let mut summary = serde_json::json!({
             "scenario": s.name,
             "scenario_file": s.file,
             "fracnet_version": env!("CARGO_PKG_VERSION"),
@@ -758,6 +759,17 @@ impl Outputs {
                 "coupling": if r.sim.solver.implicit().is_some() { "newton" } else { "picard" },
             },
         });
+        // The treatment metrics (a second object: one json! of all keys exceeds the macro's
+        // recursion limit).
+        let extra = serde_json::json!({
+            "stimulated_area_m2": treatment.stimulated_area_m2,
+            "near_wellbore_tortuosity": treatment.near_wellbore_tortuosity,
+            "longitudinal_length_m": treatment.longitudinal_length_m,
+            "treatment": treatment.clusters,
+        });
+        if let (Some(m), serde_json::Value::Object(e)) = (summary.as_object_mut(), extra) {
+            m.extend(e);
+        }
         self.write(
             "summary.json",
             serde_json::to_string_pretty(&summary)

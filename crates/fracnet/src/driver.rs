@@ -224,6 +224,97 @@ pub fn spread(values: impl Iterator<Item = f64>) -> f64 {
     (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt() / mean
 }
 
+/// Treatment metrics of the stimulated network (the fractures connected to the clusters).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Treatment {
+    /// Area of the convex hull of the stimulated network's vertices (map view), m².
+    pub stimulated_area_m2: f64,
+    /// Clusters whose main fracture turns by more than `KINK_DEG` from its initial flaw
+    /// within `NEAR_WELLBORE_ELEMENTS` element sizes of the cluster.
+    pub near_wellbore_tortuosity: usize,
+    /// Length of the stimulated network within `NEAR_WELL_ELEMENTS` element sizes of a
+    /// well's path and within `LONGITUDINAL_DEG` of its direction: fractures running
+    /// along the well, m.
+    pub longitudinal_length_m: f64,
+    pub clusters: Vec<ClusterTreatment>,
+}
+
+/// Treatment metrics of one cluster's fracture network.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ClusterTreatment {
+    pub name: String,
+    /// Fractured length × thickness, m².
+    pub fractured_area_m2: f64,
+    /// Length with mean opening above the effective (propped) width × thickness, m².
+    pub effective_area_m2: f64,
+    /// 1 − effective / fractured.
+    pub unpropped_fraction: f64,
+    /// Largest turn of a wing's chord, from the cluster to the point
+    /// `NEAR_WELLBORE_ELEMENTS` element sizes along it, from the flaw's line, degrees.
+    pub near_wellbore_turn_deg: f64,
+}
+
+/// The near-wellbore region, in element sizes along each wing (a chord over several
+/// elements sees the fracture's course, not the mesh's zigzag).
+pub const NEAR_WELLBORE_ELEMENTS: f64 = 5.0;
+/// A turn of the near-wellbore chord beyond this counts as tortuosity, degrees.
+pub const KINK_DEG: f64 = 30.0;
+/// Distance from a well's path, in element sizes, within which a fracture is near it.
+pub const NEAR_WELL_ELEMENTS: f64 = 2.0;
+/// Largest angle to the well's direction of a longitudinal fracture element, degrees.
+pub const LONGITUDINAL_DEG: f64 = 30.0;
+
+/// Acute angle between the lines along a and b, degrees.
+fn line_angle(a: [f64; 2], b: [f64; 2]) -> f64 {
+    let cross = a[0] * b[1] - a[1] * b[0];
+    let dot = a[0] * b[0] + a[1] * b[1];
+    let t = cross.abs().atan2(dot.abs()).to_degrees();
+    if t.is_finite() {
+        t
+    } else {
+        0.0
+    }
+}
+
+/// Area of the convex hull of `points` (Andrew's monotone chain), m².
+pub fn convex_hull_area(points: &[[f64; 2]]) -> f64 {
+    let mut p: Vec<[f64; 2]> = points.to_vec();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return 0.0;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
+        for &q in iter {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    let n = hull.len();
+    0.5 * (0..n)
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        .abs()
+}
+
 /// Counters of the whole run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counters {
@@ -953,6 +1044,82 @@ impl ScenarioRun {
         out
     }
 
+    /// The treatment metrics of the current state ([`Treatment`]).
+    pub fn treatment(&self) -> Treatment {
+        let s = &self.scenario;
+        let mesh = &self.sim.model.mesh;
+        let h = s.element_size;
+        let profile = self.profiles();
+        let mut out = Treatment::default();
+        let mut network: BTreeSet<usize> = BTreeSet::new();
+        for (c, &v) in s.clusters.iter().zip(&self.cluster_vertices) {
+            let comp = self.component(v);
+            let (mut length, mut wide) = (0.0, 0.0);
+            for &k in &comp {
+                let l = mesh.interfaces[k].length;
+                length += l;
+                if 0.5 * (self.opening(2 * k) + self.opening(2 * k + 1)) > s.effective_width {
+                    wide += l;
+                }
+            }
+            network.extend(comp);
+            let axis = {
+                let (a, b) = c.flaw();
+                [b[0] - a[0], b[1] - a[1]]
+            };
+            let reach = NEAR_WELLBORE_ELEMENTS * h;
+            let mut turn: f64 = 0.0;
+            for wing in [1.0, -1.0] {
+                let end = profile
+                    .iter()
+                    .filter(|r| r.0 == c.name && r.1 * wing > 0.0 && r.1.abs() <= reach * 1.0001)
+                    .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
+                if let Some(r) = end {
+                    turn = turn.max(line_angle(axis, [r.2 - c.at[0], r.3 - c.at[1]]));
+                }
+            }
+            out.near_wellbore_tortuosity += usize::from(turn > KINK_DEG);
+            out.clusters.push(ClusterTreatment {
+                name: c.name.clone(),
+                fractured_area_m2: length * s.thickness,
+                effective_area_m2: wide * s.thickness,
+                unpropped_fraction: if length > 0.0 {
+                    1.0 - wide / length
+                } else {
+                    0.0
+                },
+                near_wellbore_turn_deg: turn,
+            });
+        }
+        let points: Vec<[f64; 2]> = network
+            .iter()
+            .flat_map(|&k| mesh.interfaces[k].vertices)
+            .map(|v| mesh.vertices[v as usize])
+            .collect();
+        out.stimulated_area_m2 = convex_hull_area(&points);
+        for &k in &network {
+            let [a, b] = mesh.interfaces[k]
+                .vertices
+                .map(|v| mesh.vertices[v as usize]);
+            let along = s.wells.iter().any(|w| {
+                w.path.windows(2).any(|seg| {
+                    let near = [a, b].iter().all(|&p| {
+                        crate::mesh::geometry::point_segment_distance(p, seg[0], seg[1])
+                            <= NEAR_WELL_ELEMENTS * h
+                    });
+                    near && line_angle(
+                        [b[0] - a[0], b[1] - a[1]],
+                        [seg[1][0] - seg[0][0], seg[1][1] - seg[0][1]],
+                    ) < LONGITUDINAL_DEG
+                })
+            });
+            if along {
+                out.longitudinal_length_m += mesh.interfaces[k].length;
+            }
+        }
+        out
+    }
+
     pub fn lengths_by_mode(&self) -> (f64, f64, f64) {
         let mesh = &self.sim.model.mesh;
         let mut out = (0.0, 0.0, 0.0);
@@ -1027,6 +1194,25 @@ fn sources_of(phases: &[Phase], i: usize, cluster_vertices: &[u32], thickness: f
 mod tests {
     use super::*;
 
+    /// The convex hull's area of a square with interior points is the square's; of a
+    /// triangle, half the base times the height; of collinear points, zero.
+    #[test]
+    fn convex_hull_areas() {
+        let square = [
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 2.0],
+            [0.0, 2.0],
+            [1.0, 1.0],
+            [0.5, 1.5],
+        ];
+        assert!((convex_hull_area(&square) - 4.0).abs() < 1e-12);
+        assert!((convex_hull_area(&[[0.0, 0.0], [4.0, 0.0], [1.0, 3.0]]) - 6.0).abs() < 1e-12);
+        assert_eq!(convex_hull_area(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]), 0.0);
+        assert!((line_angle([1.0, 0.0], [-1.0, 1.0]) - 45.0).abs() < 1e-12);
+        assert!((line_angle([0.0, 1.0], [0.0, -3.0])).abs() < 1e-12);
+    }
+
     /// Sequential staging: while the second step pumps C2, the first step's fracture (C1,
     /// closed at zero rate) keeps its fluid: its content (stored plus leaked through its
     /// faces, `ClusterState::volume_m3`) stays within 2 % of what it was when its step
@@ -1076,6 +1262,40 @@ mod tests {
         assert!(
             p1 > s.sxx,
             "C1's pressure {p1:e} Pa fell below the closure stress"
+        );
+        // Treatment metrics of the two fractures, 12 m apart: each cluster's fractured
+        // area is its length times the thickness, its effective area at most that; the
+        // stimulated area (convex hull) lies between half the rectangle of the shorter
+        // fracture's vertical extent across the 12 m and the box around both.
+        let t = r.treatment();
+        let mesh = &r.sim.model.mesh;
+        let mut bbox = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        let mut extent = f64::INFINITY;
+        for (i, tc) in t.clusters.iter().enumerate() {
+            let comp = r.component(r.cluster_vertices[i]);
+            let length: f64 = comp.iter().map(|&k| mesh.interfaces[k].length).sum();
+            assert!((tc.fractured_area_m2 - length * s.thickness).abs() < 1e-9);
+            assert!(tc.effective_area_m2 <= tc.fractured_area_m2);
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for &k in &comp {
+                for v in mesh.interfaces[k].vertices {
+                    let p = mesh.vertices[v as usize];
+                    lo = lo.min(p[1]);
+                    hi = hi.max(p[1]);
+                    for d in 0..2 {
+                        bbox.0[d] = bbox.0[d].min(p[d]);
+                        bbox.1[d] = bbox.1[d].max(p[d]);
+                    }
+                }
+            }
+            extent = extent.min(hi - lo);
+        }
+        let low = 0.5 * 12.0 * extent;
+        let high = (bbox.1[0] - bbox.0[0]) * (bbox.1[1] - bbox.0[1]);
+        assert!(
+            (low..=high).contains(&t.stimulated_area_m2),
+            "hull {} m² outside [{low}, {high}]",
+            t.stimulated_area_m2
         );
     }
 

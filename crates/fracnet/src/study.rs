@@ -180,6 +180,10 @@ pub const SUMMARY_KEYS: &[&str] = &[
     "unpropped_fraction",
     "clusters",
     "cluster_length_spread",
+    "stimulated_area_m2",
+    "near_wellbore_tortuosity",
+    "longitudinal_length_m",
+    "treatment",
     "counters",
 ];
 
