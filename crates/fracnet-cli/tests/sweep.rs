@@ -212,20 +212,21 @@ fn random_valid_scenarios_complete_or_stop_cleanly() {
         .iter()
         .filter(|o| matches!(o.1, Outcome::Completed))
         .count();
-    let stopped: Vec<_> = outcomes
-        .iter()
-        .filter_map(|(i, o)| match o {
-            Outcome::Stopped(r) => Some((i, r)),
-            _ => None,
-        })
-        .collect();
-    let refused: Vec<_> = outcomes
-        .iter()
-        .filter_map(|(i, o)| match o {
-            Outcome::Refused(r) => Some((i, r)),
-            _ => None,
-        })
-        .collect();
+    // The (case, reason) pairs of one kind of outcome.
+    let of_kind = |kind: fn(&Outcome) -> Option<&String>| -> Vec<(&usize, &String)> {
+        outcomes
+            .iter()
+            .filter_map(|(i, o)| kind(o).map(|r| (i, r)))
+            .collect()
+    };
+    let stopped = of_kind(|o| match o {
+        Outcome::Stopped(r) => Some(r),
+        _ => None,
+    });
+    let refused = of_kind(|o| match o {
+        Outcome::Refused(r) => Some(r),
+        _ => None,
+    });
     let bad: Vec<_> = outcomes
         .iter()
         .filter_map(|(i, o)| match o {

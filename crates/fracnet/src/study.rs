@@ -281,15 +281,7 @@ fn set_at(
 impl Study {
     /// Reads and checks a study file; `smoke` applies its smoke overrides to every case.
     pub fn from_file(path: &Path, smoke: bool) -> Result<Study, Vec<ScenarioError>> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            vec![ScenarioError {
-                file: file.clone(),
-                line: None,
-                key: "(file)".into(),
-                message: format!("cannot read the study: {e}"),
-            }]
-        })?;
+        let (text, file) = crate::scenario::read_input(path, "study")?;
         let dir = path.parent().unwrap_or(Path::new("."));
         Study::from_str(&text, &file, dir, smoke)
     }

@@ -407,18 +407,28 @@ pub const MAP_NAMES: [&str; 5] = [
     "stress_yy",
 ];
 
+/// The text of the input file at `path` (a `what`: scenario, study) and its name, or the
+/// error naming it.
+pub(crate) fn read_input(
+    path: &std::path::Path,
+    what: &str,
+) -> Result<(String, String), Vec<ScenarioError>> {
+    let file = path.display().to_string();
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok((text, file)),
+        Err(e) => Err(vec![ScenarioError {
+            file,
+            line: None,
+            key: "(file)".into(),
+            message: format!("cannot read the {what}: {e}"),
+        }]),
+    }
+}
+
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn from_file(path: &std::path::Path) -> Result<Scenario, Vec<ScenarioError>> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            vec![ScenarioError {
-                file: file.clone(),
-                line: None,
-                key: "(file)".into(),
-                message: format!("cannot read the scenario: {e}"),
-            }]
-        })?;
+        let (text, file) = read_input(path, "scenario")?;
         Scenario::from_str(&text, &file)
     }
 
