@@ -584,6 +584,7 @@ struct Outputs {
     dir: std::path::PathBuf,
     vtk: bool,
     cluster_names: Vec<String>,
+    well_names: Vec<String>,
 }
 
 impl Outputs {
@@ -592,6 +593,7 @@ impl Outputs {
             dir: dir.to_path_buf(),
             vtk: s.vtk,
             cluster_names: s.clusters.iter().map(|c| c.name.clone()).collect(),
+            well_names: s.wells.iter().map(|w| w.name.clone()).collect(),
         }
     }
 
@@ -633,7 +635,7 @@ impl Outputs {
     }
 
     fn tables(&self, r: &ScenarioRun, records: &[Record]) -> Result<(), String> {
-        let ts = tables::timeseries_csv(records, &self.cluster_names)
+        let ts = tables::timeseries_csv(records, &self.cluster_names, &self.well_names)
             .map_err(|e| format!("timeseries.csv: {e}"))?;
         self.write("timeseries.csv", &ts)?;
         let profile = r.profiles();
@@ -673,18 +675,15 @@ impl Outputs {
         let clusters = r.cluster_states();
         let treatment = r.treatment();
         let p_final = r.wellbore_pressure();
+        let well_final = r.well_pressures();
         let wells: Vec<serde_json::Value> = s
             .wells
             .iter()
             .enumerate()
             .map(|(i, w)| {
-                let pumped_here = r
-                    .phases
-                    .get(r.phase)
-                    .is_some_and(|p| s.clusters[p.clusters[0]].well == i);
                 serde_json::json!({
                     "name": w.name,
-                    "final_pressure_pa": if pumped_here { p_final } else { s.pore_pressure },
+                    "final_pressure_pa": well_final[i],
                     "max_pressure_pa": r.max_pressure[i],
                 })
             })
@@ -765,6 +764,8 @@ impl Outputs {
             "stimulated_area_m2": treatment.stimulated_area_m2,
             "near_wellbore_tortuosity": treatment.near_wellbore_tortuosity,
             "longitudinal_length_m": treatment.longitudinal_length_m,
+            "branch_points": r.branch_points(),
+            "bedding_planes": r.bedding_summary(),
             "treatment": treatment.clusters,
         });
         if let (Some(m), serde_json::Value::Object(e)) = (summary.as_object_mut(), extra) {

@@ -21,7 +21,7 @@ use crate::flow::leakoff::{Leakoff, LeakoffProperties};
 use crate::mechanics::{spring_kinematics, FailureMode, MechModel, MechState, Solver, Stress};
 use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshError};
 use crate::output::maps::{MapData, MapSegment, MapTriangle};
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, Step};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -91,56 +91,107 @@ pub struct RunState {
     pub sim: SimState,
 }
 
-/// One phase of the pumping schedule: [start, end) with the clusters fed and the total
-/// rate (m³/s; zero in a shut-in).
+/// A group of clusters sharing one node of the flow network (one wellbore pressure):
+/// a step's clusters, fed at the step's rate while it pumps and at zero rate after.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Phase {
+pub struct Group {
     pub step: usize,
-    pub start: f64,
-    pub end: f64,
+    pub well: usize,
     pub clusters: Vec<usize>,
+    /// m³/s; zero in a shut-in and after the step.
     pub rate: f64,
 }
 
-/// The schedule as consecutive phases: each step's pumping, then its shut-in if any, then
-/// a shut-in of the last step's clusters up to the scenario's end time.
+/// One phase of the pumping schedule: the interval [start, end) between two consecutive
+/// events (a step starting, ending its pumping or its shut-in, the end time), with the
+/// cluster groups in the flow network: the steps pumping now first (in schedule order),
+/// then every step already started and no longer pumping, most recently pumped first, at
+/// zero rate. Earlier stages' fractures thus keep their fluid (less what leaks off), their
+/// pressure and their stress shadow while later stages pump. A cluster pumped in several
+/// steps belongs to the group of its latest.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Phase {
+    pub start: f64,
+    pub end: f64,
+    pub groups: Vec<Group>,
+}
+
+impl Phase {
+    /// Total rate pumped, m³/s.
+    pub fn rate(&self) -> f64 {
+        self.groups.iter().map(|g| g.rate).sum()
+    }
+
+    /// Index of the group that gives well `w`'s pressure: its step pumping now, or else
+    /// its last step.
+    pub fn well_group(&self, w: usize) -> Option<usize> {
+        self.groups.iter().position(|g| g.well == w)
+    }
+}
+
+/// The schedule as consecutive phases from 0 to the scenario's end time.
 pub fn phases(s: &Scenario) -> Vec<Phase> {
+    let tol = 1e-12 * s.end_time.max(1.0);
+    let mut events: Vec<f64> = vec![0.0, s.end_time];
+    for st in &s.schedule {
+        events.extend([
+            st.start,
+            st.start + st.duration,
+            st.start + st.duration + st.shut_in,
+        ]);
+    }
+    events.retain(|&t| t <= s.end_time + tol);
+    events.sort_by(f64::total_cmp);
+    events.dedup_by(|a, b| (*a - *b).abs() <= tol);
     let mut out = Vec::new();
-    let mut t = 0.0;
-    for (i, st) in s.schedule.iter().enumerate() {
-        out.push(Phase {
-            step: i,
-            start: t,
-            end: t + st.duration,
-            clusters: st.clusters.clone(),
-            rate: st.rate,
+    for w in events.windows(2) {
+        let (t0, t1) = (w[0], w[1].min(s.end_time));
+        if t1 - t0 <= tol {
+            continue;
+        }
+        let pumping = |st: &Step| st.start <= t0 + tol && t0 + tol < st.start + st.duration;
+        let mut groups: Vec<Group> = Vec::new();
+        let mut taken = BTreeSet::new();
+        let mut push = |i: usize, st: &Step, rate: f64, groups: &mut Vec<Group>| {
+            let clusters: Vec<usize> = st
+                .clusters
+                .iter()
+                .copied()
+                .filter(|&c| taken.insert(c))
+                .collect();
+            if !clusters.is_empty() {
+                groups.push(Group {
+                    step: i,
+                    well: st.well,
+                    clusters,
+                    rate,
+                });
+            }
+        };
+        for (i, st) in s.schedule.iter().enumerate() {
+            if pumping(st) {
+                push(i, st, st.rate, &mut groups);
+            }
+        }
+        let mut done: Vec<(usize, &Step)> = s
+            .schedule
+            .iter()
+            .enumerate()
+            .filter(|(_, st)| st.start <= t0 + tol && !pumping(st))
+            .collect();
+        done.sort_by(|a, b| {
+            (b.1.start + b.1.duration)
+                .total_cmp(&(a.1.start + a.1.duration))
+                .then(b.0.cmp(&a.0))
         });
-        t += st.duration;
-        if st.shut_in > 0.0 {
-            out.push(Phase {
-                step: i,
-                start: t,
-                end: t + st.shut_in,
-                clusters: st.clusters.clone(),
-                rate: 0.0,
-            });
-            t += st.shut_in;
+        for (i, st) in done {
+            push(i, st, 0.0, &mut groups);
         }
-    }
-    if let Some(last) = out.last().cloned() {
-        if s.end_time > t * (1.0 + 1e-12) {
-            out.push(Phase {
-                step: last.step,
-                start: t,
-                end: s.end_time,
-                clusters: last.clusters,
-                rate: 0.0,
-            });
-        }
-    }
-    out.retain(|p| p.start < s.end_time * (1.0 - 1e-12));
-    if let Some(p) = out.last_mut() {
-        p.end = p.end.min(s.end_time);
+        out.push(Phase {
+            start: t0,
+            end: t1,
+            groups,
+        });
     }
     out
 }
@@ -180,12 +231,15 @@ pub struct Record {
     pub cuts: usize,
     pub mass_balance_error: f64,
     pub clusters: Vec<ClusterState>,
+    /// Each well's pressure (`ScenarioRun::well_pressures`), Pa.
+    #[serde(default)]
+    pub well_pressures_pa: Vec<f64>,
 }
 
-/// What the stimulated network did to one natural fracture
-/// (`ScenarioRun::natural_fracture_outcomes`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct NaturalFractureOutcome {
+/// What the stimulated network did to one natural fracture or bedding plane
+/// (`ScenarioRun::natural_fracture_outcomes`, `ScenarioRun::bedding_plane_outcomes`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct PlaneOutcome {
     pub touched: bool,
     pub opened: bool,
     pub crossed: bool,
@@ -194,6 +248,11 @@ pub struct NaturalFractureOutcome {
     pub left: bool,
     #[serde(skip)]
     pub right: bool,
+    /// Where they reach it from each side: distance along the plane from its `from` end, m.
+    #[serde(skip)]
+    pub left_at: Vec<f64>,
+    #[serde(skip)]
+    pub right_at: Vec<f64>,
     /// Length of its own failed interfaces in the network, m.
     pub opened_length_m: f64,
     /// Of that, failed in tension and in shear, m (the rest were broken from the start).
@@ -205,9 +264,52 @@ pub struct NaturalFractureOutcome {
     pub leaked: f64,
 }
 
-impl NaturalFractureOutcome {
+/// How a fracture met a plane of weakness (Fig. 44 of the dissertation's section 6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Interaction {
+    /// Crossed it: the network is on both sides, at about the same place.
+    Penetration,
+    /// Turned into it: the plane opened, the network stays on the side it came from.
+    Diversion,
+    /// Stepped over: the network is on both sides, re-initiated farther along the plane
+    /// than it arrived, through an opened stretch of it.
+    Offset,
+    /// Stopped at it: touched from one side, hardly opened.
+    Arrest,
+}
+
+impl PlaneOutcome {
     pub fn arrested(&self) -> bool {
         self.touched && !self.opened && !self.crossed
+    }
+
+    /// The interaction, for a plane the network met, with `h` the element size: the plane
+    /// counts as opened when more than 2 h of it failed, and a crossing as an offset when
+    /// the nearest arrivals from the two sides are more than 2 h apart along it (and it
+    /// opened between them).
+    pub fn interaction(&self, h: f64) -> Option<Interaction> {
+        if !self.touched {
+            return None;
+        }
+        let opened = self.opened_length_m > 2.0 * h;
+        if self.crossed {
+            let gap = self
+                .left_at
+                .iter()
+                .flat_map(|a| self.right_at.iter().map(move |b| (a - b).abs()))
+                .fold(f64::INFINITY, f64::min);
+            return Some(if opened && gap > 2.0 * h {
+                Interaction::Offset
+            } else {
+                Interaction::Penetration
+            });
+        }
+        Some(if opened {
+            Interaction::Diversion
+        } else {
+            Interaction::Arrest
+        })
     }
 }
 
@@ -222,6 +324,39 @@ pub fn spread(values: impl Iterator<Item = f64>) -> f64 {
         return 0.0;
     }
     (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt() / mean
+}
+
+/// The bedding planes and the stimulated network (summary.json `bedding_planes`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct BeddingSummary {
+    /// Bedding planes in the domain, and those the network met.
+    pub count: usize,
+    pub met: usize,
+    /// Length of bedding-plane interfaces failed inside the stimulated network, m, and of
+    /// that in tension and in shear.
+    pub opened_length_m: f64,
+    pub tensile_length_m: f64,
+    pub shear_length_m: f64,
+    /// Vertical extent (along y) of the stimulated network, m.
+    pub fracture_height_m: f64,
+    /// Opened bedding-plane length over the fracture height (eq. 6.2).
+    pub opening_ratio: f64,
+    /// Fluid leaked through bedding planes (their opened faces and their intact parts
+    /// the network touched), m³.
+    pub leaked_volume_m3: f64,
+    /// How many of the planes met were crossed, turned into, stepped over and stopped at.
+    pub interactions: BTreeMap<&'static str, usize>,
+    /// Each plane met: its index (from the bottom of the domain), interaction, opened
+    /// length.
+    pub planes: Vec<BeddingPlaneMet>,
+}
+
+/// One bedding plane the stimulated network met.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BeddingPlaneMet {
+    pub index: usize,
+    pub interaction: Interaction,
+    pub opened_length_m: f64,
 }
 
 /// Treatment metrics of the stimulated network (the fractures connected to the clusters).
@@ -635,22 +770,36 @@ impl ScenarioRun {
         self.counters.cuts += rep.cuts;
         self.check_guards()?;
         let rec = self.record(&rep);
-        let well = self.scenario.clusters[self.phases[self.phase].clusters[0]].well;
-        self.max_pressure[well] = self.max_pressure[well].max(rec.wellbore_pressure_pa);
+        for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {
+            *m = m.max(p);
+        }
         Ok((rep, rec))
     }
 
     /// The rate in force, m³/s.
     pub fn rate(&self) -> f64 {
-        self.phases.get(self.phase).map_or(0.0, |p| p.rate)
+        self.phases.get(self.phase).map_or(0.0, Phase::rate)
     }
 
-    /// Wellbore pressure of the clusters in force, Pa.
+    /// Wellbore pressure of the clusters in force (the first step pumping now, or else the
+    /// last one pumped), Pa.
     pub fn wellbore_pressure(&self) -> f64 {
         if self.sim.input.sources.is_empty() {
             return self.scenario.pore_pressure;
         }
         self.sim.source_pressure(0)
+    }
+
+    /// Each well's pressure, Pa: that of its step pumping now, or else of its last step;
+    /// the pore pressure before its first step.
+    pub fn well_pressures(&self) -> Vec<f64> {
+        let phase = self.phases.get(self.phase);
+        (0..self.scenario.wells.len())
+            .map(|w| match phase.and_then(|p| p.well_group(w)) {
+                Some(g) if g < self.sim.input.sources.len() => self.sim.source_pressure(g),
+                _ => self.scenario.pore_pressure,
+            })
+            .collect()
     }
 
     fn record(&self, rep: &StepReport) -> Record {
@@ -674,6 +823,7 @@ impl ScenarioRun {
             cuts: rep.cuts,
             mass_balance_error: self.sim.balance_error(),
             clusters,
+            well_pressures_pa: self.well_pressures(),
         }
     }
 
@@ -962,7 +1112,6 @@ impl ScenarioRun {
             .find(|&p| on_boundary(p))
     }
 
-    /// Fracture length by failure mode (tensile, shear, initial flaw), m.
     /// What happened to each natural fracture, from the fractured interfaces connected to
     /// a cluster (the stimulated network):
     /// - `opened`: interfaces of the natural fracture itself failed (in tension or shear)
@@ -972,20 +1121,46 @@ impl ScenarioRun {
     /// - `untouched`: the network does not reach it.
     ///
     /// A fracture may be both opened and crossed.
-    pub fn natural_fracture_outcomes(&self) -> Vec<NaturalFractureOutcome> {
+    pub fn natural_fracture_outcomes(&self) -> Vec<PlaneOutcome> {
+        let planes: Vec<([f64; 2], [f64; 2])> = self
+            .scenario
+            .natural_fractures
+            .iter()
+            .map(|(a, b, _)| (*a, *b))
+            .collect();
+        self.plane_outcomes(&planes, |t| match t {
+            InterfaceTag::NaturalFracture(j) => Some(j as usize),
+            _ => None,
+        })
+    }
+
+    /// What the stimulated network did to each bedding plane (as
+    /// `natural_fracture_outcomes` for the natural fractures).
+    pub fn bedding_plane_outcomes(&self) -> Vec<PlaneOutcome> {
+        self.plane_outcomes(&self.scenario.bedding_planes, |t| match t {
+            InterfaceTag::BeddingPlane(j) => Some(j as usize),
+            _ => None,
+        })
+    }
+
+    /// The outcomes of `planes` (from, to), whose interfaces `index_of` picks out by tag.
+    fn plane_outcomes(
+        &self,
+        planes: &[([f64; 2], [f64; 2])],
+        index_of: impl Fn(InterfaceTag) -> Option<usize>,
+    ) -> Vec<PlaneOutcome> {
         let mesh = &self.sim.model.mesh;
         let mut network: BTreeSet<usize> = BTreeSet::new();
         for &v in &self.cluster_vertices {
             network.extend(self.component(v));
         }
-        let n = self.scenario.natural_fractures.len();
-        let mut out = vec![NaturalFractureOutcome::default(); n];
-        // The natural fractures whose chain passes through each vertex.
+        let mut out = vec![PlaneOutcome::default(); planes.len()];
+        // The planes whose chain passes through each vertex.
         let mut on: BTreeMap<u32, BTreeSet<usize>> = BTreeMap::new();
         for itf in &mesh.interfaces {
-            if let InterfaceTag::NaturalFracture(j) = itf.tag {
+            if let Some(j) = index_of(itf.tag) {
                 for v in itf.vertices {
-                    on.entry(v).or_default().insert(j as usize);
+                    on.entry(v).or_default().insert(j);
                 }
             }
         }
@@ -993,37 +1168,39 @@ impl ScenarioRun {
         let on_at = |v: u32| on.get(&v).unwrap_or(&none);
         for &k in &network {
             let itf = &mesh.interfaces[k];
-            match itf.tag {
-                InterfaceTag::NaturalFracture(j) => {
-                    let o = &mut out[j as usize];
-                    o.touched = true;
-                    if let Some(f) = &self.sim.state.failures[k] {
-                        o.opened_length_m += itf.length;
-                        match f.mode {
-                            FailureMode::Tensile => o.tensile_length_m += itf.length,
-                            FailureMode::Shear => o.shear_length_m += itf.length,
-                            FailureMode::Initial => {}
-                        }
+            if let Some(j) = index_of(itf.tag) {
+                let o = &mut out[j];
+                o.touched = true;
+                if let Some(f) = &self.sim.state.failures[k] {
+                    o.opened_length_m += itf.length;
+                    match f.mode {
+                        FailureMode::Tensile => o.tensile_length_m += itf.length,
+                        FailureMode::Shear => o.shear_length_m += itf.length,
+                        FailureMode::Initial => {}
                     }
                 }
-                _ => {
-                    // A network edge with one end on a natural fracture: which side of
-                    // its line the other end lies on.
-                    for e in 0..2 {
-                        let far = on_at(itf.vertices[1 - e]);
-                        for &j in on_at(itf.vertices[e]).iter().filter(|j| !far.contains(j)) {
-                            let (a, b, _) = &self.scenario.natural_fractures[j];
-                            let p = mesh.vertices[itf.vertices[1 - e] as usize];
-                            let side =
-                                (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
-                            let o = &mut out[j];
-                            o.touched = true;
-                            if side > 0.0 {
-                                o.left = true;
-                            } else if side < 0.0 {
-                                o.right = true;
-                            }
-                        }
+                continue;
+            }
+            // A network edge with one end on a plane: which side of its line the other
+            // end lies on, and where along it the edge arrives.
+            for e in 0..2 {
+                let far = on_at(itf.vertices[1 - e]);
+                for &j in on_at(itf.vertices[e]).iter().filter(|j| !far.contains(j)) {
+                    let (a, b) = planes[j];
+                    let p = mesh.vertices[itf.vertices[1 - e] as usize];
+                    let q = mesh.vertices[itf.vertices[e] as usize];
+                    let side = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+                    let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+                    let along =
+                        ((q[0] - a[0]) * (b[0] - a[0]) + (q[1] - a[1]) * (b[1] - a[1])) / len;
+                    let o = &mut out[j];
+                    o.touched = true;
+                    if side > 0.0 {
+                        o.left = true;
+                        o.left_at.push(along);
+                    } else if side < 0.0 {
+                        o.right = true;
+                        o.right_at.push(along);
                     }
                 }
             }
@@ -1033,8 +1210,8 @@ impl ScenarioRun {
             &self.sim.plane_leaked_by_interface,
         ];
         for (&k, v) in leaks.into_iter().flatten() {
-            if let InterfaceTag::NaturalFracture(j) = mesh.interfaces[k as usize].tag {
-                out[j as usize].leaked += v;
+            if let Some(j) = index_of(mesh.interfaces[k as usize].tag) {
+                out[j].leaked += v;
             }
         }
         for o in &mut out {
@@ -1120,6 +1297,68 @@ impl ScenarioRun {
         out
     }
 
+    /// The stimulated network's extent: (smallest x, y), (largest x, y) of its vertices,
+    /// m; `None` without a network.
+    pub fn network_extent(&self) -> Option<([f64; 2], [f64; 2])> {
+        let mesh = &self.sim.model.mesh;
+        let mut lo = [f64::INFINITY; 2];
+        let mut hi = [f64::NEG_INFINITY; 2];
+        for &v in &self.cluster_vertices {
+            for k in self.component(v) {
+                for &x in &mesh.interfaces[k].vertices {
+                    let p = mesh.vertices[x as usize];
+                    for d in 0..2 {
+                        lo[d] = lo[d].min(p[d]);
+                        hi[d] = hi[d].max(p[d]);
+                    }
+                }
+            }
+        }
+        (lo[0] <= hi[0]).then_some((lo, hi))
+    }
+
+    /// The bedding planes' outcomes summed up ([`BeddingSummary`]); the interactions use
+    /// the scenario's element size.
+    pub fn bedding_summary(&self) -> BeddingSummary {
+        let h = self.scenario.element_size;
+        let outcomes = self.bedding_plane_outcomes();
+        let mut out = BeddingSummary {
+            count: outcomes.len(),
+            fracture_height_m: self.network_extent().map_or(0.0, |(lo, hi)| hi[1] - lo[1]),
+            interactions: ["penetration", "diversion", "offset", "arrest"]
+                .into_iter()
+                .map(|k| (k, 0))
+                .collect(),
+            ..BeddingSummary::default()
+        };
+        for (index, o) in outcomes.iter().enumerate() {
+            out.opened_length_m += o.opened_length_m;
+            out.tensile_length_m += o.tensile_length_m;
+            out.shear_length_m += o.shear_length_m;
+            out.leaked_volume_m3 += o.leaked * self.scenario.thickness;
+            if let Some(i) = o.interaction(h) {
+                out.met += 1;
+                let key = match i {
+                    Interaction::Penetration => "penetration",
+                    Interaction::Diversion => "diversion",
+                    Interaction::Offset => "offset",
+                    Interaction::Arrest => "arrest",
+                };
+                *out.interactions.entry(key).or_default() += 1;
+                out.planes.push(BeddingPlaneMet {
+                    index,
+                    interaction: i,
+                    opened_length_m: o.opened_length_m,
+                });
+            }
+        }
+        if out.fracture_height_m > 0.0 {
+            out.opening_ratio = out.opened_length_m / out.fracture_height_m;
+        }
+        out
+    }
+
+    /// Fracture length by failure mode (tensile, shear, initial flaw), m.
     pub fn lengths_by_mode(&self) -> (f64, f64, f64) {
         let mesh = &self.sim.model.mesh;
         let mut out = (0.0, 0.0, 0.0);
@@ -1134,6 +1373,74 @@ impl ScenarioRun {
             }
         }
         out
+    }
+
+    /// Branch points of the fracture network: places where three or more fracture arms
+    /// meet. A vertex of the broken-interface graph is a junction when, inside the circle
+    /// of radius 2 h around it (h the mean length of its broken interfaces), the network
+    /// less the vertex falls into three or more pieces that each leave the circle: so a
+    /// zig-zag or a small loop of broken edges along one fracture is not a branch, and each
+    /// arm is at least 2 h long. Junctions closer than 4 h to one already counted are the
+    /// same branch point.
+    pub fn branch_points(&self) -> usize {
+        let mesh = &self.sim.model.mesh;
+        let by_vertex = self.fractured_by_vertex();
+        let xy = |v: u32| mesh.vertices[v as usize];
+        let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        let other = |k: usize, v: u32| {
+            let [a, b] = mesh.interfaces[k].vertices;
+            if a == v {
+                b
+            } else {
+                a
+            }
+        };
+        let mut junctions: Vec<([f64; 2], f64)> = Vec::new();
+        for (&v, ks) in &by_vertex {
+            if ks.len() < 3 {
+                continue;
+            }
+            let h = ks.iter().map(|&k| mesh.interfaces[k].length).sum::<f64>() / ks.len() as f64;
+            let (c, r) = (xy(v), 2.0 * h);
+            let mut seen = BTreeSet::from([v]);
+            let mut arms = 0;
+            for &k0 in ks {
+                let w0 = other(k0, v);
+                if dist(xy(w0), c) >= r {
+                    arms += 1;
+                    continue;
+                }
+                if !seen.insert(w0) {
+                    continue;
+                }
+                let mut leaves = false;
+                let mut stack = vec![w0];
+                while let Some(x) = stack.pop() {
+                    for &k in by_vertex.get(&x).map_or(&[][..], |e| e.as_slice()) {
+                        let y = other(k, x);
+                        if y == v {
+                            continue;
+                        }
+                        if dist(xy(y), c) >= r {
+                            leaves = true;
+                        } else if seen.insert(y) {
+                            stack.push(y);
+                        }
+                    }
+                }
+                arms += usize::from(leaves);
+            }
+            if arms >= 3 {
+                junctions.push((c, h));
+            }
+        }
+        let mut counted: Vec<[f64; 2]> = Vec::new();
+        for (c, h) in junctions {
+            if counted.iter().all(|&q| dist(q, c) >= 4.0 * h) {
+                counted.push(c);
+            }
+        }
+        counted.len()
     }
 
     /// Length of broken interfaces whose mean opening exceeds `w`, m; and the total.
@@ -1153,46 +1460,80 @@ impl ScenarioRun {
     }
 }
 
-/// The flow sources of a phase: its clusters as one group sharing one node, fed with the
-/// phase's rate per unit height.
-/// The injection sources of phase `i`: its own clusters first (one group, sharing the
-/// wellbore pressure, with the phase's rate), then the clusters of each earlier step not
-/// pumped now, a closed group per step at zero rate. An earlier stage's fractures keep
-/// their fluid (less what leaks off), their pressure and their stress shadow while later
-/// stages pump; without the closed groups they left the network, and their fluid with
-/// them. A cluster pumped in several earlier steps belongs to the latest.
+/// The injection sources of phase `i`: a node per cluster group, fed with its rate per
+/// unit height.
 fn sources_of(phases: &[Phase], i: usize, cluster_vertices: &[u32], thickness: f64) -> Vec<Source> {
-    let p = &phases[i];
-    let mut out = vec![Source {
-        vertices: p.clusters.iter().map(|&c| cluster_vertices[c]).collect(),
-        rate: p.rate / thickness,
-    }];
-    let mut taken: BTreeSet<usize> = p.clusters.iter().copied().collect();
-    let mut last_step = None;
-    for q in phases[..i].iter().rev() {
-        if Some(q.step) == last_step || q.step == p.step {
-            continue;
-        }
-        last_step = Some(q.step);
-        let closed: Vec<u32> = q
-            .clusters
-            .iter()
-            .filter(|&&c| taken.insert(c))
-            .map(|&c| cluster_vertices[c])
-            .collect();
-        if !closed.is_empty() {
-            out.push(Source {
-                vertices: closed,
-                rate: 0.0,
-            });
-        }
-    }
-    out
+    phases[i]
+        .groups
+        .iter()
+        .map(|g| Source {
+            vertices: g.clusters.iter().map(|&c| cluster_vertices[c]).collect(),
+            rate: g.rate / thickness,
+        })
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Phases of a two-well schedule: both wells' stage 1 pump together, then both stage
+    /// 2, with the stage-1 groups closed at zero rate (the later-ending step first); a
+    /// shut-in and a gap before the end time keep every started group, most recent first.
+    #[test]
+    fn phases_of_concurrent_steps_on_two_wells() {
+        let text = include_str!("../../../scenarios/two_wells.toml");
+        let s = Scenario::from_str(text, "two_wells.toml").unwrap();
+        let ph = phases(&s);
+        let view = |p: &Phase| -> Vec<(usize, Vec<usize>, f64)> {
+            p.groups
+                .iter()
+                .map(|g| (g.step, g.clusters.clone(), g.rate))
+                .collect()
+        };
+        assert_eq!(ph.len(), 2);
+        assert_eq!(
+            (ph[0].start, ph[0].end, ph[1].start, ph[1].end),
+            (0.0, 12.0, 12.0, 24.0)
+        );
+        assert_eq!(
+            view(&ph[0]),
+            vec![(0, vec![0, 2], 0.16), (1, vec![4], 0.08)]
+        );
+        assert_eq!(
+            view(&ph[1]),
+            vec![
+                (2, vec![1], 0.08),
+                (3, vec![3, 5], 0.16),
+                (1, vec![4], 0.0),
+                (0, vec![0, 2], 0.0)
+            ]
+        );
+        assert!((ph[1].rate() - 0.24).abs() < 1e-15);
+        assert_eq!(
+            (ph[1].well_group(0), ph[1].well_group(1)),
+            (Some(0), Some(1))
+        );
+        // W2's stage 2 shut in for 4 s, then nothing pumps until a 30 s end.
+        let text = text.replacen(
+            "clusters = [\"B1\", \"B3\"]",
+            "clusters = [\"B1\", \"B3\"]\nshut_in = \"4 s\"",
+            1,
+        ) + "\n";
+        let mut s = Scenario::from_str(&text, "t.toml").unwrap();
+        s.end_time = 30.0;
+        let ph = phases(&s);
+        let bounds: Vec<(f64, f64)> = ph.iter().map(|p| (p.start, p.end)).collect();
+        assert_eq!(
+            bounds,
+            vec![(0.0, 12.0), (12.0, 24.0), (24.0, 28.0), (28.0, 30.0)]
+        );
+        for p in &ph[2..] {
+            assert_eq!(p.rate(), 0.0);
+            assert_eq!(p.groups[0].step, 3, "the most recent step first");
+            assert_eq!(p.groups.len(), 4);
+        }
+    }
 
     /// The convex hull's area of a square with interior points is the square's; of a
     /// triangle, half the base times the height; of collinear points, zero.
@@ -1211,6 +1552,218 @@ mod tests {
         assert_eq!(convex_hull_area(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]), 0.0);
         assert!((line_angle([1.0, 0.0], [-1.0, 1.0]) - 45.0).abs() < 1e-12);
         assert!((line_angle([0.0, 1.0], [0.0, -3.0])).abs() < 1e-12);
+    }
+
+    /// Breaks (in tension) exactly the interfaces along `segments`, each drawn as the
+    /// shortest path of mesh edges between the vertices nearest its ends (so it zig-zags
+    /// unless it follows a constraint); every other interface is made intact.
+    fn draw_network(r: &mut ScenarioRun, segments: &[([f64; 2], [f64; 2])]) {
+        use crate::mechanics::Failure;
+        let mesh = r.sim.model.mesh.clone();
+        let nearest = |p: [f64; 2]| -> u32 {
+            (0..mesh.vertices.len() as u32)
+                .min_by(|&a, &b| {
+                    let d = |v: u32| {
+                        let q = mesh.vertices[v as usize];
+                        (q[0] - p[0]).hypot(q[1] - p[1])
+                    };
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap()
+        };
+        let mut adj: BTreeMap<u32, Vec<(u32, usize)>> = BTreeMap::new();
+        for (k, itf) in mesh.interfaces.iter().enumerate() {
+            let [a, b] = itf.vertices;
+            adj.entry(a).or_default().push((b, k));
+            adj.entry(b).or_default().push((a, k));
+        }
+        // Dijkstra over edge lengths: the interfaces of the shortest path a → b.
+        let path = |a: u32, b: u32| -> Vec<usize> {
+            let mut best: BTreeMap<u32, (f64, usize)> = BTreeMap::from([(a, (0.0, usize::MAX))]);
+            let mut heap = std::collections::BinaryHeap::new();
+            heap.push((std::cmp::Reverse(0u64), a));
+            while let Some((std::cmp::Reverse(dk), x)) = heap.pop() {
+                let dx = f64::from_bits(dk);
+                if x == b {
+                    break;
+                }
+                if dx > best[&x].0 {
+                    continue;
+                }
+                for &(y, k) in &adj[&x] {
+                    let dy = dx + mesh.interfaces[k].length;
+                    if best.get(&y).is_none_or(|&(d, _)| dy < d) {
+                        best.insert(y, (dy, k));
+                        heap.push((std::cmp::Reverse(dy.to_bits()), y));
+                    }
+                }
+            }
+            let mut out = Vec::new();
+            let mut x = b;
+            while x != a {
+                let k = best[&x].1;
+                out.push(k);
+                let [p, q] = mesh.interfaces[k].vertices;
+                x = if p == x { q } else { p };
+            }
+            out
+        };
+        r.sim.state.failures.iter_mut().for_each(|f| *f = None);
+        for &(p, q) in segments {
+            for k in path(nearest(p), nearest(q)) {
+                r.sim.state.failures[k] = Some(Failure {
+                    mode: FailureMode::Tensile,
+                    time: 0.0,
+                });
+            }
+        }
+    }
+
+    /// Branch points of drawn networks of broken edges on the smoke mesh (paths are
+    /// shortest mesh-edge paths, so they zig-zag): one fracture has none; a T has one; a
+    /// cross (four arms at one vertex) still one; a second T far away makes two.
+    #[test]
+    fn branch_points_count_where_three_arms_meet() {
+        let s = Scenario::from_str(include_str!("../../../scenarios/smoke.toml"), "smoke.toml")
+            .unwrap();
+        let mut r = ScenarioRun::new(&s).unwrap();
+        let draw = |r: &mut ScenarioRun, segments: &[([f64; 2], [f64; 2])]| {
+            draw_network(r, segments);
+            r.branch_points()
+        };
+        let m = [20.0, 20.0];
+        let line = [([12.0, 20.0], m), (m, [28.0, 20.0])];
+        assert_eq!(draw(&mut r, &line), 0);
+        let t = [line[0], line[1], (m, [20.0, 28.0])];
+        assert_eq!(draw(&mut r, &t), 1);
+        let cross = [t[0], t[1], t[2], (m, [20.0, 12.0])];
+        assert_eq!(draw(&mut r, &cross), 1);
+        let n = [8.0, 31.0];
+        let two = [
+            t[0],
+            t[1],
+            t[2],
+            ([1.0, 31.0], n),
+            (n, [15.0, 31.0]),
+            (n, [8.0, 38.0]),
+        ];
+        assert_eq!(draw(&mut r, &two), 2);
+    }
+
+    /// The four interactions of a fracture with bedding planes, on a network drawn by
+    /// hand across horizontal planes 5 m apart (y = 2.5, 7.5, …) around the cluster at
+    /// (20, 20), element size 2 m (so "opened" means more than 4 m of a plane): upwards it
+    /// crosses y = 22.5 (penetration), then turns 5 m along y = 27.5 (diversion);
+    /// downwards it runs 5 m along y = 17.5 and re-initiates below (offset), then stops
+    /// at y = 12.5 (arrest). Height 15 m, opened 10 m: opening ratio 2/3 (within the
+    /// vertices' distance from the drawn points, 0.25 m in the 0.5 m refinement).
+    #[test]
+    fn bedding_plane_interactions_on_a_network_made_by_hand() {
+        let smoke = include_str!("../../../scenarios/smoke.toml");
+        let text = smoke.to_string()
+            + "\n[bedding_planes]\nspacing = 5.0\ndip = 0.0\noffset = 2.5\ntensile_strength = \"0.3 MPa\"\n\
+               cohesion = \"1 MPa\"\nfriction_angle = 30.0\npermeability = \"1e-3 um2\"\nporosity = 0.1\n";
+        let s = Scenario::from_str(&text, "bp.toml").unwrap();
+        assert_eq!(s.bedding_planes.len(), 8);
+        let mut r = ScenarioRun::new(&s).unwrap();
+        let c = [20.0, 20.0];
+        draw_network(
+            &mut r,
+            &[
+                (c, [20.0, 25.5]),
+                ([20.0, 25.5], [20.0, 27.5]),
+                ([20.0, 27.5], [25.0, 27.5]),
+                (c, [20.0, 17.5]),
+                ([20.0, 17.5], [15.0, 17.5]),
+                ([15.0, 17.5], [15.0, 12.5]),
+            ],
+        );
+        let b = r.bedding_summary();
+        let modes: Vec<(usize, Interaction)> =
+            b.planes.iter().map(|p| (p.index, p.interaction)).collect();
+        assert_eq!(
+            modes,
+            vec![
+                (2, Interaction::Arrest),
+                (3, Interaction::Offset),
+                (4, Interaction::Penetration),
+                (5, Interaction::Diversion),
+            ]
+        );
+        assert_eq!((b.count, b.met), (8, 4));
+        assert!(
+            b.interactions.values().all(|&n| n == 1),
+            "{:?}",
+            b.interactions
+        );
+        assert!(
+            (b.opened_length_m - 10.0).abs() < 0.5,
+            "{}",
+            b.opened_length_m
+        );
+        assert!(
+            (b.fracture_height_m - 15.0).abs() < 0.5,
+            "{}",
+            b.fracture_height_m
+        );
+        assert!(
+            (b.opening_ratio - 2.0 / 3.0).abs() < 0.05,
+            "{}",
+            b.opening_ratio
+        );
+    }
+
+    /// Two wells pumped at the same time at different rates (2:1) are two sources: each
+    /// well has its own pressure above closure, the balance holds at every step, and each
+    /// well's cluster holds its own well's volume: its content (stored plus leaked,
+    /// `ClusterState::volume_m3`) within `TOL` of rate × time. The content is taken from
+    /// the mechanical openings and includes pore fluid drawn in at the tips; in this case
+    /// the drawn and joined fluid came to a third of the pumped volume, and the contents
+    /// measured +17 % and +4 %. The tolerance still tells the two rates apart: swapped or
+    /// shared between the wells, a content would be off by a factor near 2.
+    #[test]
+    fn two_wells_pumped_at_once_take_their_own_rates() {
+        const TOL: f64 = 0.25;
+        let smoke = include_str!("../../../scenarios/smoke.toml");
+        let text = smoke
+            .replace(
+                "[[wells]]\nname = \"W1\"\npath = [[0.0, 20.0], [40.0, 20.0]]\nclusters = [{ name = \"C1\", at = [20.0, 20.0] }]",
+                "[[wells]]\nname = \"W1\"\npath = [[0.0, 20.0], [40.0, 20.0]]\nclusters = [{ name = \"C1\", at = [14.0, 20.0] }]\n\n\
+                 [[wells]]\nname = \"W2\"\npath = [[0.0, 26.0], [40.0, 26.0]]\nclusters = [{ name = \"D1\", at = [26.0, 26.0] }]",
+            )
+            .replace(
+                "refine = [{ center = [20, 20], radius = 10, element_size = 0.5 }]",
+                "refine = [{ center = [20, 20], radius = 12, element_size = 0.5 }]",
+            )
+            .replace(
+                "duration = \"0.5 s\"",
+                "duration = \"0.5 s\"\n\n[[schedule]]\nclusters = [\"D1\"]\nrate = \"0.005 m3/s\"\nduration = \"0.5 s\"\nstart = \"0 s\"",
+            );
+        assert!(
+            text.contains("start = \"0 s\"") && text.contains("D1"),
+            "{text}"
+        );
+        let s = Scenario::from_str(&text, "two_wells.toml").unwrap();
+        let mut r = ScenarioRun::new(&s).unwrap();
+        assert_eq!(r.sim.input.sources.len(), 2);
+        while !r.finished() {
+            r.step().unwrap();
+            assert!(r.sim.balance_error() <= 1e-6);
+            let p = r.well_pressures();
+            assert!(p.iter().all(|&p| p > s.sxx), "{p:?}");
+        }
+        let c = r.cluster_states();
+        let p = r.well_pressures();
+        for (cs, q) in c.iter().zip([0.01, 0.005]) {
+            let pumped = q * 0.5;
+            assert!(
+                (cs.volume_m3 - pumped).abs() <= TOL * pumped,
+                "{} holds {:e} m³ of the {pumped:e} m³ its well pumped",
+                cs.name,
+                cs.volume_m3
+            );
+        }
+        assert!((p[0] - p[1]).abs() > 1e3, "{p:?}");
     }
 
     /// Sequential staging: while the second step pumps C2, the first step's fracture (C1,

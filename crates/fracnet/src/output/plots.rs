@@ -495,20 +495,37 @@ pub fn history_charts(s: &Scenario, records: &[Record]) -> Vec<(&'static str, Ch
             title: title("Wellbore pressure"),
             x_label: "time, s".into(),
             y_label: "wellbore pressure, MPa".into(),
-            series: vec![
-                computed(records, |r| r.wellbore_pressure_pa * 1e-6),
-                Series {
+            series: well_pressure_series(records, s)
+                .into_iter()
+                .chain([Series {
                     label: "smallest far-field compression (closure)".into(),
                     points: vec![(0.0, closure), (end, closure)],
                     line: Line::Reference,
-                },
-            ],
+                }])
+                .collect(),
             legend: Corner::LowerRight,
             axes: Axes::LinearTight,
         },
     ));
     charts.push(("nolte_smith.png", nolte_smith(records, &title)));
     charts
+}
+
+/// The wellbore pressure, MPa: one computed line, or with several wells one per well
+/// (named after it) when the records carry each well's pressure.
+fn well_pressure_series(records: &[Record], s: &Scenario) -> Vec<Series> {
+    let n = s.wells.len();
+    if n < 2 || records.iter().any(|r| r.well_pressures_pa.len() != n) {
+        return vec![computed(records, |r| r.wellbore_pressure_pa * 1e-6)];
+    }
+    s.wells
+        .iter()
+        .enumerate()
+        .map(|(i, w)| Series {
+            label: format!("{} (fracnet)", w.name),
+            ..computed(records, |r| r.well_pressures_pa[i] * 1e-6)
+        })
+        .collect()
 }
 
 /// The run's values of one quantity against time, as the computed series.

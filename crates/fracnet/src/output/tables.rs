@@ -37,11 +37,19 @@ pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
         .iter()
         .map(|c| col(c))
         .collect::<Result<_, _>>()?;
+    // Per-well pressures (written with more than one well), in the wells' order.
+    let wells: Vec<usize> = header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| h.ends_with("_pressure_pa") && !COLUMNS.contains(h))
+        .map(|(c, _)| c)
+        .collect();
     let mut out = Vec::new();
     for (i, row) in rd.records().enumerate() {
         let row = row.map_err(|e| format!("row {}: {e}", i + 2))?;
         let v: Vec<f64> = cols
             .iter()
+            .chain(&wells)
             .map(|&c| {
                 row.get(c)
                     .and_then(|x| x.parse::<f64>().ok())
@@ -57,6 +65,7 @@ pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
             net_pressure_pa: v[5],
             half_length_m: v[6],
             wellbore_width_m: v[7],
+            well_pressures_pa: v[8..].to_vec(),
             ..Record::default()
         });
     }
@@ -64,14 +73,23 @@ pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
 }
 
 /// timeseries.csv: the contract's columns, then the solver's counters, then per cluster
-/// `<name>_half_length_m`, `<name>_max_width_m`, `<name>_volume_m3`.
-pub fn timeseries_csv(records: &[Record], clusters: &[String]) -> csv::Result<Vec<u8>> {
+/// `<name>_half_length_m`, `<name>_max_width_m`, `<name>_volume_m3`, then, with more than
+/// one well, per well `<name>_pressure_pa`.
+pub fn timeseries_csv(
+    records: &[Record],
+    clusters: &[String],
+    wells: &[String],
+) -> csv::Result<Vec<u8>> {
+    let wells = if wells.len() > 1 { wells } else { &[] };
     let mut w = csv::Writer::from_writer(Vec::new());
     let mut header: Vec<String> = COLUMNS.iter().map(|s| s.to_string()).collect();
     for c in clusters {
         for q in ["half_length_m", "max_width_m", "volume_m3"] {
             header.push(format!("{c}_{q}"));
         }
+    }
+    for wl in wells {
+        header.push(format!("{wl}_pressure_pa"));
     }
     w.write_record(&header)?;
     for r in records {
@@ -96,6 +114,10 @@ pub fn timeseries_csv(records: &[Record], clusters: &[String]) -> csv::Result<Ve
             row.push(format!("{}", c.half_length_m));
             row.push(format!("{:e}", c.max_width_m));
             row.push(format!("{:e}", c.volume_m3));
+        }
+        for i in 0..wells.len() {
+            let p = r.well_pressures_pa.get(i).copied().unwrap_or(f64::NAN);
+            row.push(format!("{p}"));
         }
         w.write_record(&row)?;
     }
@@ -165,13 +187,19 @@ mod tests {
                     net_pressure_pa: 2e6 / t,
                     half_length_m: 3.0 * t,
                     wellbore_width_m: 1e-3 * t,
+                    well_pressures_pa: vec![4.1e7 + t, 3.9e7 - t],
                     ..Record::default()
                 }
             })
             .collect();
-        let csv = timeseries_csv(&records, &[]).unwrap();
+        let wells = ["W1".to_string(), "W2".to_string()];
+        let csv = timeseries_csv(&records, &[], &wells).unwrap();
         let back = read_timeseries(std::str::from_utf8(&csv).unwrap()).unwrap();
         assert_eq!(back, records);
+        // With one well, no per-well columns: its pressure is wellbore_pressure_pa.
+        let one = timeseries_csv(&records, &[], &wells[..1]).unwrap();
+        let back = read_timeseries(std::str::from_utf8(&one).unwrap()).unwrap();
+        assert!(back.iter().all(|r| r.well_pressures_pa.is_empty()));
         assert!(read_timeseries("time_s\n1\n")
             .unwrap_err()
             .contains("no column"));

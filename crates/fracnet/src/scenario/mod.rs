@@ -243,6 +243,7 @@ struct RawStep {
     duration: Option<Quantity>,
     volume: Option<Quantity>,
     shut_in: Option<Quantity>,
+    start: Option<Quantity>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize, Default)]
@@ -317,8 +318,13 @@ pub struct Well {
 /// A pumping step.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Step {
-    /// Cluster indices pumped together.
+    /// Cluster indices pumped together (all on one well).
     pub clusters: Vec<usize>,
+    /// The well the clusters are on.
+    pub well: usize,
+    /// When pumping starts, s: the `start` key, or else the end of the previous step
+    /// (with its shut-in).
+    pub start: f64,
     /// Total rate, m³/s.
     pub rate: f64,
     /// Pumping time, s.
@@ -695,6 +701,43 @@ impl Resolver<'_> {
         v
     }
 
+    /// `rock.elasticity` in Pa (`moduli_in_pa`) with the anisotropy axes following the
+    /// laminae: a transversely isotropic rock without its own `dip` takes the bedding
+    /// planes' dip, and one whose `dip` differs from theirs is refused.
+    fn laminae_dip(&mut self, v: &toml::Value, bedding_dip: Option<f64>) -> toml::Value {
+        let mut v = self.moduli_in_pa(v);
+        let Some(t) = v.as_table_mut() else {
+            return v;
+        };
+        if t.get("kind").and_then(|k| k.as_str()) != Some("transversely_isotropic") {
+            return v;
+        }
+        let own = t
+            .get("dip")
+            .and_then(|d| d.as_float().or(d.as_integer().map(|i| i as f64)));
+        match (own, bedding_dip) {
+            (None, Some(b)) => {
+                t.insert("dip".into(), toml::Value::Float(b));
+            }
+            (None, None) => self.err(
+                "rock.elasticity.dip",
+                "a transversely isotropic rock needs the direction of its bedding: give \
+                 `dip` (degrees from +x), or a [bedding_planes] set whose dip it then takes"
+                    .into(),
+            ),
+            (Some(d), Some(b)) if (d - b).abs() > 1e-9 => self.err(
+                "rock.elasticity.dip",
+                format!(
+                    "the rock's bedding dips {d}° but the bedding planes dip {b}°: in laminated \
+                     rock the anisotropy follows the laminae; drop `dip` here to take the \
+                     bedding planes' {b}°"
+                ),
+            ),
+            _ => {}
+        }
+        v
+    }
+
     /// One `[[dfn_sets]]` entry, checked, in SI units, with its interface properties.
     fn dfn_set(
         &mut self,
@@ -987,7 +1030,10 @@ impl Resolver<'_> {
         );
         let rock = &raw.rock;
         let elasticity = match (&rock.elasticity, &rock.youngs_modulus, rock.poisson_ratio) {
-            (Some(v), None, None) => match self.moduli_in_pa(v).try_into::<Elasticity>() {
+            (Some(v), None, None) => match self
+                .laminae_dip(v, raw.bedding_planes.as_ref().map(|b| b.dip))
+                .try_into::<Elasticity>()
+            {
                 Ok(e) => e,
                 Err(e) => {
                     self.err(
@@ -1079,7 +1125,7 @@ impl Resolver<'_> {
                     D::Length,
                     R::Positive,
                 );
-                let dip = self.num("bedding_planes.dip", bp.dip, R::Dip);
+                let dip = self.num("bedding_planes.dip", bp.dip, R::BeddingDip);
                 let props = self.interface("bedding_planes", &bp.properties, &matrix);
                 let segs = if spacing.is_finite()
                     && dip.is_finite()
@@ -1189,12 +1235,16 @@ impl Resolver<'_> {
                 path: well.path.clone(),
             });
         }
-        let mut schedule = Vec::new();
+        let mut schedule: Vec<Step> = Vec::new();
         for (i, step) in raw.schedule.iter().enumerate() {
             let p = format!("schedule[{i}]");
-            let mut idx = Vec::new();
+            let mut idx: Vec<usize> = Vec::new();
             for name in &step.clusters {
                 match clusters.iter().position(|c| &c.name == name) {
+                    Some(k) if idx.contains(&k) => self.err(
+                        &format!("{p}.clusters"),
+                        format!("cluster '{name}' is listed twice in one step"),
+                    ),
                     Some(k) => idx.push(k),
                     None => {
                         let known: Vec<&str> = clusters.iter().map(|c| c.name.as_str()).collect();
@@ -1209,6 +1259,19 @@ impl Resolver<'_> {
                 self.err(
                     &format!("{p}.clusters"),
                     "a step must pump at least one cluster".into(),
+                );
+            }
+            let well = idx.first().map_or(0, |&k| clusters[k].well);
+            if let Some(&k) = idx.iter().find(|&&k| clusters[k].well != well) {
+                let (a, b) = (&clusters[idx[0]], &clusters[k]);
+                self.err(
+                    &format!("{p}.clusters"),
+                    format!(
+                        "'{}' is on well {} and '{}' on well {}: a step pumps the clusters \
+                         of one well; give each well its own step (with the same `start` to \
+                         pump them at the same time)",
+                        a.name, wells[a.well].name, b.name, wells[b.well].name
+                    ),
                 );
             }
             let rate = self.q(&format!("{p}.rate"), &step.rate, D::Rate, R::Positive);
@@ -1227,14 +1290,67 @@ impl Resolver<'_> {
                 Some(q) => self.q(&format!("{p}.shut_in"), q, D::Time, R::NonNegative),
                 None => 0.0,
             };
-            schedule.push(Step {
+            let start = match &step.start {
+                Some(q) => self.q(&format!("{p}.start"), q, D::Time, R::NonNegative),
+                None => schedule
+                    .last()
+                    .map_or(0.0, |s| s.start + s.duration + s.shut_in),
+            };
+            if i == 0 && start != 0.0 && start.is_finite() {
+                self.err(
+                    &format!("{p}.start"),
+                    format!("the first step must start at 0 s, not {start} s"),
+                );
+            }
+            let this = Step {
                 clusters: idx,
+                well,
+                start,
                 rate,
                 duration,
                 shut_in,
-            });
+            };
+            // Steps on one well follow one another: none may start before an earlier one
+            // (with its shut-in) is over.
+            for (j, other) in schedule.iter().enumerate() {
+                let (a0, a1) = (other.start, other.start + other.duration + other.shut_in);
+                let (b0, b1) = (this.start, this.start + this.duration + this.shut_in);
+                let tol = 1e-9 * a1.abs().max(b1.abs()).max(1.0);
+                if !(a0 < b1 - tol && b0 < a1 - tol) {
+                    continue;
+                }
+                let at = if step.start.is_some() {
+                    format!("{p}.start")
+                } else {
+                    format!("{p}.clusters")
+                };
+                if let Some(&c) = this.clusters.iter().find(|c| other.clusters.contains(c)) {
+                    self.err(
+                        &at,
+                        format!(
+                            "cluster '{}' would be pumped by schedule[{j}] ({a0} to {a1} s) \
+                             and by this step ({b0} to {b1} s) at once",
+                            clusters[c].name
+                        ),
+                    );
+                } else if other.well == this.well {
+                    self.err(
+                        &at,
+                        format!(
+                            "this step ({b0} to {b1} s) overlaps schedule[{j}] ({a0} to {a1} \
+                             s, with its shut-in) on well {}: steps on one well follow one \
+                             another; start this one at {a1} s or later",
+                            wells[this.well].name
+                        ),
+                    );
+                }
+            }
+            schedule.push(this);
         }
-        let pumped: f64 = schedule.iter().map(|s| s.duration + s.shut_in).sum();
+        let pumped: f64 = schedule
+            .iter()
+            .map(|s| s.start + s.duration + s.shut_in)
+            .fold(0.0, f64::max);
         let end_time = match &sim.end_time {
             Some(q) => self.q("simulation.end_time", q, D::Time, R::Positive),
             None => pumped,
@@ -1442,6 +1558,7 @@ enum Range {
     OpenUnit,
     Angle,
     Dip,
+    BeddingDip,
     Relaxation,
 }
 
@@ -1457,6 +1574,7 @@ impl Range {
             Range::OpenUnit => v > 0.0 && v < 1.0,
             Range::Angle => (0.0..90.0).contains(&v),
             Range::Dip => (-180.0..=180.0).contains(&v),
+            Range::BeddingDip => (-90.0..=90.0).contains(&v),
             Range::Relaxation => v > 0.0 && v <= 0.5,
         };
         if ok {
@@ -1472,6 +1590,7 @@ impl Range {
                 Range::OpenUnit => "must lie in (0, 1)",
                 Range::Angle => "an angle in degrees in [0, 90)",
                 Range::Dip => "an angle in degrees in [−180, 180]",
+                Range::BeddingDip => "a dip in degrees from +x in [−90, 90]",
                 Range::Relaxation => "the relaxation ε must lie in (0, 0.5]",
             })
         }
@@ -1525,6 +1644,45 @@ mod tests {
         );
     }
 
+    /// In laminated rock the anisotropy follows the laminae: a transversely isotropic rock
+    /// without `dip` takes the bedding planes' dip; without either it is refused, as is a
+    /// `dip` that differs from the bedding planes' or a bedding dip outside [−90, 90].
+    #[test]
+    fn anisotropy_axes_follow_the_bedding_dip() {
+        let ti = |dip: &str| {
+            DEFAULT_SCENARIO.replace(
+                "youngs_modulus = \"50.33 GPa\"\npoisson_ratio = 0.2",
+                &format!(
+                    "elasticity = {{ kind = \"transversely_isotropic\", e_h = \"40 GPa\", e_v = \"32 GPa\", nu_h = 0.25, nu_v = 0.2{dip} }}"
+                ),
+            )
+        };
+        let bedding = |dip: f64| {
+            format!(
+                "\n[bedding_planes]\nspacing = 20.0\ndip = {dip}\ntensile_strength = \"0.3 MPa\"\ncohesion = \"1 MPa\"\nfriction_angle = 30.0\npermeability = \"1e-3 um2\"\nporosity = 0.1\n"
+            )
+        };
+        let s = Scenario::from_str(&(ti("") + &bedding(15.0)), "t.toml").unwrap();
+        let Elasticity::TransverselyIsotropic { dip, .. } = s.elasticity else {
+            panic!("{:?}", s.elasticity)
+        };
+        assert_eq!(dip, 15.0);
+        let key_of = |text: String| {
+            let e = Scenario::from_str(&text, "t.toml").unwrap_err();
+            (e[0].key.clone(), e[0].message.clone())
+        };
+        let (key, msg) = key_of(ti(""));
+        assert_eq!(key, "rock.elasticity.dip");
+        assert!(msg.contains("[bedding_planes]"), "{msg}");
+        let (key, msg) = key_of(ti(", dip = 30.0") + &bedding(15.0));
+        assert_eq!(key, "rock.elasticity.dip");
+        assert!(msg.contains("15"), "{msg}");
+        assert!(Scenario::from_str(&(ti(", dip = 15.0") + &bedding(15.0)), "t.toml").is_ok());
+        let (key, msg) = key_of(ti("") + &bedding(95.0));
+        assert_eq!(key, "bedding_planes.dip");
+        assert!(msg.contains("[−90, 90]"), "{msg}");
+    }
+
     /// The residual friction angle: a fracture setting neither angle takes both from
     /// `[natural_fracture_properties]`; one setting only its friction angle has that as
     /// its residual angle.
@@ -1558,6 +1716,60 @@ friction_angle = 35.0
             })
             .collect();
         assert_eq!(angles, vec![(30.0, 20.0), (35.0, 35.0)]);
+    }
+
+    /// Steps on two wells may pump at the same time (`start`); steps on one well may not
+    /// overlap, a cluster may not be pumped by two steps at once and a step may not mix
+    /// wells: each refused at its key with what would be right.
+    #[test]
+    fn concurrent_steps_need_separate_wells() {
+        const TWO: &str = include_str!("../../../../scenarios/two_wells.toml");
+        let s = Scenario::from_str(TWO, "two_wells.toml").unwrap();
+        let starts: Vec<(usize, f64)> = s.schedule.iter().map(|st| (st.well, st.start)).collect();
+        assert_eq!(starts, vec![(0, 0.0), (1, 0.0), (0, 12.0), (1, 12.0)]);
+        assert!((s.end_time - 24.0).abs() < 1e-12);
+        let refused = |from: &str, to: &str| {
+            let text = TWO.replacen(from, to, 1);
+            assert_ne!(text, TWO, "{from}");
+            let e = Scenario::from_str(&text, "t.toml").unwrap_err();
+            assert!(e.len() <= 2, "{e:?}");
+            e.into_iter().next().unwrap()
+        };
+        // Stage 2 on W1 starting at 6 s overlaps stage 1 on W1 (0 to 12 s).
+        let e = refused(
+            "clusters = [\"A2\"]\nrate = \"0.08 m3/s\"\nduration = \"12 s\"\nstart = \"12 s\"",
+            "clusters = [\"A2\"]\nrate = \"0.08 m3/s\"\nduration = \"12 s\"\nstart = \"6 s\"",
+        );
+        assert_eq!(e.key, "schedule[2].start");
+        assert!(
+            e.message.contains("overlaps schedule[0]") && e.message.contains("12 s or later"),
+            "{}",
+            e.message
+        );
+        assert!(e.line.is_some());
+        // The same cluster in two steps at once.
+        let e = refused(
+            "clusters = [\"B2\"]\nrate = \"0.08 m3/s\"\nduration = \"12 s\"\nstart = \"0 s\"",
+            "clusters = [\"A1\"]\nrate = \"0.08 m3/s\"\nduration = \"12 s\"\nstart = \"0 s\"",
+        );
+        assert_eq!(e.key, "schedule[1].start");
+        assert!(
+            e.message
+                .contains("cluster 'A1' would be pumped by schedule[0]"),
+            "{}",
+            e.message
+        );
+        // One step across both wells.
+        let e = refused("clusters = [\"A1\", \"A3\"]", "clusters = [\"A1\", \"B3\"]");
+        assert!(e.message.contains("its own step"), "{}", e.message);
+        // A cluster twice in one step; a first step that does not start at 0.
+        let e = refused("clusters = [\"A1\", \"A3\"]", "clusters = [\"A1\", \"A1\"]");
+        assert!(e.message.contains("twice"), "{}", e.message);
+        let e = refused(
+            "duration = \"12 s\"\n\n",
+            "duration = \"12 s\"\nstart = \"3 s\"\n\n",
+        );
+        assert_eq!(e.key, "schedule[0].start");
     }
 
     #[test]
