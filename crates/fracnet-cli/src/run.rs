@@ -585,6 +585,7 @@ struct Outputs {
     vtk: bool,
     cluster_names: Vec<String>,
     well_names: Vec<String>,
+    bedding: bool,
 }
 
 impl Outputs {
@@ -594,6 +595,7 @@ impl Outputs {
             vtk: s.vtk,
             cluster_names: s.clusters.iter().map(|c| c.name.clone()).collect(),
             well_names: s.wells.iter().map(|w| w.name.clone()).collect(),
+            bedding: !s.bedding_planes.is_empty(),
         }
     }
 
@@ -635,8 +637,9 @@ impl Outputs {
     }
 
     fn tables(&self, r: &ScenarioRun, records: &[Record]) -> Result<(), String> {
-        let ts = tables::timeseries_csv(records, &self.cluster_names, &self.well_names)
-            .map_err(|e| format!("timeseries.csv: {e}"))?;
+        let ts =
+            tables::timeseries_csv(records, &self.cluster_names, &self.well_names, self.bedding)
+                .map_err(|e| format!("timeseries.csv: {e}"))?;
         self.write("timeseries.csv", &ts)?;
         let profile = r.profiles();
         let pr = tables::profile_csv(&profile).map_err(|e| format!("profile.csv: {e}"))?;
@@ -765,6 +768,7 @@ impl Outputs {
             "near_wellbore_tortuosity": treatment.near_wellbore_tortuosity,
             "longitudinal_length_m": treatment.longitudinal_length_m,
             "branch_points": r.branch_points(),
+            "severe_kinks": treatment.severe_kinks,
             "bedding_planes": r.bedding_summary(),
             "treatment": treatment.clusters,
         });

@@ -370,6 +370,10 @@ fn run_writes_the_contract_files_of_a_coupled_case() {
     assert!(((stored + leaked) - injected).abs() <= 1e-6 * injected);
     assert!(s["counters"]["time_steps"].as_u64().unwrap() > 0);
     assert_eq!(s["clusters"][0]["name"], "C1");
+    // A study may name every metric of the summary: each key it lists is written.
+    for key in fracnet::study::SUMMARY_KEYS {
+        assert!(s.get(key).is_some(), "summary.json has no {key}");
+    }
     let ts = std::fs::read_to_string(Path::new(&dir).join("timeseries.csv")).unwrap();
     let header = ts.lines().next().unwrap();
     for col in [

@@ -234,6 +234,16 @@ pub struct Record {
     /// Each well's pressure (`ScenarioRun::well_pressures`), Pa.
     #[serde(default)]
     pub well_pressures_pa: Vec<f64>,
+    /// Interfaces that failed in this step: in the rock (and natural fractures), and along
+    /// bedding planes.
+    #[serde(default)]
+    pub new_matrix_breaks: usize,
+    #[serde(default)]
+    pub new_bedding_breaks: usize,
+    /// Whether the fracture network reaches a bedding plane (a failed interface on one or
+    /// ending on one).
+    #[serde(default)]
+    pub meets_bedding: bool,
 }
 
 /// What the stimulated network did to one natural fracture or bedding plane
@@ -371,6 +381,8 @@ pub struct Treatment {
     /// well's path and within `LONGITUDINAL_DEG` of its direction: fractures running
     /// along the well, m.
     pub longitudinal_length_m: f64,
+    /// Severe kinks along the clusters' main fractures (`ClusterTreatment::severe_kinks`).
+    pub severe_kinks: usize,
     pub clusters: Vec<ClusterTreatment>,
 }
 
@@ -387,6 +399,10 @@ pub struct ClusterTreatment {
     /// Largest turn of a wing's chord, from the cluster to the point
     /// `NEAR_WELLBORE_ELEMENTS` element sizes along it, from the flaw's line, degrees.
     pub near_wellbore_turn_deg: f64,
+    /// Places along its main fracture (both wings, profile.csv's path) where the course,
+    /// taken over chords of `KINK_CHORD_ELEMENTS` element sizes from the cluster on,
+    /// turns by more than `SEVERE_KINK_DEG` from one chord to the next.
+    pub severe_kinks: usize,
 }
 
 /// The near-wellbore region, in element sizes along each wing (a chord over several
@@ -394,6 +410,34 @@ pub struct ClusterTreatment {
 pub const NEAR_WELLBORE_ELEMENTS: f64 = 5.0;
 /// A turn of the near-wellbore chord beyond this counts as tortuosity, degrees.
 pub const KINK_DEG: f64 = 30.0;
+/// Chord length, in element sizes, over which a fracture's course is followed for kinks.
+pub const KINK_CHORD_ELEMENTS: f64 = 2.0;
+/// A turn between successive chords beyond this is a severe kink, degrees.
+pub const SEVERE_KINK_DEG: f64 = 60.0;
+
+/// Severe kinks of a path from `start` through `points` (in order along it, with their
+/// arc length from the start): the path is sampled where its arc length first reaches
+/// each multiple of `chord`, and a turn of more than `SEVERE_KINK_DEG` between two
+/// successive chords is one kink.
+pub fn severe_kinks(start: [f64; 2], points: &[(f64, [f64; 2])], chord: f64) -> usize {
+    let mut samples = vec![start];
+    let mut next = chord;
+    for &(s, p) in points {
+        if s >= next {
+            samples.push(p);
+            next = (s / chord).floor() * chord + chord;
+        }
+    }
+    samples
+        .windows(3)
+        .filter(|w| {
+            let a = [w[1][0] - w[0][0], w[1][1] - w[0][1]];
+            let b = [w[2][0] - w[1][0], w[2][1] - w[1][1]];
+            let cos = (a[0] * b[0] + a[1] * b[1]) / (a[0].hypot(a[1]) * b[0].hypot(b[1]));
+            cos.clamp(-1.0, 1.0).acos().to_degrees() > SEVERE_KINK_DEG
+        })
+        .count()
+}
 /// Distance from a well's path, in element sizes, within which a fracture is near it.
 pub const NEAR_WELL_ELEMENTS: f64 = 2.0;
 /// Largest angle to the well's direction of a longitudinal fracture element, degrees.
@@ -806,6 +850,8 @@ impl ScenarioRun {
         let h = self.scenario.thickness;
         let clusters = self.cluster_states();
         let p = self.wellbore_pressure();
+        let (new_matrix_breaks, new_bedding_breaks, meets_bedding) =
+            self.bedding_activity(self.sim.time - rep.dt);
         Record {
             time_s: self.sim.time,
             injected_m3: self.sim.injected * h,
@@ -824,7 +870,51 @@ impl ScenarioRun {
             mass_balance_error: self.sim.balance_error(),
             clusters,
             well_pressures_pa: self.well_pressures(),
+            new_matrix_breaks,
+            new_bedding_breaks,
+            meets_bedding,
         }
+    }
+
+    /// Failures since `since` (s) off and on bedding planes, and whether a failed
+    /// interface lies on or ends on a bedding plane.
+    fn bedding_activity(&self, since: f64) -> (usize, usize, bool) {
+        let mesh = &self.sim.model.mesh;
+        if self.scenario.bedding_planes.is_empty() {
+            let new = self
+                .sim
+                .state
+                .failures
+                .iter()
+                .flatten()
+                .filter(|f| f.time > since)
+                .count();
+            return (new, 0, false);
+        }
+        let on_plane: BTreeSet<u32> = mesh
+            .interfaces
+            .iter()
+            .filter(|i| matches!(i.tag, InterfaceTag::BeddingPlane(_)))
+            .flat_map(|i| i.vertices)
+            .collect();
+        let (mut matrix, mut bedding, mut meets) = (0, 0, false);
+        for (k, f) in self.sim.state.failures.iter().enumerate() {
+            let Some(f) = f else { continue };
+            if f.mode == FailureMode::Initial {
+                continue;
+            }
+            let itf = &mesh.interfaces[k];
+            let on = matches!(itf.tag, InterfaceTag::BeddingPlane(_));
+            meets |= on || itf.vertices.iter().any(|v| on_plane.contains(v));
+            if f.time > since {
+                if on {
+                    bedding += 1;
+                } else {
+                    matrix += 1;
+                }
+            }
+        }
+        (matrix, bedding, meets)
     }
 
     /// Opening of spring s (both faces), m.
@@ -1256,6 +1346,17 @@ impl ScenarioRun {
                 }
             }
             out.near_wellbore_tortuosity += usize::from(turn > KINK_DEG);
+            let mut kinks = 0;
+            for wing in [1.0, -1.0] {
+                let mut path: Vec<(f64, [f64; 2])> = profile
+                    .iter()
+                    .filter(|r| r.0 == c.name && r.1 * wing > 0.0)
+                    .map(|r| (r.1.abs(), [r.2, r.3]))
+                    .collect();
+                path.sort_by(|a, b| a.0.total_cmp(&b.0));
+                kinks += severe_kinks(c.at, &path, KINK_CHORD_ELEMENTS * h);
+            }
+            out.severe_kinks += kinks;
             out.clusters.push(ClusterTreatment {
                 name: c.name.clone(),
                 fractured_area_m2: length * s.thickness,
@@ -1266,6 +1367,7 @@ impl ScenarioRun {
                     0.0
                 },
                 near_wellbore_turn_deg: turn,
+                severe_kinks: kinks,
             });
         }
         let points: Vec<[f64; 2]> = network
@@ -1533,6 +1635,43 @@ mod tests {
             assert_eq!(p.groups[0].step, 3, "the most recent step first");
             assert_eq!(p.groups.len(), 4);
         }
+    }
+
+    /// Severe kinks of sampled paths: a straight line has none; an L (a right angle) one;
+    /// a zig-zag of chord-scale teeth (±20° to its course) none; a gentle arc turning 90°
+    /// over many chords none (each chord turns less than 60°); a U (two right angles) two.
+    #[test]
+    fn severe_kinks_count_sharp_turns_only() {
+        let along = |pts: &[[f64; 2]]| -> Vec<(f64, [f64; 2])> {
+            let mut s = 0.0;
+            let mut prev = [0.0, 0.0];
+            pts.iter()
+                .map(|&p| {
+                    s += (p[0] - prev[0]).hypot(p[1] - prev[1]);
+                    prev = p;
+                    (s, p)
+                })
+                .collect()
+        };
+        let line: Vec<[f64; 2]> = (1..=20).map(|i| [0.0, 0.5 * f64::from(i)]).collect();
+        assert_eq!(severe_kinks([0.0, 0.0], &along(&line), 2.0), 0);
+        let mut l = line.clone();
+        l.extend((1..=20).map(|i| [0.5 * f64::from(i), 10.0]));
+        assert_eq!(severe_kinks([0.0, 0.0], &along(&l), 2.0), 1);
+        let zig: Vec<[f64; 2]> = (1..=40)
+            .map(|i| [if i % 2 == 0 { 0.0 } else { 0.09 }, 0.25 * f64::from(i)])
+            .collect();
+        assert_eq!(severe_kinks([0.0, 0.0], &along(&zig), 2.0), 0);
+        let arc: Vec<[f64; 2]> = (1..=60)
+            .map(|i| {
+                let t = std::f64::consts::FRAC_PI_2 * f64::from(i) / 60.0;
+                [20.0 * (1.0 - t.cos()), 20.0 * t.sin()]
+            })
+            .collect();
+        assert_eq!(severe_kinks([0.0, 0.0], &along(&arc), 2.0), 0);
+        let mut u = l.clone();
+        u.extend((1..=20).map(|i| [10.0, 10.0 - 0.5 * f64::from(i)]));
+        assert_eq!(severe_kinks([0.0, 0.0], &along(&u), 2.0), 2);
     }
 
     /// The convex hull's area of a square with interior points is the square's; of a

@@ -10,7 +10,7 @@
 //! metrics = ["natural_fractures.opened", "natural_fractures.crossed"]   # summary.json paths
 //! charts = ["natural_fractures.opened_length_m"]                        # bar charts
 //! maps = ["failure_mode"]                  # maps put side by side
-//! smoke = { "domain.element_size" = 2.0 }  # overrides of every variant with --smoke
+//! smoke = { "domain.element_size" = 2.0 }  # with --smoke, applied after each variant's set
 //!
 //! [[variants]]
 //! name = "open, 3 MPa"
@@ -34,8 +34,9 @@
 //! `wells`) an element is picked by index or by name (`clusters.C2.fracture_length_m`).
 //!
 //! A claim compares one metric across variants: `increasing` (strictly, in the order
-//! given), `decreasing`, or `larger` / `smaller` (every variant in `larger` above every
-//! one in `smaller`). It agrees, disagrees, or is undetermined when a variant left no
+//! given), `decreasing`, `larger` / `smaller` (every variant in `larger` above every
+//! one in `smaller`), or `similar` ("has little effect": the values spread by at most
+//! `within`, default 0.2, of the largest magnitude among them). It agrees, disagrees, or is undetermined when a variant left no
 //! value or its run did not complete. The verdict is computed from the runs, never written by hand.
 
 use crate::scenario::{Scenario, ScenarioError};
@@ -93,6 +94,10 @@ struct RawClaim {
     larger: Vec<String>,
     #[serde(default)]
     smaller: Vec<String>,
+    #[serde(default)]
+    similar: Vec<String>,
+    #[serde(default)]
+    within: Option<f64>,
 }
 
 /// How a claim compares its variants.
@@ -105,6 +110,9 @@ pub enum Comparison {
     Decreasing(Vec<String>),
     /// Every variant of the first list above every one of the second.
     Larger(Vec<String>, Vec<String>),
+    /// The variants' values spread by at most `within` of the largest magnitude among
+    /// them: (max − min) ≤ within · max |x| ("has little effect").
+    Similar(Vec<String>, f64),
 }
 
 impl Comparison {
@@ -112,6 +120,7 @@ impl Comparison {
         match self {
             Comparison::Increasing(v) | Comparison::Decreasing(v) => v.iter().collect(),
             Comparison::Larger(a, b) => a.iter().chain(b).collect(),
+            Comparison::Similar(v, _) => v.iter().collect(),
         }
     }
 }
@@ -152,6 +161,9 @@ pub struct Study {
     pub smoke: bool,
 }
 
+/// Default `within` of a `similar` claim: a fifth of the largest value.
+pub const DEFAULT_WITHIN: f64 = 0.2;
+
 /// Top-level keys of summary.json a metric may start with.
 pub const SUMMARY_KEYS: &[&str] = &[
     "time_s",
@@ -183,6 +195,9 @@ pub const SUMMARY_KEYS: &[&str] = &[
     "stimulated_area_m2",
     "near_wellbore_tortuosity",
     "longitudinal_length_m",
+    "branch_points",
+    "severe_kinks",
+    "bedding_planes",
     "treatment",
     "counters",
 ];
@@ -396,10 +411,11 @@ impl Study {
             }
             let smoke_set = if smoke { Some(&h.smoke) } else { None };
             let mut ok = true;
+            // The smoke overrides come last: they shrink every case whatever it varies.
             for (table, origin) in [
                 (Some(&h.set), "study.set".to_string()),
-                (smoke_set, "study.smoke".to_string()),
                 (Some(&v.set), format!("variants[{i}].set")),
+                (smoke_set, "study.smoke".to_string()),
             ] {
                 for (key, value) in table.into_iter().flatten() {
                     if let Err(m) = apply_override(&mut doc, key, value.clone()) {
@@ -452,23 +468,42 @@ impl Study {
                 !c.increasing.is_empty(),
                 !c.decreasing.is_empty(),
                 !c.larger.is_empty() || !c.smaller.is_empty(),
+                !c.similar.is_empty(),
             ];
+            let within = c.within.unwrap_or(DEFAULT_WITHIN);
+            if c.within.is_some() && !forms[3] {
+                err(
+                    format!("claims[{i}].within"),
+                    cline,
+                    "`within` goes with `similar` only".into(),
+                );
+            } else if !(within.is_finite() && within > 0.0) {
+                err(
+                    format!("claims[{i}].within"),
+                    cline,
+                    format!("within = {within}: give a positive fraction of the largest value"),
+                );
+            }
             let comparison = match forms {
-                [true, false, false] => Comparison::Increasing(c.increasing.clone()),
-                [false, true, false] => Comparison::Decreasing(c.decreasing.clone()),
-                [false, false, true] if !c.larger.is_empty() && !c.smaller.is_empty() => {
+                [true, false, false, false] => Comparison::Increasing(c.increasing.clone()),
+                [false, true, false, false] => Comparison::Decreasing(c.decreasing.clone()),
+                [false, false, true, false] if !c.larger.is_empty() && !c.smaller.is_empty() => {
                     Comparison::Larger(c.larger.clone(), c.smaller.clone())
                 }
+                [false, false, false, true] => Comparison::Similar(c.similar.clone(), within),
                 _ => {
                     err(
                         format!("claims[{i}]"),
                         cline,
-                        "give exactly one comparison: `increasing`, `decreasing`, or both `larger` and `smaller`".into(),
+                        "give exactly one comparison: `increasing`, `decreasing`, `similar`, or both `larger` and `smaller`".into(),
                     );
                     continue;
                 }
             };
-            if let Comparison::Increasing(v) | Comparison::Decreasing(v) = &comparison {
+            if let Comparison::Increasing(v)
+            | Comparison::Decreasing(v)
+            | Comparison::Similar(v, _) = &comparison
+            {
                 if v.len() < 2 {
                     err(
                         format!("claims[{i}]"),
@@ -610,6 +645,12 @@ pub fn judge(claim: &Claim, results: &[CaseResult]) -> (Verdict, Vec<(String, Op
             let max_lo = lo.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             min_hi > max_lo
         }
+        Comparison::Similar(_, within) => {
+            let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+            let scale = xs.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            hi - lo <= within * scale
+        }
     };
     let verdict = if agrees {
         Verdict::Agrees
@@ -701,9 +742,10 @@ pub fn report_markdown(
                 })
                 .collect();
             let how = match &c.comparison {
-                Comparison::Increasing(_) => "rises along",
-                Comparison::Decreasing(_) => "falls along",
-                Comparison::Larger(..) => "larger first",
+                Comparison::Increasing(_) => "rises along".to_string(),
+                Comparison::Decreasing(_) => "falls along".to_string(),
+                Comparison::Larger(..) => "larger first".to_string(),
+                Comparison::Similar(_, w) => format!("within {w} of each other"),
             };
             let _ = writeln!(
                 md,
@@ -851,6 +893,14 @@ name = "base"
             (
                 Comparison::Increasing(names(&["a", "e"])),
                 Verdict::Undetermined,
+            ),
+            (
+                Comparison::Similar(names(&["b", "c"]), 0.01),
+                Verdict::Agrees,
+            ),
+            (
+                Comparison::Similar(names(&["a", "b"]), 0.2),
+                Verdict::Disagrees,
             ),
         ];
         for (c, expect) in cases {

@@ -502,6 +502,7 @@ pub fn history_charts(s: &Scenario, records: &[Record]) -> Vec<(&'static str, Ch
                     points: vec![(0.0, closure), (end, closure)],
                     line: Line::Reference,
                 }])
+                .chain(bedding_marks(records, closure))
                 .collect(),
             legend: Corner::LowerRight,
             axes: Axes::LinearTight,
@@ -509,6 +510,34 @@ pub fn history_charts(s: &Scenario, records: &[Record]) -> Vec<(&'static str, Ch
     ));
     charts.push(("nolte_smith.png", nolte_smith(records, &title)));
     charts
+}
+
+/// The times that divide a laminated run into the three stages of its pressure history
+/// (the dissertation's Fig. 50): the network first meets a bedding plane; after the last
+/// step that broke rock, if bedding planes break later, propagation runs along bedding
+/// planes only. Each is a vertical line from the closure stress to the highest pressure,
+/// MPa.
+fn bedding_marks(records: &[Record], closure: f64) -> Vec<Series> {
+    let top = records
+        .iter()
+        .map(|r| r.wellbore_pressure_pa * 1e-6)
+        .fold(closure, f64::max);
+    let mark = |t: f64, what: &str| Series {
+        label: format!("{what} ({t:.1} s)"),
+        points: vec![(t, closure), (t, top)],
+        line: Line::Reference,
+    };
+    let mut out = Vec::new();
+    if let Some(r) = records.iter().find(|r| r.meets_bedding) {
+        out.push(mark(r.time_s, "network meets a bedding plane"));
+    }
+    let last_rock = records.iter().rposition(|r| r.new_matrix_breaks > 0);
+    if let Some(i) = last_rock {
+        if records[i + 1..].iter().any(|r| r.new_bedding_breaks > 0) {
+            out.push(mark(records[i].time_s, "then along bedding planes only"));
+        }
+    }
+    out
 }
 
 /// The wellbore pressure, MPa: one computed line, or with several wells one per well
@@ -685,5 +714,36 @@ mod tests {
             "no temporary left"
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The three stages of a laminated run's pressure history: the network meets a
+    /// bedding plane at the first record that says so; "along bedding planes only" starts
+    /// at the last record that broke rock, when bedding planes break after it; without
+    /// bedding breaks after the last rock break there is no second mark.
+    #[test]
+    fn bedding_marks_divide_the_three_stages() {
+        let rec = |t: f64, m: usize, b: usize, meets: bool| Record {
+            time_s: t,
+            wellbore_pressure_pa: 45e6 + t,
+            new_matrix_breaks: m,
+            new_bedding_breaks: b,
+            meets_bedding: meets,
+            ..Record::default()
+        };
+        let records = [
+            rec(1.0, 2, 0, false),
+            rec(2.0, 1, 0, true),
+            rec(3.0, 1, 1, true),
+            rec(4.0, 0, 2, true),
+            rec(5.0, 0, 0, true),
+        ];
+        let marks = bedding_marks(&records, 40.0);
+        let times: Vec<f64> = marks.iter().map(|m| m.points[0].0).collect();
+        assert_eq!(times, vec![2.0, 3.0]);
+        assert!(marks
+            .iter()
+            .all(|m| m.points[0].1 == 40.0 && m.points[1].1 > 45.0));
+        assert_eq!(bedding_marks(&records[..3], 40.0).len(), 1);
+        assert!(bedding_marks(&records[..1], 40.0).is_empty());
     }
 }

@@ -22,6 +22,9 @@ const COLUMNS: [&str; 15] = [
     "mass_balance_error",
 ];
 
+/// The bedding-plane activity columns of timeseries.csv (with bedding planes).
+const BEDDING_COLUMNS: [&str; 3] = ["new_matrix_breaks", "new_bedding_breaks", "meets_bedding"];
+
 /// The volumes, pressures, half-length and width of each row of a timeseries.csv (what the
 /// history charts draw; the other columns are not read back).
 pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
@@ -44,6 +47,7 @@ pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
         .filter(|(_, h)| h.ends_with("_pressure_pa") && !COLUMNS.contains(h))
         .map(|(c, _)| c)
         .collect();
+    let bedding: Option<Vec<usize>> = BEDDING_COLUMNS.iter().map(|c| col(c).ok()).collect();
     let mut out = Vec::new();
     for (i, row) in rd.records().enumerate() {
         let row = row.map_err(|e| format!("row {}: {e}", i + 2))?;
@@ -56,7 +60,19 @@ pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
                     .ok_or_else(|| format!("row {}: column {} is not a number", i + 2, &header[c]))
             })
             .collect::<Result<_, _>>()?;
+        let count = |c: usize| {
+            row.get(c)
+                .and_then(|x| x.parse::<usize>().ok())
+                .unwrap_or(0)
+        };
+        let (new_matrix_breaks, new_bedding_breaks, meets_bedding) = match &bedding {
+            Some(b) => (count(b[0]), count(b[1]), count(b[2]) > 0),
+            None => (0, 0, false),
+        };
         out.push(Record {
+            new_matrix_breaks,
+            new_bedding_breaks,
+            meets_bedding,
             time_s: v[0],
             injected_m3: v[1],
             stored_m3: v[2],
@@ -74,11 +90,13 @@ pub fn read_timeseries(text: &str) -> Result<Vec<Record>, String> {
 
 /// timeseries.csv: the contract's columns, then the solver's counters, then per cluster
 /// `<name>_half_length_m`, `<name>_max_width_m`, `<name>_volume_m3`, then, with more than
-/// one well, per well `<name>_pressure_pa`.
+/// one well, per well `<name>_pressure_pa`, then, with `bedding` (the scenario has bedding
+/// planes), `new_matrix_breaks, new_bedding_breaks, meets_bedding` (0 / 1).
 pub fn timeseries_csv(
     records: &[Record],
     clusters: &[String],
     wells: &[String],
+    bedding: bool,
 ) -> csv::Result<Vec<u8>> {
     let wells = if wells.len() > 1 { wells } else { &[] };
     let mut w = csv::Writer::from_writer(Vec::new());
@@ -90,6 +108,9 @@ pub fn timeseries_csv(
     }
     for wl in wells {
         header.push(format!("{wl}_pressure_pa"));
+    }
+    if bedding {
+        header.extend(BEDDING_COLUMNS.map(String::from));
     }
     w.write_record(&header)?;
     for r in records {
@@ -118,6 +139,11 @@ pub fn timeseries_csv(
         for i in 0..wells.len() {
             let p = r.well_pressures_pa.get(i).copied().unwrap_or(f64::NAN);
             row.push(format!("{p}"));
+        }
+        if bedding {
+            row.push(format!("{}", r.new_matrix_breaks));
+            row.push(format!("{}", r.new_bedding_breaks));
+            row.push(format!("{}", u8::from(r.meets_bedding)));
         }
         w.write_record(&row)?;
     }
@@ -188,16 +214,19 @@ mod tests {
                     half_length_m: 3.0 * t,
                     wellbore_width_m: 1e-3 * t,
                     well_pressures_pa: vec![4.1e7 + t, 3.9e7 - t],
+                    new_matrix_breaks: i as usize,
+                    new_bedding_breaks: 3 - i as usize,
+                    meets_bedding: i >= 2,
                     ..Record::default()
                 }
             })
             .collect();
         let wells = ["W1".to_string(), "W2".to_string()];
-        let csv = timeseries_csv(&records, &[], &wells).unwrap();
+        let csv = timeseries_csv(&records, &[], &wells, true).unwrap();
         let back = read_timeseries(std::str::from_utf8(&csv).unwrap()).unwrap();
         assert_eq!(back, records);
         // With one well, no per-well columns: its pressure is wellbore_pressure_pa.
-        let one = timeseries_csv(&records, &[], &wells[..1]).unwrap();
+        let one = timeseries_csv(&records, &[], &wells[..1], false).unwrap();
         let back = read_timeseries(std::str::from_utf8(&one).unwrap()).unwrap();
         assert!(back.iter().all(|r| r.well_pressures_pa.is_empty()));
         assert!(read_timeseries("time_s\n1\n")
