@@ -88,6 +88,17 @@ impl Default for CouplingSettings {
     }
 }
 
+/// ", largest at (x, y) m where p = … MPa" for a `NotConverged` message.
+fn where_worst(worst: &Option<([f64; 2], f64)>) -> String {
+    match worst {
+        Some(([x, y], p)) => format!(
+            "; largest at ({x:.2}, {y:.2}) m, where p = {:.3} MPa",
+            p * 1e-6
+        ),
+        None => String::new(),
+    }
+}
+
 /// Why a coupled step failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CouplingError {
@@ -95,11 +106,14 @@ pub enum CouplingError {
     Mechanics(#[from] MechError),
     #[error("flow: {0}")]
     Flow(#[from] crate::flow::lubrication::FlowError),
-    #[error("the coupled iteration did not converge in {iterations} iterations (relative pressure change {change:.3e}, balance residual {balance:.3e})")]
+    #[error("the coupled iteration did not converge in {iterations} iterations (relative pressure change {change:.3e}, balance residual {balance:.3e}{})", where_worst(worst))]
     NotConverged {
         iterations: usize,
         change: f64,
         balance: f64,
+        /// Where the node balance was worst at the last iteration: the node's vertex
+        /// (x, y), m, and its pressure, Pa.
+        worst: Option<([f64; 2], f64)>,
     },
     #[error("the time step fell below {min_dt:.3e} s without converging: {last}")]
     StepTooSmall {
@@ -716,6 +730,7 @@ impl Simulation {
         let mut mech_its = 0;
         let mut change = f64::INFINITY;
         let mut balance = f64::INFINITY;
+        let mut worst: Option<([f64; 2], f64)> = None;
         // Newton line search: the last accepted iterate, its residual norm, the step.
         let mut accepted: Option<(Vec<f64>, f64, Vec<f64>)> = None;
         // The mechanical state at the accepted iterate (with the implicit solver's
@@ -802,6 +817,13 @@ impl Simulation {
                 .sum();
             let drawn: f64 = (0..n).filter(|&i| at_floor(i)).map(|i| r[i].max(0.0)).sum();
             balance = rnorm / scale_v;
+            worst = (0..n)
+                .filter(|&i| !at_floor(i) || r[i] < 0.0)
+                .max_by(|&a, &b| r[a].abs().total_cmp(&r[b].abs()))
+                .and_then(|i| {
+                    let v = *net.vertices.get(i)?;
+                    Some((self.model.mesh.vertices[v as usize], p[i]))
+                });
             self.times.flow += clock.elapsed().as_secs_f64();
             if !newton {
                 let p_new = flow.solve(&storage, &p)?;
@@ -916,6 +938,7 @@ impl Simulation {
                     iterations: it,
                     change: f64::INFINITY,
                     balance,
+                    worst,
                 });
             }
             change = dp.iter().map(|d| d.abs()).fold(0.0, f64::max)
@@ -934,6 +957,7 @@ impl Simulation {
             iterations: max_iterations,
             change,
             balance,
+            worst,
         })
     }
 
