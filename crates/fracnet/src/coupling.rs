@@ -741,7 +741,7 @@ impl Simulation {
         // Newton converges in well under NEWTON_MAX_ITERATIONS when it converges at all; a
         // failing attempt is cut sooner (measured on the h = 0.5 m M-vertex case: failed
         // attempts of 400 iterations cost 100 s each).
-        let max_iterations = if newton {
+        let mut max_iterations = if newton {
             self.settings.max_iterations.min(NEWTON_MAX_ITERATIONS)
         } else {
             self.settings.max_iterations
@@ -751,7 +751,10 @@ impl Simulation {
         let mut friction_seen: BTreeMap<usize, (bool, usize)> = BTreeMap::new();
         let mut reheld = std::collections::BTreeSet::new();
         let mut released = std::collections::BTreeSet::new();
-        for it in 1..=max_iterations {
+        let mut it = 0;
+        let mut extensions = 0;
+        while it < max_iterations {
+            it += 1;
             let loads = self.loads(&p);
             let clock = Instant::now();
             // The first solve of an attempt starts afresh (the state was committed and
@@ -893,7 +896,15 @@ impl Simulation {
                     });
                 }
                 if it == max_iterations {
-                    break;
+                    // Converged, but held springs disagree with their own law: the
+                    // iteration is given a few more tries with them re-held or let go
+                    // (measured: a two-well case stopped with change 4.5e-9 and balance
+                    // 3e-10, so rejected at the last iteration only for this check).
+                    if extensions == REHOLD_EXTENSIONS {
+                        break;
+                    }
+                    extensions += 1;
+                    max_iterations += REHOLD_ITERATIONS;
                 }
                 for (s, natural) in disagree {
                     if reheld.insert(s) {
@@ -1347,6 +1358,11 @@ const ROUNDOFF_BALANCE: f64 = 1e-7;
 /// adds at most this fraction of that volume to the run's balance error, which
 /// summary.json reports.
 const STALL_BALANCE: f64 = 1e-6;
+
+/// Times an attempt that converged on its last iteration with held springs disagreeing
+/// with their law is extended, and by how many iterations each time.
+const REHOLD_EXTENSIONS: usize = 2;
+const REHOLD_ITERATIONS: usize = 5;
 
 /// Stick/slip changes of one spring within a step's coupled iteration after which its
 /// regime is held (`Simulation::hold_cycling_friction`).
