@@ -770,6 +770,8 @@ impl Outputs {
             "branch_points": r.branch_points(),
             "severe_kinks": treatment.severe_kinks,
             "bedding_planes": r.bedding_summary(),
+            "layers": r.layer_summary(),
+            "fracture_height_m": r.network_extent().map_or(0.0, |(lo, hi)| hi[1] - lo[1]),
             "treatment": treatment.clusters,
         });
         if let (Some(m), serde_json::Value::Object(e)) = (summary.as_object_mut(), extra) {

@@ -18,7 +18,9 @@ use crate::coupling::{
     CouplingError, CouplingSettings, HydraulicInput, SimState, Simulation, Source, StepReport,
 };
 use crate::flow::leakoff::{Leakoff, LeakoffProperties};
-use crate::mechanics::{spring_kinematics, FailureMode, MechModel, MechState, Solver, Stress};
+use crate::mechanics::{
+    spring_kinematics, FailureMode, MechModel, MechState, Solver, Stress, Zone,
+};
 use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshError};
 use crate::output::maps::{MapData, MapSegment, MapTriangle};
 use crate::scenario::{Scenario, Step};
@@ -46,6 +48,8 @@ pub enum RunError {
     },
     #[error("checkpoint: {0}")]
     Checkpoint(String),
+    #[error("the initial (geostatic) equilibrium of the section under its weight: {0}")]
+    Geostatic(crate::mechanics::MechError),
     #[error("stopped at t = {time:.6} s: {what} is {value} at ({x:.3}, {y:.3}) m ({place}): the solution broke down")]
     NotFinite {
         time: f64,
@@ -361,6 +365,23 @@ pub struct BeddingSummary {
     pub planes: Vec<BeddingPlaneMet>,
 }
 
+/// One layer of `[[layers]]` and the stimulated network in it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LayerSummary {
+    pub name: String,
+    /// Where the lower and upper contacts cross x = 0, m.
+    pub between_m: [f64; 2],
+    /// The layer's far-field stresses (compression positive), Pa.
+    pub sxx_pa: f64,
+    pub syy_pa: f64,
+    /// Length of the network's interfaces whose midpoints lie in the layer, m.
+    pub fracture_length_m: f64,
+    /// How far the network reaches beyond the layer's lower and upper contacts, measured
+    /// normal to them (0 when it stays inside or does not reach the layer), m.
+    pub below_m: f64,
+    pub above_m: f64,
+}
+
 /// One bedding plane the stimulated network met.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BeddingPlaneMet {
@@ -570,7 +591,64 @@ impl ScenarioRun {
             Stress::from_compressive(s.sxx, s.syy, s.sxy),
             s.mechanics,
         );
+        // Zone of each triangle: 0 the base rock, 1 + i layer i (by its centroid).
+        let tri_zone: Vec<u16> = model
+            .mesh
+            .triangles
+            .iter()
+            .map(|tri| {
+                let c = tri
+                    .map(|v| model.mesh.vertices[v as usize])
+                    .iter()
+                    .fold([0.0; 2], |a, p| [a[0] + p[0] / 3.0, a[1] + p[1] / 3.0]);
+                s.layer_of(c).map_or(0, |i| i as u16 + 1)
+            })
+            .collect();
+        let model = if s.layers.is_empty() {
+            model
+        } else {
+            let zones: Vec<Zone> = s
+                .layers
+                .iter()
+                .map(|l| Zone {
+                    elasticity: l.elasticity.clone(),
+                    stress: Stress::from_compressive(l.sxx, l.syy, l.sxy),
+                    matrix: l.matrix.strength,
+                })
+                .collect();
+            model.with_zones(&zones, tri_zone.clone())
+        };
+        // A stress rising with depth, with the rock's weight when the vertical stress does.
+        let model = if s.sxx_gradient != 0.0 || s.syy_gradient != 0.0 {
+            let body = if s.syy_gradient != 0.0 {
+                [0.0, -s.density * crate::scenario::GRAVITY]
+            } else {
+                [0.0; 2]
+            };
+            model.with_gradient(
+                Stress {
+                    xx: s.sxx_gradient,
+                    yy: s.syy_gradient,
+                    xy: 0.0,
+                },
+                s.stress_datum,
+                body,
+            )
+        } else {
+            model
+        };
+        // Matrix properties of each zone (leak-off through the faces of matrix interfaces).
+        let zone_matrix: Vec<&crate::scenario::InterfaceProperties> = std::iter::once(&s.matrix)
+            .chain(s.layers.iter().map(|l| &l.matrix))
+            .collect();
         let mut state = MechState::initial(&model);
+        if s.sxx_gradient != 0.0 || s.syy_gradient != 0.0 {
+            // Element stresses are constant per triangle while the far field varies: the
+            // intact section settles by a solve under its weight before any flaw is cut.
+            Solver::new(s.solver)
+                .solve(&model, &mut state, &crate::mechanics::Loads::default())
+                .map_err(RunError::Geostatic)?;
+        }
         let tol = 1e-6 * s.element_size;
         for (c, (a, b)) in s.clusters.iter().zip(&flaws) {
             let cut = state.precut_where(&model, |k| {
@@ -605,7 +683,16 @@ impl ScenarioRun {
             .interfaces
             .iter()
             .map(|i| match i.tag {
-                InterfaceTag::Matrix => props(s.matrix.permeability, s.matrix.porosity),
+                InterfaceTag::Matrix => {
+                    // On a contact between zones, the tighter side's.
+                    let m = i
+                        .triangles
+                        .map(|t| zone_matrix[tri_zone[t as usize] as usize])
+                        .into_iter()
+                        .min_by(|a, b| a.permeability.total_cmp(&b.permeability))
+                        .expect("two sides");
+                    props(m.permeability, m.porosity)
+                }
                 InterfaceTag::NaturalFracture(j) => {
                     let p = &s.natural_fractures[j as usize].2;
                     props(p.permeability, p.porosity)
@@ -1417,6 +1504,53 @@ impl ScenarioRun {
             }
         }
         (lo[0] <= hi[0]).then_some((lo, hi))
+    }
+
+    /// Each layer and the stimulated network in it ([`LayerSummary`]).
+    pub fn layer_summary(&self) -> Vec<LayerSummary> {
+        let s = &self.scenario;
+        let mesh = &self.sim.model.mesh;
+        let n = s.layer_normal();
+        let along = |p: [f64; 2]| n[0] * p[0] + n[1] * p[1];
+        let network: BTreeSet<usize> = self
+            .cluster_vertices
+            .iter()
+            .flat_map(|&v| self.component(v))
+            .collect();
+        let mut reach = (f64::INFINITY, f64::NEG_INFINITY);
+        for &k in &network {
+            for &v in &mesh.interfaces[k].vertices {
+                let d = along(mesh.vertices[v as usize]);
+                reach = (reach.0.min(d), reach.1.max(d));
+            }
+        }
+        s.layers
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let [lo, hi] = l.between.map(|y| n[1] * y);
+                let length = network
+                    .iter()
+                    .filter(|&&k| {
+                        let [a, b] = mesh.interfaces[k]
+                            .vertices
+                            .map(|v| mesh.vertices[v as usize]);
+                        s.layer_of([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]) == Some(i)
+                    })
+                    .map(|&k| mesh.interfaces[k].length)
+                    .sum::<f64>();
+                let inside = length > 0.0;
+                LayerSummary {
+                    name: l.name.clone(),
+                    between_m: l.between,
+                    sxx_pa: l.sxx,
+                    syy_pa: l.syy,
+                    fracture_length_m: length,
+                    below_m: if inside { (lo - reach.0).max(0.0) } else { 0.0 },
+                    above_m: if inside { (reach.1 - hi).max(0.0) } else { 0.0 },
+                }
+            })
+            .collect()
     }
 
     /// The bedding planes' outcomes summed up ([`BeddingSummary`]); the interactions use

@@ -141,3 +141,18 @@ fn carter_leakoff() {
 fn leakoff_dominated() {
     check_case("leakoff_dominated");
 }
+
+#[test]
+fn layered_equilibrium() {
+    check_case("layered_equilibrium");
+}
+
+#[test]
+fn containment() {
+    check_case("containment");
+}
+
+#[test]
+fn gravity() {
+    check_case("gravity");
+}

@@ -31,7 +31,7 @@ pub mod dynamic_relaxation;
 pub mod implicit;
 pub mod model;
 
-pub use model::{InterfaceStrength, MechModel, Rock, Spring};
+pub use model::{InterfaceStrength, MechModel, Rock, Spring, Zone};
 
 use serde::{Deserialize, Serialize};
 
@@ -292,12 +292,12 @@ impl MechState {
     /// The initial equilibrium state: zero displacement, springs preloaded with the
     /// initial traction.
     pub fn initial(model: &MechModel) -> Self {
-        let s0 = model.initial_stress;
         let springs = model
             .springs
             .iter()
-            .map(|sp| {
-                let tr = s0.traction(sp.normal);
+            .enumerate()
+            .map(|(s, sp)| {
+                let tr = model.initial_traction(s);
                 let t = sp.tangent();
                 let fn0 = (tr[0] * sp.normal[0] + tr[1] * sp.normal[1]) * sp.area;
                 let fs0 = (tr[0] * t[0] + tr[1] * t[1]) * sp.area;
@@ -601,12 +601,27 @@ pub struct Loads {
 /// External nodal forces of the far field plus `loads`, N/m.
 pub fn external_forces(model: &MechModel, loads: &Loads) -> Vec<f64> {
     let mut f = vec![0.0; model.dof_count()];
-    let sigma = model.initial_stress.add(&loads.boundary_stress);
+    // The initial stress varies linearly along an edge: consistent nodal loads
+    // L (2 t_a + t_b) / 6 and L (t_a + 2 t_b) / 6.
     for be in &model.mesh.boundary {
-        let tr = sigma.traction(be.normal);
-        for n in be.nodes {
-            f[2 * n as usize] += 0.5 * be.length * tr[0];
-            f[2 * n as usize + 1] += 0.5 * be.length * tr[1];
+        let [ta, tb] = be.nodes.map(|n| {
+            let t = model.initial_traction_at_node(n as usize, be.normal);
+            let e = loads.boundary_stress.traction(be.normal);
+            [t[0] + e[0], t[1] + e[1]]
+        });
+        for (n, (near, far)) in be.nodes.iter().zip([(ta, tb), (tb, ta)]) {
+            for i in 0..2 {
+                f[2 * *n as usize + i] += be.length * (2.0 * near[i] + far[i]) / 6.0;
+            }
+        }
+    }
+    if model.body_force != [0.0; 2] {
+        for (t, fe) in f.chunks_exact_mut(6).enumerate() {
+            let share = model.tri_area[t] / 3.0;
+            for node in fe.chunks_exact_mut(2) {
+                node[0] += share * model.body_force[0];
+                node[1] += share * model.body_force[1];
+            }
         }
     }
     for &(k, [pp, pq]) in &loads.face_pressure {
@@ -748,11 +763,7 @@ fn sweep(
 ) {
     use rayon::prelude::*;
     const CHUNK: usize = 1024;
-    let s0 = if with_initial_stress {
-        model.initial_stress
-    } else {
-        Stress::default()
-    };
+    let zero = Stress::default();
     let single = model.materials.len() == 1;
     // Below this size the threads' wake-up costs more than the sweep.
     let parallel = model.mesh.triangles.len() >= PARALLEL_MIN_TRIANGLES;
@@ -776,6 +787,11 @@ fn sweep(
                 &model.materials[model.tri_material[t] as usize]
             };
             let a = model.tri_area[t];
+            let s0 = if with_initial_stress {
+                &model.tri_stress[t]
+            } else {
+                &zero
+            };
             let sxx = a * (s0.xx + d[0][0] * e0 + d[0][1] * e1 + d[0][2] * e2);
             let syy = a * (s0.yy + d[1][0] * e0 + d[1][1] * e1 + d[1][2] * e2);
             let sxy = a * (s0.xy + d[2][0] * e0 + d[2][1] * e1 + d[2][2] * e2);
@@ -846,9 +862,9 @@ pub fn residual(
 /// Total potential energy Π(u) = Σ_e A (σ0 : ε + ½ εᵀ D ε) + Σ_springs E_s − f_ext · u, J/m
 /// (valid where every spring is in a conservative regime; used by the force check).
 pub fn potential_energy(model: &MechModel, state: &MechState, u: &[f64], f_ext: &[f64]) -> f64 {
-    let s0 = model.initial_stress;
     let mut e = 0.0;
     for t in 0..model.mesh.triangles.len() {
+        let s0 = &model.tri_stress[t];
         let eps = model.element_strain(u, t);
         let d = &model.materials[model.tri_material[t] as usize];
         let mut q = 0.0;

@@ -102,8 +102,21 @@ pub struct MechModel {
     pub mesh: Mesh,
     pub rock: Rock,
     pub settings: MechanicsSettings,
-    /// Initial (far-field) stress of every element, tension positive, Pa.
+    /// Reference far-field stress (that of the base rock), tension positive, Pa.
     pub initial_stress: Stress,
+    /// Initial stress of each triangle at its centroid, tension positive, Pa: that of the
+    /// triangle's zone (layer; zone 0 the reference stress) at the datum, plus the
+    /// gradient times the height above the datum.
+    pub tri_stress: Vec<Stress>,
+    /// Initial stress of each zone at the datum, tension positive, Pa.
+    pub zone_stress: Vec<Stress>,
+    /// Rate of change of the initial stress with y, tension positive, Pa/m (a stress that
+    /// rises with depth has a positive rate: it grows less compressive upwards).
+    pub stress_gradient: Stress,
+    /// y at which the zones' stresses hold, m.
+    pub datum: f64,
+    /// Body force per unit volume, N/m³ (gravity: [0, −ρ g]).
+    pub body_force: [f64; 2],
     /// Plane-strain stiffness of each material, Pa.
     pub materials: Vec<Mat3>,
     /// Material index of each triangle.
@@ -124,6 +137,16 @@ pub struct MechModel {
     pub fixed: [Dof; 3],
     /// Per-degree-of-freedom Gershgorin bound Σ_j |K_ij| of the bonded stiffness, N/m.
     pub row_stiffness: Vec<f64>,
+}
+
+/// A zone (layer) of the rock with its own stiffness, far-field stress and matrix
+/// strength.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Zone {
+    pub elasticity: Elasticity,
+    /// Initial stress, tension positive, Pa.
+    pub stress: Stress,
+    pub matrix: InterfaceStrength,
 }
 
 /// Sentinel for an absent spring in `node_springs`.
@@ -192,6 +215,11 @@ impl MechModel {
             rock,
             settings,
             initial_stress,
+            tri_stress: vec![initial_stress; nt],
+            zone_stress: vec![initial_stress],
+            stress_gradient: Stress::default(),
+            datum: 0.0,
+            body_force: [0.0; 2],
             materials: vec![d],
             tri_material: vec![0; nt],
             tri_area,
@@ -264,11 +292,122 @@ impl MechModel {
         let eps = self.element_strain(u, t);
         let d = &self.materials[self.tri_material[t] as usize];
         let s = |r: usize| d[r][0] * eps[0] + d[r][1] * eps[1] + d[r][2] * eps[2];
+        let s0 = &self.tri_stress[t];
         Stress {
-            xx: self.initial_stress.xx + s(0),
-            yy: self.initial_stress.yy + s(1),
-            xy: self.initial_stress.xy + s(2),
+            xx: s0.xx + s(0),
+            yy: s0.yy + s(1),
+            xy: s0.xy + s(2),
         }
+    }
+
+    /// Gives the triangles their zones (layers): triangle t takes `zones[tri_zone[t] − 1]`,
+    /// zone 0 is the base rock and stress of the model. Elements take their zone's
+    /// stiffness and initial stress; an interface spring takes the harmonic mean of the
+    /// directional moduli of its two sides (the two half-thicknesses of the bond in
+    /// series); a matrix interface takes its zone's strength, the weaker one (lower
+    /// tensile strength) on a contact between zones. Natural fractures and bedding planes
+    /// keep their own strengths.
+    pub fn with_zones(mut self, zones: &[Zone], tri_zone: Vec<u16>) -> Self {
+        assert_eq!(tri_zone.len(), self.mesh.triangles.len());
+        let mut elasticity = vec![self.rock.elasticity.clone()];
+        let mut stress = vec![self.initial_stress];
+        let mut strength = vec![self.rock.matrix];
+        for z in zones {
+            elasticity.push(z.elasticity.clone());
+            stress.push(z.stress);
+            strength.push(z.matrix);
+        }
+        assert!(tri_zone.iter().all(|&z| (z as usize) < elasticity.len()));
+        self.materials = elasticity
+            .iter()
+            .map(|e| e.plane_strain_stiffness())
+            .collect();
+        self.zone_stress = stress;
+        for (k, itf) in self.mesh.interfaces.iter().enumerate() {
+            let [za, zb] = itf.triangles.map(|t| tri_zone[t as usize] as usize);
+            let (ea, ga) = elasticity[za].directional_moduli(itf.normal);
+            let (eb, gb) = elasticity[zb].directional_moduli(itf.normal);
+            let harmonic = |a: f64, b: f64| 2.0 * a * b / (a + b);
+            let (en, gn) = (harmonic(ea, eb), harmonic(ga, gb));
+            let b0 = self.settings.spring_thickness_fraction * itf.length;
+            for s in [2 * k, 2 * k + 1] {
+                let sp = &mut self.springs[s];
+                sp.kn = en * sp.area / (2.0 * b0);
+                sp.ks = gn * sp.area / (2.0 * b0);
+            }
+            if itf.tag == InterfaceTag::Matrix {
+                let (a, b) = (strength[za], strength[zb]);
+                self.strengths[k] = if b.tensile_strength < a.tensile_strength {
+                    b
+                } else {
+                    a
+                };
+            }
+        }
+        self.tri_material = tri_zone;
+        self.row_stiffness = self.gershgorin_rows();
+        self.tri_stress = self.centroid_stresses();
+        self
+    }
+
+    /// Gives the initial stress a gradient with y (`gradient`, tension positive, Pa/m) from
+    /// the zones' stresses at y = `datum`, with a body force per unit volume (N/m³). The
+    /// stress must balance the body force (∂σxy/∂x + ∂σyy/∂y + b_y = 0: a gradient of σyy
+    /// equal to −b_y) for the section to start near equilibrium; the rest is left to an
+    /// initial solve.
+    pub fn with_gradient(mut self, gradient: Stress, datum: f64, body_force: [f64; 2]) -> Self {
+        self.stress_gradient = gradient;
+        self.datum = datum;
+        self.body_force = body_force;
+        self.tri_stress = self.centroid_stresses();
+        self
+    }
+
+    /// Initial stress of zone `zone` at height `y`, tension positive, Pa.
+    pub fn initial_stress_at(&self, zone: usize, y: f64) -> Stress {
+        let s = &self.zone_stress[zone];
+        let g = &self.stress_gradient;
+        let dy = y - self.datum;
+        Stress {
+            xx: s.xx + g.xx * dy,
+            yy: s.yy + g.yy * dy,
+            xy: s.xy + g.xy * dy,
+        }
+    }
+
+    fn centroid_stresses(&self) -> Vec<Stress> {
+        self.mesh
+            .triangles
+            .iter()
+            .zip(&self.tri_material)
+            .map(|(tri, &z)| {
+                let y = tri
+                    .iter()
+                    .map(|&v| self.mesh.vertices[v as usize][1])
+                    .sum::<f64>()
+                    / 3.0;
+                self.initial_stress_at(z as usize, y)
+            })
+            .collect()
+    }
+
+    /// Initial traction at FDEM node `node` on a plane with normal `n`, from the stress of
+    /// its triangle's zone at the node's height, Pa.
+    pub fn initial_traction_at_node(&self, node: usize, n: [f64; 2]) -> [f64; 2] {
+        let zone = self.tri_material[node / 3] as usize;
+        let y = self.mesh.node_position(node)[1];
+        self.initial_stress_at(zone, y).traction(n)
+    }
+
+    /// Initial traction carried by spring `s` (σ0·n, n from a into b), Pa: the mean of the
+    /// initial stresses of its two sides at its vertex (equal where zones meet, as the
+    /// scenario checks).
+    pub fn initial_traction(&self, s: usize) -> [f64; 2] {
+        let sp = &self.springs[s];
+        let [a, b] = sp
+            .nodes
+            .map(|n| self.initial_traction_at_node(n as usize, sp.normal));
+        [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
     }
 
     /// Strain [ε_xx, ε_yy, γ_xy] of triangle `t`.

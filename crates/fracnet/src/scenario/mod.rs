@@ -47,6 +47,8 @@ struct RawScenario {
     dfn_sets: Vec<RawDfnSet>,
     bedding_planes: Option<RawBeddingPlanes>,
     #[serde(default)]
+    layers: Vec<RawLayer>,
+    #[serde(default)]
     wells: Vec<RawWell>,
     #[serde(default)]
     schedule: Vec<RawStep>,
@@ -96,6 +98,9 @@ struct RawStress {
     syy: Quantity,
     sxy: Option<Quantity>,
     pore_pressure: Quantity,
+    sxx_gradient: Option<Quantity>,
+    syy_gradient: Option<Quantity>,
+    datum: Option<Quantity>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -198,6 +203,29 @@ struct RawBeddingPlanes {
     properties: RawInterfaceProperties,
 }
 
+/// A layer: the band between two contacts parallel to the bedding, with its own rock and
+/// far-field stress (every key but `between` optional, defaulting to `[rock]` and
+/// `[stress]`).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawLayer {
+    name: Option<String>,
+    /// Where the lower and upper contacts cross x = 0, m.
+    between: [Quantity; 2],
+    youngs_modulus: Option<Quantity>,
+    poisson_ratio: Option<f64>,
+    elasticity: Option<toml::Value>,
+    tensile_strength: Option<Quantity>,
+    cohesion: Option<Quantity>,
+    friction_angle: Option<f64>,
+    residual_friction_angle: Option<f64>,
+    permeability: Option<Quantity>,
+    porosity: Option<f64>,
+    sxx: Option<Quantity>,
+    syy: Option<Quantity>,
+    sxy: Option<Quantity>,
+}
+
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RawWell {
@@ -282,6 +310,22 @@ pub struct InterfaceProperties {
     pub porosity: f64,
 }
 
+/// A layer of the section: the band between two contacts parallel to the bedding, with
+/// its own rock and far-field stress.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Layer {
+    pub name: String,
+    /// Where the lower and upper contacts cross x = 0, m (`between`).
+    pub between: [f64; 2],
+    pub elasticity: Elasticity,
+    /// Strength and leak-off properties of the layer's matrix.
+    pub matrix: InterfaceProperties,
+    /// Far-field total stresses in the layer, compression positive, Pa.
+    pub sxx: f64,
+    pub syy: f64,
+    pub sxy: f64,
+}
+
 /// A perforation cluster.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Cluster {
@@ -351,6 +395,11 @@ pub struct Scenario {
     pub syy: f64,
     pub sxy: f64,
     pub pore_pressure: f64,
+    /// Rise of sxx and syy with depth (−y), Pa/m; 0 without gradients.
+    pub sxx_gradient: f64,
+    pub syy_gradient: f64,
+    /// y at which `sxx`, `syy` (and the layers' stresses) hold, m.
+    pub stress_datum: f64,
     pub elasticity: Elasticity,
     pub density: f64,
     pub matrix: InterfaceProperties,
@@ -371,6 +420,10 @@ pub struct Scenario {
     /// Bedding plane segments clipped to the domain, with the set's properties.
     pub bedding_planes: Vec<([f64; 2], [f64; 2])>,
     pub bedding_properties: Option<InterfaceProperties>,
+    /// Layers with their own rock and stress (`[[layers]]`), in the order written.
+    pub layers: Vec<Layer>,
+    /// Dip of the layer contacts, degrees: the bedding planes' dip, else 0.
+    pub layer_dip: f64,
     pub wells: Vec<Well>,
     pub clusters: Vec<Cluster>,
     pub schedule: Vec<Step>,
@@ -391,6 +444,10 @@ pub struct Scenario {
     /// Analytical solutions drawn beside the run's histories (`COMPARE_NAMES`).
     pub compare: Vec<String>,
 }
+
+/// Acceleration of gravity, m/s², for the body force of a section whose vertical stress
+/// rises with depth.
+pub const GRAVITY: f64 = 9.80665;
 
 /// Default `[solver] picard_tolerance`. Break decisions hang on the converged state, so
 /// a looser tolerance changes which interfaces break when: on validation_pkn the
@@ -482,6 +539,56 @@ impl Scenario {
                     tag: InterfaceTag::BeddingPlane(i as u32),
                 }),
         );
+        out.extend(
+            self.layer_contacts()
+                .into_iter()
+                .map(|(from, to)| ConstraintSegment {
+                    from,
+                    to,
+                    tag: InterfaceTag::Matrix,
+                }),
+        );
+        out
+    }
+
+    /// Unit normal of the layer contacts (and bedding planes).
+    pub fn layer_normal(&self) -> [f64; 2] {
+        let (s, c) = self.layer_dip.to_radians().sin_cos();
+        [-s, c]
+    }
+
+    /// The layer holding point `p` (its index in `layers`), `None` for the base rock.
+    pub fn layer_of(&self, p: [f64; 2]) -> Option<usize> {
+        let n = self.layer_normal();
+        let d = n[0] * p[0] + n[1] * p[1];
+        self.layers.iter().position(|l| {
+            let [lo, hi] = l.between.map(|y| n[1] * y);
+            d >= lo && d < hi
+        })
+    }
+
+    /// Contacts of the layers inserted into the mesh: each layer bound crossing the
+    /// domain that is not already a bedding plane, clipped to the domain.
+    pub fn layer_contacts(&self) -> Vec<([f64; 2], [f64; 2])> {
+        let mut out: Vec<([f64; 2], [f64; 2])> = Vec::new();
+        let n = self.layer_normal();
+        let on_plane = |seg: &([f64; 2], [f64; 2]), d: f64| {
+            (n[0] * seg.0[0] + n[1] * seg.0[1] - d).abs() <= 1e-6 * self.element_size
+        };
+        for l in &self.layers {
+            for y in l.between {
+                let d = n[1] * y;
+                let Some(seg) = domain_line(self.width, self.height, self.layer_dip, y) else {
+                    continue;
+                };
+                if self.bedding_planes.iter().any(|b| on_plane(b, d))
+                    || out.iter().any(|b| on_plane(b, d))
+                {
+                    continue;
+                }
+                out.push(seg);
+            }
+        }
         out
     }
 
@@ -680,7 +787,7 @@ impl Resolver<'_> {
     /// `rock.elasticity` with its moduli (E, G of any kind) written with units read as Pa,
     /// so that `e_h = "40 GPa"` reads like `youngs_modulus = "40 GPa"`; ratios and angles
     /// stay as written.
-    fn moduli_in_pa(&mut self, v: &toml::Value) -> toml::Value {
+    fn moduli_in_pa(&mut self, prefix: &str, v: &toml::Value) -> toml::Value {
         let mut v = v.clone();
         if let Some(t) = v.as_table_mut() {
             for (key, x) in t.iter_mut() {
@@ -689,7 +796,7 @@ impl Resolver<'_> {
                 if let (true, Some(text)) = (modulus, x.as_str()) {
                     let q = Quantity::Text(text.to_string());
                     let pa = self.q(
-                        &format!("rock.elasticity.{key}"),
+                        &format!("{prefix}.elasticity.{key}"),
                         &q,
                         Dimension::Pressure,
                         Range::Positive,
@@ -704,8 +811,14 @@ impl Resolver<'_> {
     /// `rock.elasticity` in Pa (`moduli_in_pa`) with the anisotropy axes following the
     /// laminae: a transversely isotropic rock without its own `dip` takes the bedding
     /// planes' dip, and one whose `dip` differs from theirs is refused.
-    fn laminae_dip(&mut self, v: &toml::Value, bedding_dip: Option<f64>) -> toml::Value {
-        let mut v = self.moduli_in_pa(v);
+    fn laminae_dip(
+        &mut self,
+        prefix: &str,
+        v: &toml::Value,
+        bedding_dip: Option<f64>,
+    ) -> toml::Value {
+        let mut v = self.moduli_in_pa(prefix, v);
+        let dip_key = format!("{prefix}.elasticity.dip");
         let Some(t) = v.as_table_mut() else {
             return v;
         };
@@ -720,13 +833,13 @@ impl Resolver<'_> {
                 t.insert("dip".into(), toml::Value::Float(b));
             }
             (None, None) => self.err(
-                "rock.elasticity.dip",
+                &dip_key,
                 "a transversely isotropic rock needs the direction of its bedding: give \
                  `dip` (degrees from +x), or a [bedding_planes] set whose dip it then takes"
                     .into(),
             ),
             (Some(d), Some(b)) if (d - b).abs() > 1e-9 => self.err(
-                "rock.elasticity.dip",
+                &dip_key,
                 format!(
                     "the rock's bedding dips {d}° but the bedding planes dip {b}°: in laminated \
                      rock the anisotropy follows the laminae; drop `dip` here to take the \
@@ -736,6 +849,230 @@ impl Resolver<'_> {
             _ => {}
         }
         v
+    }
+
+    /// The elasticity under `prefix` from its `elasticity` table or its `youngs_modulus`
+    /// and `poisson_ratio`, checked. A layer (`base` given) may give none (it takes the
+    /// base rock's) or, over an isotropic base, only one of E and ν.
+    fn elasticity_of(
+        &mut self,
+        prefix: &str,
+        (table, youngs, poisson): (&Option<toml::Value>, &Option<Quantity>, Option<f64>),
+        bedding_dip: Option<f64>,
+        base: Option<&Elasticity>,
+    ) -> Elasticity {
+        let base_iso = match base {
+            Some(Elasticity::Isotropic {
+                youngs_modulus,
+                poisson_ratio,
+            }) => Some((*youngs_modulus, *poisson_ratio)),
+            _ => None,
+        };
+        let key = |k: &str| format!("{prefix}.{k}");
+        let e = match (table, youngs, poisson, base_iso) {
+            (Some(v), None, None, _) => {
+                match self
+                    .laminae_dip(prefix, v, bedding_dip)
+                    .try_into::<Elasticity>()
+                {
+                    Ok(e) => e,
+                    Err(e) => {
+                        self.err(
+                            &key("elasticity"),
+                            format!(
+                                "{} (kinds: isotropic, transversely_isotropic, orthotropic)",
+                                e.message()
+                            ),
+                        );
+                        Elasticity::isotropic(1.0, 0.0)
+                    }
+                }
+            }
+            (None, None, None, _) if base.is_some() => base.cloned().unwrap(),
+            (None, Some(e), Some(nu), _) => {
+                let e = self.q(
+                    &key("youngs_modulus"),
+                    e,
+                    Dimension::Pressure,
+                    Range::Positive,
+                );
+                let nu = self.num(&key("poisson_ratio"), nu, Range::Poisson);
+                Elasticity::isotropic(e, nu)
+            }
+            (None, Some(e), None, Some((_, nu))) => {
+                let e = self.q(
+                    &key("youngs_modulus"),
+                    e,
+                    Dimension::Pressure,
+                    Range::Positive,
+                );
+                Elasticity::isotropic(e, nu)
+            }
+            (None, None, Some(nu), Some((e, _))) => {
+                let nu = self.num(&key("poisson_ratio"), nu, Range::Poisson);
+                Elasticity::isotropic(e, nu)
+            }
+            _ => {
+                self.err(
+                    &key("youngs_modulus"),
+                    "give either youngs_modulus and poisson_ratio (isotropic) or elasticity = { kind = ... }, not both and not neither".into(),
+                );
+                Elasticity::isotropic(1.0, 0.0)
+            }
+        };
+        if let Err(err) = e.validate() {
+            if self.errors.is_empty() {
+                self.err(&key("elasticity"), err.to_string());
+            }
+        }
+        e
+    }
+
+    /// The `[[layers]]`, checked: contacts ordered and inside the domain, layers not
+    /// overlapping, contacts on a bedding plane or clear of them, and a stress whose
+    /// traction on the contacts is that of `[stress]` (equilibrium across a contact allows
+    /// only the stress along it to differ).
+    #[allow(clippy::too_many_arguments)]
+    fn layers(
+        &mut self,
+        raw: &[RawLayer],
+        base: (&Elasticity, &InterfaceProperties, [f64; 3]),
+        dip: f64,
+        bedding: &[([f64; 2], [f64; 2])],
+        (width, height, element_size): (f64, f64, f64),
+        bedding_dip: Option<f64>,
+    ) -> Vec<Layer> {
+        use Dimension as D;
+        let (elasticity, matrix, [sxx, syy, sxy]) = base;
+        let mut out: Vec<Layer> = Vec::new();
+        if !raw.is_empty() && dip.abs() > 80.0 {
+            self.err(
+                "layers[0].between",
+                format!(
+ "layers follow the bedding, which dips {dip}° here: contacts that steep cannot be placed by where they cross x = 0 (use |dip| ≤ 80°)"
+                ),
+            );
+            return out;
+        }
+        let (sn, cs) = dip.to_radians().sin_cos();
+        let n = [-sn, cs];
+        for (i, l) in raw.iter().enumerate() {
+            let p = format!("layers[{i}]");
+            let key = |k: &str| format!("{p}.{k}");
+            let between =
+                [0, 1].map(|k| self.q(&key("between"), &l.between[k], D::Length, Range::Any));
+            if between[0].is_finite() && between[1].is_finite() {
+                if between[0] >= between[1] {
+                    self.err(
+                        &key("between"),
+                        format!(
+ "[{}, {}]: give the lower contact first, then the upper one (where they cross x = 0, m)",
+                            between[0], between[1]
+                        ),
+                    );
+                }
+                // Offsets of the domain's corners along the normal, over n_y.
+                let ds = [[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]]
+                    .map(|c: [f64; 2]| (n[0] * c[0] + n[1] * c[1]) / n[1]);
+                let lo = ds.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = ds.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                if between[1] <= lo || between[0] >= hi {
+                    self.err(
+                        &key("between"),
+                        format!(
+ "[{}, {}] m misses the domain: at this dip contacts crossing it cross x = 0 between {lo:.3} and {hi:.3} m",
+                            between[0], between[1]
+                        ),
+                    );
+                }
+                for (j, other) in out.iter().enumerate() {
+                    if between[0] < other.between[1] && other.between[0] < between[1] {
+                        self.err(
+                            &key("between"),
+                            format!(
+ "[{}, {}] overlaps layer {j} ('{}', [{}, {}]): layers must not overlap",
+                                between[0], between[1], other.name, other.between[0],
+                                other.between[1]
+                            ),
+                        );
+                    }
+                }
+                for y in between {
+                    let d = n[1] * y;
+                    let gap = bedding
+                        .iter()
+                        .map(|b| (n[0] * b.0[0] + n[1] * b.0[1] - d).abs())
+                        .fold(f64::INFINITY, f64::min);
+                    if gap > 1e-6 * element_size && gap < 0.5 * element_size {
+                        self.err(
+                            &key("between"),
+                            format!(
+ "the contact at {y} m is {gap:.3} m from a bedding plane: put it on the plane or at least half an element size ({:.3} m) away",
+                                0.5 * element_size
+                            ),
+                        );
+                    }
+                }
+            }
+            let e = self.elasticity_of(
+                &p,
+                (&l.elasticity, &l.youngs_modulus, l.poisson_ratio),
+                bedding_dip,
+                Some(elasticity),
+            );
+            let props = RawInterfaceProperties {
+                tensile_strength: l.tensile_strength.clone(),
+                cohesion: l.cohesion.clone(),
+                friction_angle: l.friction_angle,
+                residual_friction_angle: l.residual_friction_angle,
+                dilation_angle: None,
+                permeability: l.permeability.clone(),
+                porosity: l.porosity,
+            };
+            let m = self.interface(&p, &props, matrix);
+            let mut stress = |k: &str, q: &Option<Quantity>, d: f64| match q {
+                Some(q) => self.q(&key(k), q, D::Pressure, Range::Any),
+                None => d,
+            };
+            let (lx, ly, lxy) = (
+                stress("sxx", &l.sxx, sxx),
+                stress("syy", &l.syy, syy),
+                stress("sxy", &l.sxy, sxy),
+            );
+            // Traction jump on the contacts, Pa.
+            let (dx, dy, dxy) = (lx - sxx, ly - syy, lxy - sxy);
+            let jump = [dx * n[0] + dxy * n[1], dxy * n[0] + dy * n[1]];
+            let scale = [sxx, syy, sxy, lx, ly, lxy]
+                .iter()
+                .fold(1.0f64, |m, v| m.max(v.abs()));
+            if jump[0].hypot(jump[1]) > 1e-9 * scale {
+                let which = if l.syy.is_some() {
+                    "syy"
+                } else if l.sxy.is_some() {
+                    "sxy"
+                } else {
+                    "sxx"
+                };
+                self.err(
+                    &key(which),
+                    format!(
+ "the stress must be in equilibrium across the layer's contacts (dip {dip}°): its traction on them differs from that of [stress] by ({:.4}, {:.4}) MPa; only the stress along the contacts may differ between layers (with horizontal contacts: sxx alone)",
+                        jump[0] * 1e-6,
+                        jump[1] * 1e-6
+                    ),
+                );
+            }
+            out.push(Layer {
+                name: l.name.clone().unwrap_or_else(|| format!("layer {i}")),
+                between,
+                elasticity: e,
+                matrix: m,
+                sxx: lx,
+                syy: ly,
+                sxy: lxy,
+            });
+        }
+        out
     }
 
     /// One `[[dfn_sets]]` entry, checked, in SI units, with its interface properties.
@@ -1028,42 +1365,40 @@ impl Resolver<'_> {
             D::Pressure,
             R::NonNegative,
         );
-        let rock = &raw.rock;
-        let elasticity = match (&rock.elasticity, &rock.youngs_modulus, rock.poisson_ratio) {
-            (Some(v), None, None) => match self
-                .laminae_dip(v, raw.bedding_planes.as_ref().map(|b| b.dip))
-                .try_into::<Elasticity>()
-            {
-                Ok(e) => e,
-                Err(e) => {
-                    self.err(
-                        "rock.elasticity",
-                        format!(
-                            "{} (kinds: isotropic, transversely_isotropic, orthotropic)",
-                            e.message()
-                        ),
-                    );
-                    Elasticity::isotropic(1.0, 0.0)
-                }
-            },
-            (None, Some(e), Some(nu)) => {
-                let e = self.q("rock.youngs_modulus", e, D::Pressure, R::Positive);
-                let nu = self.num("rock.poisson_ratio", nu, R::Poisson);
-                Elasticity::isotropic(e, nu)
-            }
-            _ => {
-                self.err("rock.youngs_modulus",
-                    "give either youngs_modulus and poisson_ratio (isotropic) or elasticity = { kind = ... }, not both and not neither".into(),
-                );
-                Elasticity::isotropic(1.0, 0.0)
-            }
+        let gradient = |r: &mut Self, k: &str, q: &Option<Quantity>| match q {
+            Some(q) => r.q(&format!("stress.{k}"), q, D::StressGradient, R::Any),
+            None => 0.0,
         };
-        if let Err(e) = elasticity.validate() {
-            if self.errors.is_empty() {
-                self.err("rock.elasticity", e.to_string());
-            }
-        }
+        let sxx_gradient = gradient(self, "sxx_gradient", &st.sxx_gradient);
+        let syy_gradient = gradient(self, "syy_gradient", &st.syy_gradient);
+        let stress_datum = match &st.datum {
+            Some(q) => self.q("stress.datum", q, D::Length, R::Any),
+            None => 0.5 * height,
+        };
+        let rock = &raw.rock;
+        let bedding_dip = raw.bedding_planes.as_ref().map(|b| b.dip);
+        let elasticity = self.elasticity_of(
+            "rock",
+            (&rock.elasticity, &rock.youngs_modulus, rock.poisson_ratio),
+            bedding_dip,
+            None,
+        );
         let density = self.num("rock.density", rock.density, R::Positive);
+        let weight = density * GRAVITY;
+        if syy_gradient != 0.0 && (syy_gradient - weight).abs() > 1e-3 * weight {
+            self.err(
+                "stress.syy_gradient",
+                format!(
+                    "{:.4} kPa/m: in a vertical section the vertical stress rises with depth by \
+                     the rock's weight, ρ g = {:.4} kPa/m for rock.density = {density} kg/m³, \
+                     for the section to start in equilibrium; give syy_gradient = \"{:.4} \
+                     kPa/m\" or change the density",
+                    syy_gradient * 1e-3,
+                    weight * 1e-3,
+                    weight * 1e-3
+                ),
+            );
+        }
         let base = InterfaceProperties {
             strength: InterfaceStrength::new(0.0, 0.0, 30.0),
             dilation_angle_deg: 0.0,
@@ -1140,6 +1475,20 @@ impl Resolver<'_> {
             }
             None => (Vec::new(), None),
         };
+        let layer_dip = raw
+            .bedding_planes
+            .as_ref()
+            .map(|b| b.dip)
+            .filter(|d| d.is_finite())
+            .unwrap_or(0.0);
+        let layers = self.layers(
+            &raw.layers,
+            (&elasticity, &matrix, [sxx, syy, sxy]),
+            layer_dip,
+            &bedding_planes,
+            (width, height, element_size),
+            bedding_dip,
+        );
         let mut wells = Vec::new();
         let mut clusters: Vec<Cluster> = Vec::new();
         for (w, well) in raw.wells.iter().enumerate() {
@@ -1450,6 +1799,9 @@ impl Resolver<'_> {
             syy,
             sxy,
             pore_pressure,
+            sxx_gradient,
+            syy_gradient,
+            stress_datum,
             elasticity,
             density,
             matrix,
@@ -1463,6 +1815,8 @@ impl Resolver<'_> {
             dfn_sets: dfn_sets.into_iter().map(|(d, _)| d).collect(),
             bedding_planes,
             bedding_properties,
+            layers,
+            layer_dip,
             wells,
             clusters,
             schedule,
@@ -1531,6 +1885,19 @@ pub fn bedding_segments(
         }
     }
     out
+}
+
+/// The line at `dip` degrees from +x crossing x = 0 at y = `offset`, clipped to the
+/// domain [0, width] × [0, height]; `None` when it misses the domain or only touches it.
+pub fn domain_line(width: f64, height: f64, dip: f64, offset: f64) -> Option<([f64; 2], [f64; 2])> {
+    // A spacing wider than the domain leaves the one plane through `offset`, if any.
+    let spacing = 4.0 * (width + height) + offset.abs();
+    bedding_segments(width, height, spacing, dip, offset)
+        .into_iter()
+        .find(|(a, _)| {
+            let (s, c) = dip.to_radians().sin_cos();
+            ((-s * a[0] + c * a[1]) - c * offset).abs() <= 1e-9 * (width + height)
+        })
 }
 
 /// The table, its occurrence and the key a dotted path names, for locating its line:
@@ -1681,6 +2048,88 @@ mod tests {
         let (key, msg) = key_of(ti("") + &bedding(95.0));
         assert_eq!(key, "bedding_planes.dip");
         assert!(msg.contains("[−90, 90]"), "{msg}");
+    }
+
+    /// Layers: defaults from `[rock]` / `[stress]`, contacts inserted unless on a bedding
+    /// plane, points assigned by the band they fall in; refused: bounds in the wrong
+    /// order, overlapping layers, a contact just off a bedding plane, a stress out of
+    /// equilibrium across the contacts (with its key and line).
+    #[test]
+    fn layers_take_their_own_rock_and_stress() {
+        const C: &str = include_str!("../../../../scenarios/containment.toml");
+        let s = Scenario::from_str(C, "c.toml").unwrap();
+        assert_eq!(s.layers.len(), 1);
+        let l = &s.layers[0];
+        assert_eq!((l.between, l.sxx, l.syy), ([26.0, 34.0], 2e6, s.syy));
+        assert_eq!(l.elasticity, s.elasticity);
+        assert_eq!(l.matrix, s.matrix);
+        assert_eq!(s.layer_contacts().len(), 2);
+        assert_eq!(s.layer_of([10.0, 30.0]), Some(0));
+        assert_eq!(s.layer_of([10.0, 40.0]), None);
+        let layer =
+            |extra: &str| C.replace("sxx = \"2 MPa\"", &format!("sxx = \"2 MPa\"\n{extra}"));
+        let soft = Scenario::from_str(&layer("youngs_modulus = \"10 GPa\""), "c.toml").unwrap();
+        assert_eq!(
+            soft.layers[0].elasticity,
+            Elasticity::isotropic(10e9, 0.2),
+            "E alone keeps the base ν"
+        );
+        // On a bedding plane the contact is the plane; off it by less than h/2: refused.
+        let bedded = |offset: f64| {
+            format!(
+                "{C}\n[bedding_planes]\nspacing = 8.0\ndip = 0.0\noffset = {offset}\ntensile_strength = \"0.3 MPa\"\ncohesion = \"1 MPa\"\nfriction_angle = 30.0\npermeability = \"1e-3 um2\"\nporosity = 0.1\n"
+            )
+        };
+        let on = Scenario::from_str(&bedded(2.0), "c.toml").unwrap();
+        assert!(on.layer_contacts().is_empty());
+        let refused = |text: &str| {
+            let e = Scenario::from_str(text, "c.toml").unwrap_err();
+            (e[0].key.clone(), e[0].line, e[0].message.clone())
+        };
+        let (key, line, msg) = refused(&bedded(2.1));
+        assert_eq!(key, "layers[0].between");
+        assert!(line.is_some() && msg.contains("bedding plane"), "{msg}");
+        let (key, _, msg) = refused(&C.replace("[26.0, 34.0]", "[34.0, 26.0]"));
+        assert_eq!(key, "layers[0].between");
+        assert!(msg.contains("lower contact first"), "{msg}");
+        let two = format!("{C}\n[[layers]]\nbetween = [30.0, 40.0]\n");
+        let (key, _, msg) = refused(&two);
+        assert_eq!(key, "layers[1].between");
+        assert!(msg.contains("overlaps"), "{msg}");
+        let (key, line, msg) = refused(&layer("syy = \"9 MPa\""));
+        assert_eq!(key, "layers[0].syy");
+        assert!(line.is_some() && msg.contains("equilibrium"), "{msg}");
+    }
+
+    /// Stress gradients: units per depth, the datum defaulting to mid-height, and a vertical
+    /// gradient other than the rock's weight refused at its key.
+    #[test]
+    fn stress_gradients_follow_the_rock_weight() {
+        const C: &str = include_str!("../../../../scenarios/containment.toml");
+        let with = |keys: &str| {
+            C.replace(
+                "pore_pressure = \"1 MPa\"",
+                &format!("pore_pressure = \"1 MPa\"\n{keys}"),
+            )
+        };
+        let s = Scenario::from_str(&with("sxx_gradient = \"1 psi/ft\""), "c.toml").unwrap();
+        assert!((s.sxx_gradient - 22620.6).abs() < 0.1, "{}", s.sxx_gradient);
+        assert_eq!((s.syy_gradient, s.stress_datum), (0.0, 30.0));
+        let s = Scenario::from_str(
+            &with("syy_gradient = \"25.4973 kPa/m\"\ndatum = 10.0"),
+            "c.toml",
+        )
+        .unwrap();
+        assert_eq!(s.stress_datum, 10.0);
+        let e = Scenario::from_str(&with("syy_gradient = \"22 kPa/m\""), "c.toml").unwrap_err();
+        assert_eq!(e[0].key, "stress.syy_gradient");
+        assert!(
+            e[0].line.is_some() && e[0].message.contains("25.4973"),
+            "{}",
+            e[0].message
+        );
+        let e = Scenario::from_str(&with("sxx_gradient = \"3 MPa\""), "c.toml").unwrap_err();
+        assert_eq!(e[0].key, "stress.sxx_gradient");
     }
 
     /// The residual friction angle: a fracture setting neither angle takes both from

@@ -16,6 +16,8 @@ pub enum Dimension {
     Compressibility,
     Toughness,
     Density,
+    /// Rise of a stress with depth.
+    StressGradient,
 }
 
 impl Dimension {
@@ -32,6 +34,7 @@ impl Dimension {
             Dimension::Compressibility => "1/Pa",
             Dimension::Toughness => "Pa·m^0.5",
             Dimension::Density => "kg/m³",
+            Dimension::StressGradient => "Pa/m",
         }
     }
 
@@ -48,6 +51,7 @@ impl Dimension {
             Dimension::Compressibility => "1/Pa, 1/MPa, 1/psi",
             Dimension::Toughness => "Pa m^0.5, MPa m^0.5, psi in^0.5",
             Dimension::Density => "kg/m3, g/cm3",
+            Dimension::StressGradient => "Pa/m, kPa/m, MPa/m, MPa/km, psi/ft",
         }
     }
 }
@@ -108,6 +112,11 @@ const UNITS: &[(&str, Dimension, f64)] = &[
     ("psiin^0.5", Dimension::Toughness, PSI * 0.15937816),
     ("kg/m3", Dimension::Density, 1.0),
     ("g/cm3", Dimension::Density, 1e3),
+    ("pa/m", Dimension::StressGradient, 1.0),
+    ("kpa/m", Dimension::StressGradient, 1e3),
+    ("mpa/m", Dimension::StressGradient, 1e6),
+    ("mpa/km", Dimension::StressGradient, 1e3),
+    ("psi/ft", Dimension::StressGradient, PSI / FT),
 ];
 
 /// Normalises a unit spelling: case-folded, without spaces, `·`, `*` or a `.` between
@@ -180,6 +189,7 @@ fn dimension_name(d: Dimension) -> &'static str {
         Dimension::Compressibility => "a compressibility",
         Dimension::Toughness => "a fracture toughness",
         Dimension::Density => "a density",
+        Dimension::StressGradient => "a stress gradient",
     }
 }
 

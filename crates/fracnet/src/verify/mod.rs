@@ -11,9 +11,13 @@
 //! | `kgd_viscosity` | fluid-driven plane-strain fracture on a prescribed straight path vs the M-vertex, h = 0.5 and 0.25 m (implicit mechanics, Newton coupling) | the issue's: half-length 5 %, inlet opening 10 %, inlet net pressure 15 % over the last half with ≥ 30 elements per wing; volume balance 1e-6 (`mass_balance`); errors must fall with h |
 //! | `leakoff_dominated` | the KGD path with Carter leak-off C_L = 3e-4 m/s^0.5 and μ = 0.01 Pa·s, h = 0.5 m, 200 s | the 10 % on the large-time half-length vs Q0 √t / (π C') (the front moves by whole 0.5 m elements: 6.7 % of the 7.5 m; measured −6.7 %); fluid efficiency ≤ 0.15 so that the limit applies (measured 0.09) |
 //! | `mass_balance` | every coupled case's volume balance at every step (its checks come with `kgd_viscosity` and `leakoff_dominated`; `--case mass_balance` runs those and keeps only them) | 1e-6 (the issue's; measured ≤ 5e-9 with the per-step balance tolerance of 1e-8) |
+//! | `layered_equilibrium` | a section with a pay half as stiff as its barriers and its own horizontal stress, no load | 1e-12 on the initial residual / load and on the displacement of a solve (round-off: the layered stress is in equilibrium by construction) |
+//! | `gravity` | the layered section under its own weight (σyy rising by ρ g, σxx by 0.7 ρ g, soft pay), after the initial solve | 1e-10 on the balance of the applied loads (round-off); 1 % of ρ g h on every element's stress against the far field at its centroid (constant-stress elements in a linear field: 0.15 % measured); 1e-6 m on the displacement |
+//! | `containment` | fracture started in an 8 m pay between barriers 4 MPa more compressed (`scenarios/containment.toml`), thin fluid pumped slowly, vs the zero-toughness equilibrium height (Simonson et al.) | 10 % of the contrast on the net pressure over heights 1.25–2.5 H (apparent toughness ≈ 4 %, one element of height 1–2 %); the final height above 2.5 H; net pressure at most 1.05 × the contrast; volume balance 1e-6 |
 //! | `carter_leakoff` | uniform-width fracture, elements opening as the front passes, leak-off through the stepper's routines, vs Carter's ℓ(t) at β = 0.87 and 4.3 | 1e-3 (front tracking on 4000 steps, 2 cm cells; measured 6e-5 and 3e-4) |
 
 pub mod hydraulic;
+pub mod layers;
 
 use crate::material::Elasticity;
 use crate::mechanics::{
@@ -101,10 +105,14 @@ pub enum VerifyError {
     Mech(#[from] MechError),
     #[error("coupled run: {0}")]
     Coupling(#[from] crate::coupling::CouplingError),
+    #[error("scenario run: {0}")]
+    Run(#[from] crate::driver::RunError),
+    #[error("built-in scenario: {0}")]
+    Scenario(String),
 }
 
 /// Names of all cases, in the order a full `fracnet verify` runs them.
-pub const CASES: [&str; 10] = [
+pub const CASES: [&str; 13] = [
     "patch",
     "sneddon",
     "tensile_strength",
@@ -114,11 +122,19 @@ pub const CASES: [&str; 10] = [
     "kgd_toughness",
     "carter_leakoff",
     "leakoff_dominated",
+    "layered_equilibrium",
+    "gravity",
+    "containment",
     "mass_balance",
 ];
 
 /// The coupled cases, each of which also reports its `mass_balance` checks.
-pub const COUPLED_CASES: [&str; 3] = ["kgd_viscosity", "kgd_toughness", "leakoff_dominated"];
+pub const COUPLED_CASES: [&str; 4] = [
+    "kgd_viscosity",
+    "kgd_toughness",
+    "leakoff_dominated",
+    "containment",
+];
 
 /// The cases a full `fracnet verify` runs: all but `mass_balance`, whose checks come with
 /// every coupled case.
@@ -154,6 +170,14 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
                 out.extend(hydraulic::leakoff_dominated()?)
             }
             "leakoff_dominated" => {}
+            "layered_equilibrium" if kind == SolverKind::Implicit => {
+                out.extend(layers::layered_equilibrium()?)
+            }
+            "layered_equilibrium" => {}
+            "gravity" if kind == SolverKind::Implicit => out.extend(layers::gravity()?),
+            "gravity" => {}
+            "containment" if kind == SolverKind::Implicit => out.extend(layers::containment()?),
+            "containment" => {}
             "mass_balance" if kind == SolverKind::Implicit => {
                 for c in COUPLED_CASES {
                     out.extend(
