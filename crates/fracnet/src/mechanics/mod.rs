@@ -1138,7 +1138,71 @@ pub fn check_failure_with_fluid(
             .total_cmp(&a.ratio)
             .then(a.interface.cmp(&b.interface))
     });
+    // No fragment is cut loose: a break that would leave a group of at most
+    // `FRAGMENT_LIMIT` triangles joined to the rest by no intact bond is not made (nor are
+    // lower-ranked breaks that would, after the higher-ranked ones). A fragment floating
+    // in the fracture has no stiffness to place it: its rigid motion opens one face as it
+    // shuts another at no cost, and the coupled iteration cannot converge at any time
+    // step (the containment section with seed 8 stopped so at 12.6 s on one triangle,
+    // then at 15.1 s on three).
+    let nt = model.mesh.triangles.len();
+    let mut sides: Vec<Vec<(u32, u32)>> = vec![Vec::new(); nt];
+    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
+        let [a, b] = itf.triangles;
+        sides[a as usize].push((k as u32, b));
+        sides[b as usize].push((k as u32, a));
+    }
+    let mut cut: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
+    let bonded = |k: u32, cut: &std::collections::BTreeSet<u32>| {
+        state.failures[k as usize].is_none() && !cut.contains(&k)
+    };
+    // Whether the triangles bonded to `t` form a group of at most FRAGMENT_LIMIT.
+    let small_group = |t: u32, cut: &std::collections::BTreeSet<u32>| {
+        let mut seen = vec![t];
+        let mut stack = vec![t];
+        while let Some(x) = stack.pop() {
+            for &(k, y) in &sides[x as usize] {
+                if bonded(k, cut) && !seen.contains(&y) {
+                    if seen.len() == FRAGMENT_LIMIT {
+                        return false;
+                    }
+                    seen.push(y);
+                    stack.push(y);
+                }
+            }
+        }
+        true
+    };
+    out.retain(|o| {
+        let k = o.interface as u32;
+        cut.insert(k);
+        let [a, b] = model.mesh.interfaces[o.interface].triangles;
+        if small_group(a, &cut) || small_group(b, &cut) {
+            cut.remove(&k);
+            return false;
+        }
+        true
+    });
     out
+}
+
+/// The largest group of triangles a break may not cut loose from the rest of the mesh.
+pub const FRAGMENT_LIMIT: usize = 16;
+
+/// Sides of each triangle that are free: failed interfaces and outer-boundary edges.
+pub fn free_sides(model: &MechModel, state: &MechState) -> Vec<u8> {
+    let mut free = vec![0u8; model.mesh.triangles.len()];
+    for be in &model.mesh.boundary {
+        free[be.triangle as usize] += 1;
+    }
+    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
+        if state.failures[k].is_some() {
+            for t in itf.triangles {
+                free[t as usize] += 1;
+            }
+        }
+    }
+    free
 }
 
 /// Commits an accepted equilibrium at `time`: records the frictional slip of sliding
@@ -1221,6 +1285,64 @@ pub(crate) fn test_model(width: f64, height: f64, seed: u64, sx: f64, sy: f64) -
 
 #[cfg(test)]
 mod tests {
+    /// A triangle with two failed sides keeps its third bond however overstressed it is;
+    /// the same overstress on an interface of a triangle with fewer free sides breaks.
+    #[test]
+    fn no_element_is_cut_loose() {
+        let model = test_model(6.0, 6.0, 3, 10e6, 10e6);
+        let mut state = MechState::initial(&model);
+        // An interior triangle: none of its sides on the boundary.
+        let on_boundary: std::collections::BTreeSet<u32> =
+            model.mesh.boundary.iter().map(|b| b.triangle).collect();
+        let sides = |t: u32| -> Vec<usize> {
+            (0..model.mesh.interfaces.len())
+                .filter(|&k| model.mesh.interfaces[k].triangles.contains(&t))
+                .collect()
+        };
+        let t = (0..model.mesh.triangles.len() as u32)
+            .find(|t| {
+                !on_boundary.contains(t)
+                    && sides(*t).iter().all(|&k| {
+                        model.mesh.interfaces[k]
+                            .triangles
+                            .iter()
+                            .all(|x| !on_boundary.contains(x))
+                    })
+            })
+            .expect("an interior triangle");
+        let k3 = sides(t);
+        assert_eq!(k3.len(), 3);
+        let failure = Failure {
+            mode: FailureMode::Tensile,
+            time: 0.0,
+        };
+        // Pull every interface apart (20 MPa of fluid in effective stress): the breaks
+        // found, all applied, leave no triangle with three free sides.
+        let all = check_failure_with_fluid(&model, &state, |_| 20e6);
+        assert!(all.len() > 10, "{} breaks", all.len());
+        let mut broken = state.clone();
+        for o in &all {
+            broken.break_interface(o.interface, failure);
+        }
+        assert!(free_sides(&model, &broken).iter().all(|&f| f < 3));
+        // Only the third side can fail: it breaks while the triangle has one free side,
+        // not once it has two.
+        let mut weak = model.clone();
+        for (k, st) in weak.strengths.iter_mut().enumerate() {
+            if k != k3[2] {
+                *st = InterfaceStrength::new(1e12, 1e12, 30.0);
+            }
+        }
+        state.break_interface(k3[0], failure);
+        let over = check_failure_with_fluid(&weak, &state, |_| 20e6);
+        assert_eq!(
+            over.iter().map(|o| o.interface).collect::<Vec<_>>(),
+            [k3[2]]
+        );
+        state.break_interface(k3[1], failure);
+        assert!(check_failure_with_fluid(&weak, &state, |_| 20e6).is_empty());
+    }
+
     use super::*;
 
     /// The rounded friction law is continuous with a continuous slope across both ends of
