@@ -1145,13 +1145,6 @@ pub fn check_failure_with_fluid(
     // shuts another at no cost, and the coupled iteration cannot converge at any time
     // step (the containment section with seed 8 stopped so at 12.6 s on one triangle,
     // then at 15.1 s on three).
-    let nt = model.mesh.triangles.len();
-    let mut sides: Vec<Vec<(u32, u32)>> = vec![Vec::new(); nt];
-    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
-        let [a, b] = itf.triangles;
-        sides[a as usize].push((k as u32, b));
-        sides[b as usize].push((k as u32, a));
-    }
     let mut cut: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
     let bonded = |k: u32, cut: &std::collections::BTreeSet<u32>| {
         state.failures[k as usize].is_none() && !cut.contains(&k)
@@ -1161,8 +1154,19 @@ pub fn check_failure_with_fluid(
         let mut seen = vec![t];
         let mut stack = vec![t];
         while let Some(x) = stack.pop() {
-            for &(k, y) in &sides[x as usize] {
-                if bonded(k, cut) && !seen.contains(&y) {
+            // Neighbours through the springs at the triangle's three nodes (each
+            // interface is met twice, once per vertex).
+            for node in 3 * x as usize..3 * x as usize + 3 {
+                for &(sp, _) in &model.node_springs[node] {
+                    if sp == model::NO_SPRING {
+                        continue;
+                    }
+                    let spring = &model.springs[sp as usize];
+                    let k = spring.interface;
+                    let y = spring.nodes[usize::from(spring.nodes[0] as usize == node)] / 3;
+                    if !bonded(k, cut) || seen.contains(&y) {
+                        continue;
+                    }
                     if seen.len() == FRAGMENT_LIMIT {
                         return false;
                     }
@@ -1188,22 +1192,6 @@ pub fn check_failure_with_fluid(
 
 /// The largest group of triangles a break may not cut loose from the rest of the mesh.
 pub const FRAGMENT_LIMIT: usize = 16;
-
-/// Sides of each triangle that are free: failed interfaces and outer-boundary edges.
-pub fn free_sides(model: &MechModel, state: &MechState) -> Vec<u8> {
-    let mut free = vec![0u8; model.mesh.triangles.len()];
-    for be in &model.mesh.boundary {
-        free[be.triangle as usize] += 1;
-    }
-    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
-        if state.failures[k].is_some() {
-            for t in itf.triangles {
-                free[t as usize] += 1;
-            }
-        }
-    }
-    free
-}
 
 /// Commits an accepted equilibrium at `time`: records the frictional slip of sliding
 /// springs and the largest opening of cohesive zones; interfaces whose two cohesive
@@ -1285,6 +1273,22 @@ pub(crate) fn test_model(width: f64, height: f64, seed: u64, sx: f64, sy: f64) -
 
 #[cfg(test)]
 mod tests {
+    /// Sides of each triangle that are free: failed interfaces and outer-boundary edges.
+    fn free_sides(model: &MechModel, state: &MechState) -> Vec<u8> {
+        let mut free = vec![0u8; model.mesh.triangles.len()];
+        for be in &model.mesh.boundary {
+            free[be.triangle as usize] += 1;
+        }
+        for (k, itf) in model.mesh.interfaces.iter().enumerate() {
+            if state.failures[k].is_some() {
+                for t in itf.triangles {
+                    free[t as usize] += 1;
+                }
+            }
+        }
+        free
+    }
+
     /// A triangle with two failed sides keeps its third bond however overstressed it is;
     /// the same overstress on an interface of a triangle with fewer free sides breaks.
     #[test]

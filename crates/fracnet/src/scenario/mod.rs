@@ -1860,44 +1860,42 @@ pub fn bedding_segments(
     let k1 = ((hi - d0) / spacing).floor() as i64;
     let mut out = Vec::new();
     for k in k0..=k1 {
-        let d = d0 + k as f64 * spacing;
-        // Intersect the line with the rectangle's edges.
-        let mut pts: Vec<[f64; 2]> = Vec::new();
-        for e in 0..4 {
-            let (a, b) = (corners[e], corners[(e + 1) % 4]);
-            let (da, db) = (ds[e] - d, ds[(e + 1) % 4] - d);
-            if da * db <= 0.0 && (da - db).abs() > 0.0 {
-                let t = da / (da - db);
-                let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
-                if !pts
-                    .iter()
-                    .any(|q| (q[0] - p[0]).hypot(q[1] - p[1]) < 1e-9 * width.max(height))
-                {
-                    pts.push(p);
-                }
-            }
-        }
-        if pts.len() == 2
-            && (pts[0][0] - pts[1][0]).hypot(pts[0][1] - pts[1][1]) > 1e-6 * width.max(height)
-        {
-            // Planes through a corner only touch the domain: skip those.
-            out.push((pts[0], pts[1]));
-        }
+        out.extend(clip_line(width, height, n, d0 + k as f64 * spacing));
     }
     out
+}
+
+/// The line n·p = d clipped to the domain [0, width] × [0, height]; `None` when it misses
+/// the domain or only touches a corner.
+fn clip_line(width: f64, height: f64, n: [f64; 2], d: f64) -> Option<([f64; 2], [f64; 2])> {
+    let corners = [[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]];
+    let ds: Vec<f64> = corners.iter().map(|p| n[0] * p[0] + n[1] * p[1]).collect();
+    let mut pts: Vec<[f64; 2]> = Vec::new();
+    for e in 0..4 {
+        let (a, b) = (corners[e], corners[(e + 1) % 4]);
+        let (da, db) = (ds[e] - d, ds[(e + 1) % 4] - d);
+        if da * db <= 0.0 && (da - db).abs() > 0.0 {
+            let t = da / (da - db);
+            let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            if !pts
+                .iter()
+                .any(|q| (q[0] - p[0]).hypot(q[1] - p[1]) < 1e-9 * width.max(height))
+            {
+                pts.push(p);
+            }
+        }
+    }
+    // Lines through a corner only touch the domain: skipped.
+    (pts.len() == 2
+        && (pts[0][0] - pts[1][0]).hypot(pts[0][1] - pts[1][1]) > 1e-6 * width.max(height))
+    .then(|| (pts[0], pts[1]))
 }
 
 /// The line at `dip` degrees from +x crossing x = 0 at y = `offset`, clipped to the
 /// domain [0, width] × [0, height]; `None` when it misses the domain or only touches it.
 pub fn domain_line(width: f64, height: f64, dip: f64, offset: f64) -> Option<([f64; 2], [f64; 2])> {
-    // A spacing wider than the domain leaves the one plane through `offset`, if any.
-    let spacing = 4.0 * (width + height) + offset.abs();
-    bedding_segments(width, height, spacing, dip, offset)
-        .into_iter()
-        .find(|(a, _)| {
-            let (s, c) = dip.to_radians().sin_cos();
-            ((-s * a[0] + c * a[1]) - c * offset).abs() <= 1e-9 * (width + height)
-        })
+    let (s, c) = dip.to_radians().sin_cos();
+    clip_line(width, height, [-s, c], c * offset)
 }
 
 /// The table, its occurrence and the key a dotted path names, for locating its line:
