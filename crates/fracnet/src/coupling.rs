@@ -35,7 +35,7 @@ use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure_with_fluid, commit, face_shares, natural_friction,
+    apply_failure, check_failure_with_fluid, commit, face_shares, natural_friction, shear_offset,
     spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress, Solver,
 };
 use faer::linalg::solvers::Solve;
@@ -148,6 +148,10 @@ pub struct HydraulicInput {
     /// interface is intact and the network touches one of its vertices, fluid leaks from
     /// that node into the plane (`PlaneSink`).
     pub plane_apertures: Vec<f64>,
+    /// tan ψ of each interface's dilation angle ψ (empty: no dilation anywhere). Once an
+    /// interface is broken, the shear offset of its faces widens its hydraulic aperture
+    /// by tan ψ |offset| ([`dilation_width`]).
+    pub dilation: Vec<f64>,
 }
 
 /// Leak-off from a network node into an intact permeable plane (a natural fracture or
@@ -458,6 +462,36 @@ impl Simulation {
             .unwrap_or_else(|| spring_kinematics(&self.model, &self.state, &self.state.u, s))
     }
 
+    /// The opening of spring `s` that the fluid sees, m: its normal elongation g plus the
+    /// dilation of its faces' shear offset; and the derivative of the dilation with
+    /// respect to the shear elongation (0 without dilation).
+    fn opening(&self, s: usize) -> (f64, f64) {
+        let (g, sh) = self.gap(s);
+        let tan_psi = self.input.dilation.get(s / 2).copied().unwrap_or(0.0);
+        if tan_psi <= 0.0 {
+            return (g, 0.0);
+        }
+        match shear_offset(&self.state, s, sh) {
+            Some(x) => {
+                let (d, dd) = dilation_width(tan_psi, x, self.input.min_width);
+                (g + d, dd)
+            }
+            None => (g, 0.0),
+        }
+    }
+
+    /// Aperture added by dilation at each end [P, Q] of each network element, m.
+    pub fn dilation_widths(&self) -> Vec<[f64; 2]> {
+        self.network
+            .elements
+            .iter()
+            .map(|e| {
+                let k = e.interface as usize;
+                [2 * k, 2 * k + 1].map(|s| self.opening(s).0 - self.gap(s).0)
+            })
+            .collect()
+    }
+
     /// Widths [P, Q] of each network element at the current displacement, m.
     pub fn widths(&self) -> Vec<[f64; 2]> {
         self.network
@@ -465,7 +499,8 @@ impl Simulation {
             .iter()
             .map(|e| {
                 let k = e.interface as usize;
-                [2 * k, 2 * k + 1].map(|s| hydraulic_width(self.gap(s).0, self.input.min_width).0)
+                [2 * k, 2 * k + 1]
+                    .map(|s| hydraulic_width(self.opening(s).0, self.input.min_width).0)
             })
             .collect()
     }
@@ -619,9 +654,9 @@ impl Simulation {
     /// l/3 along the normal direction of its own spring and l/6 along the other's).
     /// `None` with dynamic relaxation (no factor).
     fn compliance(&mut self) -> Result<Option<faer::Mat<f64>>, MechError> {
-        let Some(implicit) = self.solver.implicit_mut() else {
+        if self.solver.implicit().is_none() {
             return Ok(None);
-        };
+        }
         let net = &self.network;
         let mut loads: Vec<Vec<(usize, f64)>> = vec![Vec::new(); net.node_count()];
         let mut probes = Vec::with_capacity(2 * net.elements.len());
@@ -634,12 +669,30 @@ impl Simulation {
                 for (g, share) in face_shares(length, unit).into_iter().enumerate() {
                     loads[node as usize].push((2 * k + g, share));
                 }
-                probes.push(2 * k + j);
+                probes.push((2 * k + j, 0));
             }
         }
-        let mut c = implicit.normal_compliance(&self.model, &self.state, &loads, &probes)?;
-        for (row, &s) in probes.iter().enumerate() {
-            let dw = hydraulic_width(self.gap(s).0, self.input.min_width).1;
+        // Ends whose width also follows their shear offset (dilation): their shear
+        // elongation is probed too, in rows after the normal ones.
+        let openings: Vec<(f64, f64)> = probes.iter().map(|&(s, _)| self.opening(s)).collect();
+        let sheared: Vec<usize> = (0..probes.len())
+            .filter(|&row| openings[row].1 != 0.0)
+            .collect();
+        let shear_probes: Vec<(usize, usize)> =
+            sheared.iter().map(|&row| (probes[row].0, 1)).collect();
+        probes.extend(shear_probes);
+        let implicit = self.solver.implicit_mut().expect("checked above");
+        let full = implicit.elongation_compliance(&self.model, &self.state, &loads, &probes)?;
+        let rows = 2 * net.elements.len();
+        let mut c = faer::Mat::<f64>::from_fn(rows, full.ncols(), |r, col| full[(r, col)]);
+        for (i, &row) in sheared.iter().enumerate() {
+            let d = openings[row].1;
+            for col in 0..c.ncols() {
+                c[(row, col)] += d * full[(rows + i, col)];
+            }
+        }
+        for (row, &(o, _)) in openings.iter().enumerate() {
+            let dw = hydraulic_width(o, self.input.min_width).1;
             for col in 0..c.ncols() {
                 c[(row, col)] *= dw;
             }
@@ -1185,6 +1238,16 @@ pub fn hydraulic_width(g: f64, w_min: f64) -> (f64, f64) {
         e / (1.0 + e)
     };
     (w_min * (1.0 + softplus), sigmoid)
+}
+
+/// Aperture added by dilation to faces offset by `x` in shear along a plane of dilation
+/// angle ψ (`tan_psi` = tan ψ), and its derivative with respect to x, m:
+/// tan ψ (√(x² + a²) − a), a rounded tan ψ |x| (at most tan ψ · a below it) whose slope
+/// is continuous through x = 0, where the sign of the offset changes; `a` is the floor
+/// width of the flow. Hydraulic only: the contact of the faces does not see it.
+pub fn dilation_width(tan_psi: f64, x: f64, a: f64) -> (f64, f64) {
+    let r = x.hypot(a);
+    (tan_psi * (r - a), tan_psi * x / r)
 }
 
 /// Largest pressure change relative to the largest pressure.

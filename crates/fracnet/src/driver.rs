@@ -358,6 +358,11 @@ pub struct BeddingSummary {
     /// Fluid leaked through bedding planes (their opened faces and their intact parts
     /// the network touched), m³.
     pub leaked_volume_m3: f64,
+    /// Length of the fluid network on bedding planes whose faces' shear offset opens them
+    /// (their dilation, the mean of the two ends, above the floor width `min_width`), m,
+    /// and the largest dilation there, m (0 without a `dilation_angle`).
+    pub dilated_length_m: f64,
+    pub max_dilation_m: f64,
     /// How many of the planes met were crossed, turned into, stepped over and stopped at.
     pub interactions: BTreeMap<&'static str, usize>,
     /// Each plane met: its index (from the bottom of the domain), interaction, opened
@@ -715,6 +720,35 @@ impl ScenarioRun {
                 _ => 0.0,
             })
             .collect();
+        // Dilation of broken interfaces on shear slip: their family's angle (a contact
+        // between zones, the smaller).
+        let dilation = model
+            .mesh
+            .interfaces
+            .iter()
+            .map(|i| {
+                let psi = match i.tag {
+                    InterfaceTag::Matrix => i
+                        .triangles
+                        .map(|t| zone_matrix[tri_zone[t as usize] as usize].dilation_angle_deg)
+                        .into_iter()
+                        .fold(f64::INFINITY, f64::min),
+                    InterfaceTag::NaturalFracture(j) => {
+                        s.natural_fractures[j as usize].2.dilation_angle_deg
+                    }
+                    InterfaceTag::BeddingPlane(_) => s
+                        .bedding_properties
+                        .as_ref()
+                        .map_or(0.0, |p| p.dilation_angle_deg),
+                };
+                psi.to_radians().tan()
+            })
+            .collect::<Vec<_>>();
+        let dilation = if dilation.iter().any(|&d| d > 0.0) {
+            dilation
+        } else {
+            Vec::new()
+        };
         let w_ini = (12.0 * s.matrix.permeability).sqrt();
         let ph = phases(s);
         let input = HydraulicInput {
@@ -724,6 +758,7 @@ impl ScenarioRun {
             leakoff,
             min_width: w_ini.max(s.min_width),
             plane_apertures,
+            dilation,
         };
         let settings = CouplingSettings {
             relaxation: s.picard_relaxation,
@@ -1590,6 +1625,17 @@ impl ScenarioRun {
         }
         if out.fracture_height_m > 0.0 {
             out.opening_ratio = out.opened_length_m / out.fracture_height_m;
+        }
+        let net = &self.sim.network;
+        for (e, [a, b]) in net.elements.iter().zip(self.sim.dilation_widths()) {
+            let tag = self.sim.model.mesh.interfaces[e.interface as usize].tag;
+            if !matches!(tag, InterfaceTag::BeddingPlane(_)) {
+                continue;
+            }
+            out.max_dilation_m = out.max_dilation_m.max(a).max(b);
+            if 0.5 * (a + b) > self.sim.input.min_width {
+                out.dilated_length_m += e.length;
+            }
         }
         out
     }

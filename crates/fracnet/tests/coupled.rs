@@ -58,6 +58,7 @@ fn pumped_flaw_grows_with_volume_balance() {
         leakoff: Vec::new(),
         min_width: 1e-6,
         plane_apertures: Vec::new(),
+        dilation: Vec::new(),
     };
     let mut sim = Simulation::new(
         model,

@@ -156,3 +156,8 @@ fn containment() {
 fn gravity() {
     check_case("gravity");
 }
+
+#[test]
+fn dilation() {
+    check_case("dilation");
+}

@@ -826,20 +826,20 @@ impl ImplicitSolver {
         }))
     }
 
-    /// Normal elongations of the springs `probes` under the loads `loads` (column c:
-    /// forces Σ w · (normal direction of spring s) for (s, w) in `loads[c]`, N/m per unit
-    /// value), with the Newton tangent at `state`: entry (p, c) = n_pᵀ J⁻¹ b_c, m per
-    /// unit value. All in the condensed space (the springs become slots):
-    /// Vᵀ J⁻¹ V β = G (I + Φ' G)⁻¹ β.
-    pub fn normal_compliance(
+    /// Elongations `probes` — (spring, 0 for its normal elongation or 1 for its shear
+    /// elongation) — under the loads `loads` (column c: forces Σ w · (normal direction of
+    /// spring s) for (s, w) in `loads[c]`, N/m per unit value), with the Newton tangent at
+    /// `state`: entry (p, c) = v_pᵀ J⁻¹ b_c, m per unit value. All in the condensed space
+    /// (the springs become slots): Vᵀ J⁻¹ V β = G (I + Φ' G)⁻¹ β.
+    pub fn elongation_compliance(
         &mut self,
         model: &MechModel,
         state: &MechState,
         loads: &[Vec<(usize, f64)>],
-        probes: &[usize],
+        probes: &[(usize, usize)],
     ) -> Result<Mat<f64>, MechError> {
         let mut extra: Vec<usize> = loads.iter().flatten().map(|&(s, _)| s).collect();
-        extra.extend_from_slice(probes);
+        extra.extend(probes.iter().map(|&(s, _)| s));
         self.ensure_slots(model, state, &extra)?;
         let m2 = 2 * self.slots.springs.len();
         let q = self.current_coordinates(model, state);
@@ -854,7 +854,8 @@ impl ImplicitSolver {
         let x = self.newton_matrix(&tangents).partial_piv_lu().solve(&beta);
         let g = &self.slots.green;
         Ok(Mat::<f64>::from_fn(probes.len(), loads.len(), |p, c| {
-            let row = 2 * self.slots.index[&probes[p]];
+            let (s, component) = probes[p];
+            let row = 2 * self.slots.index[&s] + component.min(1);
             (0..m2).map(|k| g[(row, k)] * x[(k, c)]).sum()
         }))
     }
@@ -1198,12 +1199,14 @@ mod tests {
             }
         }
         assert!(err <= 1e-8 * mag, "tangent solve: error {err:e} of {mag:e}");
-        // Compliance: unit normal load on the first cut spring, opening of all cut ones.
-        let probes: Vec<usize> = cut.iter().map(|&k| 2 * k).collect();
+        // Compliance: unit normal load on the first cut spring, opening and shear of all
+        // cut ones.
+        let probes: Vec<(usize, usize)> =
+            cut.iter().flat_map(|&k| [(2 * k, 0), (2 * k, 1)]).collect();
         let c = solver
-            .normal_compliance(&model, &state, &[vec![(probes[0], 1.0)]], &probes)
+            .elongation_compliance(&model, &state, &[vec![(probes[0].0, 1.0)]], &probes)
             .unwrap();
-        let (dofs, v) = directions(&model, probes[0]);
+        let (dofs, v) = directions(&model, probes[0].0);
         let mut bl = Mat::<f64>::zeros(free.len(), 1);
         for (k, &dof) in dofs.iter().enumerate() {
             if let Some(fi) = free.iter().position(|&f| f == dof) {
@@ -1211,13 +1214,13 @@ mod tests {
             }
         }
         let xl = kd.partial_piv_lu().solve(&bl);
-        for (p, &s) in probes.iter().enumerate() {
+        for (p, &(s, component)) in probes.iter().enumerate() {
             let (dofs, v) = directions(&model, s);
             let expect: f64 = (0..4)
                 .filter_map(|k| {
                     free.iter()
                         .position(|&f| f == dofs[k])
-                        .map(|fi| v[0][k] * xl[(fi, 0)])
+                        .map(|fi| v[component][k] * xl[(fi, 0)])
                 })
                 .sum();
             assert!(

@@ -286,6 +286,10 @@ pub struct MechState {
     /// `coupling::Simulation::attempt`); empty between steps.
     #[serde(default)]
     pub held_friction: std::collections::BTreeMap<usize, Friction>,
+    /// Shear elongation of each broken spring at the moment its interface broke, m: the
+    /// origin of the faces' shear offset (see [`shear_offset`]).
+    #[serde(default)]
+    pub break_shear: std::collections::BTreeMap<usize, f64>,
 }
 
 impl MechState {
@@ -315,12 +319,16 @@ impl MechState {
             springs,
             failures: vec![None; model.mesh.interfaces.len()],
             held_friction: std::collections::BTreeMap::new(),
+            break_shear: std::collections::BTreeMap::new(),
         }
     }
 
-    /// Marks interface `k` broken (both its springs).
-    pub fn break_interface(&mut self, k: usize, failure: Failure) {
+    /// Marks interface `k` broken (both its springs) at the current displacement, which
+    /// becomes the origin of its faces' shear offset.
+    pub fn break_interface(&mut self, model: &MechModel, k: usize, failure: Failure) {
         for s in [2 * k, 2 * k + 1] {
+            let (_, sh) = spring_kinematics(model, self, &self.u, s);
+            self.break_shear.insert(s, sh);
             self.springs[s].broken = true;
             self.springs[s].cohesive = None;
         }
@@ -345,6 +353,7 @@ impl MechState {
             .collect();
         for &k in &picked {
             self.break_interface(
+                model,
                 k,
                 Failure {
                     mode: FailureMode::Initial,
@@ -379,6 +388,7 @@ impl MechState {
         });
         let [Some(z0), Some(z1)] = zones else {
             self.break_interface(
+                model,
                 k,
                 Failure {
                     mode: FailureMode::Tensile,
@@ -403,6 +413,15 @@ pub fn spring_kinematics(model: &MechModel, state: &MechState, u: &[f64], s: usi
         d[0] * sp.normal[0] + d[1] * sp.normal[1] + st.g_offset,
         d[0] * t[0] + d[1] * t[1] + st.s_offset,
     )
+}
+
+/// Shear offset of the faces of broken spring `s` at shear elongation `sh` since its
+/// interface broke, m; `None` while it is not broken.
+pub fn shear_offset(state: &MechState, s: usize, sh: f64) -> Option<f64> {
+    if !state.springs[s].broken {
+        return None;
+    }
+    state.break_shear.get(&s).map(|&origin| sh - origin)
 }
 
 /// The spring law: forces (F_n, F_s) and regime for elongations (g, s).
@@ -1220,6 +1239,7 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
         };
         if done(2 * k) && done(2 * k + 1) {
             state.break_interface(
+                model,
                 k,
                 Failure {
                     mode: FailureMode::Tensile,
@@ -1243,7 +1263,7 @@ pub fn apply_failure(
 ) {
     match (over.mode, gc) {
         (FailureMode::Tensile, Some(gc)) => state.start_softening(model, over.interface, gc, time),
-        (mode, _) => state.break_interface(over.interface, Failure { mode, time }),
+        (mode, _) => state.break_interface(model, over.interface, Failure { mode, time }),
     }
 }
 
@@ -1326,7 +1346,7 @@ mod tests {
         assert!(all.len() > 10, "{} breaks", all.len());
         let mut broken = state.clone();
         for o in &all {
-            broken.break_interface(o.interface, failure);
+            broken.break_interface(&model, o.interface, failure);
         }
         assert!(free_sides(&model, &broken).iter().all(|&f| f < 3));
         // Only the third side can fail: it breaks while the triangle has one free side,
@@ -1337,13 +1357,13 @@ mod tests {
                 *st = InterfaceStrength::new(1e12, 1e12, 30.0);
             }
         }
-        state.break_interface(k3[0], failure);
+        state.break_interface(&model, k3[0], failure);
         let over = check_failure_with_fluid(&weak, &state, |_| 20e6);
         assert_eq!(
             over.iter().map(|o| o.interface).collect::<Vec<_>>(),
             [k3[2]]
         );
-        state.break_interface(k3[1], failure);
+        state.break_interface(&model, k3[1], failure);
         assert!(check_failure_with_fluid(&weak, &state, |_| 20e6).is_empty());
     }
 

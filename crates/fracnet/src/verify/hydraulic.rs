@@ -182,6 +182,7 @@ pub fn kgd_simulation(case: &KgdCase) -> Result<Simulation, VerifyError> {
         leakoff,
         min_width: 1e-5,
         plane_apertures: Vec::new(),
+        dilation: Vec::new(),
     };
     let settings = CouplingSettings {
         max_breaks_per_step: 2,

@@ -14,8 +14,10 @@
 //! | `layered_equilibrium` | a section with a pay half as stiff as its barriers and its own horizontal stress, no load | 1e-12 on the initial residual / load and on the displacement of a solve (round-off: the layered stress is in equilibrium by construction) |
 //! | `gravity` | the layered section under its own weight (σyy rising by ρ g, σxx by 0.7 ρ g, soft pay), after the initial solve | 1e-10 on the balance of the applied loads (round-off); 1 % of ρ g h on every element's stress against the far field at its centroid (constant-stress elements in a linear field: 0.15 % measured); 1e-6 m on the displacement |
 //! | `containment` | fracture started in an 8 m pay between barriers 4 MPa more compressed (`scenarios/containment.toml`), thin fluid pumped slowly, vs the zero-toughness equilibrium height (Simonson et al.) | 10 % of the contrast on the net pressure over heights 1.25–2.5 H (apparent toughness ≈ 4 %, one element of height 1–2 %); the final height above 2.5 H; net pressure at most 1.05 × the contrast; volume balance 1e-6 |
+//! | `dilation` | closed frictional crack 2a = 10 m (σn 10, τ 4 MPa, φr 20°, ψ 10°) under a uniform fluid pressure: mode II slip, the aperture its dilation adds, and the pressure rise when it is pumped slowly (module `dilation`) | slip: 3 % on the maximum, 5 % RMS (as `sneddon`); dilation volume 7 % (measured 5.6 % at a/16 and 3.0 % at a/32: it must fall); pressure rise 5 % of q E' t / (2π tanψ μ a²) (the volume error at a/32) and 2 % of the mesh's own storage (uniform-pressure assumption: measured 0.15 %); ≤ 12 coupled iterations per step; volume balance 1e-6 |
 //! | `carter_leakoff` | uniform-width fracture, elements opening as the front passes, leak-off through the stepper's routines, vs Carter's ℓ(t) at β = 0.87 and 4.3 | 1e-3 (front tracking on 4000 steps, 2 cm cells; measured 6e-5 and 3e-4) |
 
+pub mod dilation;
 pub mod hydraulic;
 pub mod layers;
 
@@ -112,7 +114,7 @@ pub enum VerifyError {
 }
 
 /// Names of all cases, in the order a full `fracnet verify` runs them.
-pub const CASES: [&str; 13] = [
+pub const CASES: [&str; 14] = [
     "patch",
     "sneddon",
     "tensile_strength",
@@ -125,15 +127,17 @@ pub const CASES: [&str; 13] = [
     "layered_equilibrium",
     "gravity",
     "containment",
+    "dilation",
     "mass_balance",
 ];
 
 /// The coupled cases, each of which also reports its `mass_balance` checks.
-pub const COUPLED_CASES: [&str; 4] = [
+pub const COUPLED_CASES: [&str; 5] = [
     "kgd_viscosity",
     "kgd_toughness",
     "leakoff_dominated",
     "containment",
+    "dilation",
 ];
 
 /// The cases a full `fracnet verify` runs: all but `mass_balance`, whose checks come with
@@ -178,6 +182,8 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
             "gravity" => {}
             "containment" if kind == SolverKind::Implicit => out.extend(layers::containment()?),
             "containment" => {}
+            "dilation" if kind == SolverKind::Implicit => out.extend(dilation::dilation()?),
+            "dilation" => {}
             "mass_balance" if kind == SolverKind::Implicit => {
                 for c in COUPLED_CASES {
                     out.extend(
