@@ -232,18 +232,21 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
     Ok(())
 }
 
-/// A bar chart: one bar per (label, value), the value written above each bar; a label
-/// under each bar (smaller when the labels are long).
+/// A bar chart: one horizontal bar per (label, value), the labels on the left and each
+/// value written at the end of its bar, so that many long case names stay legible.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bars {
     pub title: String,
+    /// The quantity and its unit, written over the value axis.
     pub y_label: String,
     pub bars: Vec<(String, f64)>,
 }
 
-/// Writes `bars` as a PNG of `size` pixels to `path`, atomically.
+/// Writes `bars` as a PNG to `path`, atomically: `size` pixels, taller when there are
+/// more bars than fit (26 px per bar).
 pub fn write_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), PlotError> {
-    write_png(path, |tmp| draw_bars(tmp, bars, size))
+    let height = size.1.max(110 + 26 * bars.bars.len() as u32);
+    write_png(path, |tmp| draw_bars(tmp, bars, (size.0, height)))
 }
 
 fn draw_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), String> {
@@ -257,8 +260,9 @@ fn draw_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), String> {
     let finite = || bars.bars.iter().map(|b| b.1).filter(|v| v.is_finite());
     let hi = finite().fold(0.0f64, f64::max);
     let lo = finite().fold(0.0f64, f64::min);
-    let pad = 0.12 * (hi - lo).max(f64::MIN_POSITIVE);
-    let (y0, y1) = if hi == lo {
+    // Room on the right for the value written after the longest bar.
+    let pad = 0.18 * (hi - lo).max(f64::MIN_POSITIVE);
+    let (x0, x1) = if hi == lo {
         (lo - 1.0, hi + 1.0)
     } else {
         (lo - if lo < 0.0 { pad } else { 0.0 }, hi + pad)
@@ -268,29 +272,30 @@ fn draw_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), String> {
         .iter()
         .map(|b| b.0.chars().count())
         .max()
-        .unwrap_or(1) as f64;
-    let slot = f64::from(size.0.saturating_sub(100)) / n as f64;
-    let label_size = (slot / (0.55 * longest)).clamp(9.0, 14.0);
+        .unwrap_or(1) as u32;
+    let label_area = (7 * longest + 16).clamp(60, size.0 * 45 / 100);
     let mut ctx = ChartBuilder::on(&root)
         .margin(14)
-        .margin_top(26)
+        .margin_top(30)
         .x_label_area_size(30)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..n as f64, y0..y1)
+        .y_label_area_size(label_area)
+        .build_cartesian_2d(x0..x1, 0.0..n as f64)
         .map_err(|e| err(&e))?;
     ctx.configure_mesh()
-        .disable_x_mesh()
-        .disable_x_axis()
+        .disable_y_mesh()
+        .disable_y_axis()
         .label_style(("sans-serif", 14))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(|e| err(&e))?;
+    let zero = 0.0f64.clamp(x0, x1);
     for (i, (label, v)) in bars.bars.iter().enumerate() {
-        let x = i as f64;
+        // The first bar at the top.
+        let y = (n - 1 - i) as f64;
         let color = PALETTE[i % PALETTE.len()];
         if v.is_finite() {
             ctx.draw_series(std::iter::once(Rectangle::new(
-                [(x + 0.15, 0.0f64.clamp(y0, y1)), (x + 0.85, *v)],
+                [(zero, y + 0.15), (*v, y + 0.85)],
                 color.filled(),
             )))
             .map_err(|e| err(&e))?;
@@ -303,18 +308,20 @@ fn draw_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), String> {
         } else {
             "no value".into()
         };
-        let top = if v.is_finite() { v.max(0.0) } else { 0.0 };
-        ctx.draw_series(std::iter::once(Text::new(
+        let end = if v.is_finite() { v.max(zero) } else { zero };
+        // backend_coord is in the whole image's pixels, so these go on `full`.
+        let (px, py) = ctx.backend_coord(&(end, y + 0.5));
+        full.draw(&Text::new(
             shown,
-            (x + 0.2, top + 0.02 * (y1 - y0)),
+            (px + 4, py - 7),
             ("sans-serif", 13).into_font(),
-        )))
+        ))
         .map_err(|e| err(&e))?;
-        let (px, _) = ctx.backend_coord(&(x + 0.05, y0));
-        root.draw(&Text::new(
+        let (_, ly) = ctx.backend_coord(&(x0, y + 0.5));
+        full.draw(&Text::new(
             label.clone(),
-            (px - 14, size.1 as i32 - 58),
-            ("sans-serif", label_size).into_font(),
+            (14, ly - 7),
+            ("sans-serif", 13).into_font(),
         ))
         .map_err(|e| err(&e))?;
     }
