@@ -103,9 +103,17 @@ pub struct MechanicsSettings {
     /// stiffness positive definite when a block is cut free; at 1e-10 its force is below
     /// 1e-5 of any fluid pressure on the faces. Default 1e-10.
     pub open_stiffness_fraction: f64,
-    /// Width of the contact smoothing band of broken springs as a fraction of the edge
-    /// length (see [`contact_force`]). At 1e-6 the band's largest force is k_n δ / 2, about
-    /// 5 kPa of traction for E = 20 GPa: negligible against fluid and rock stresses.
+    /// Width δ of the contact smoothing band of broken springs as a fraction c of the edge
+    /// length L (see [`contact_force`]). The band's largest traction is k_n δ / (2A) =
+    /// E c / (4 β) (β = `spring_thickness_fraction`): 5 MPa for E = 20 GPa at c = 1e-6,
+    /// so under reservoir closure a shut face sits just beyond the band, overlapping its
+    /// partner by about 2 µm. Known limit: the opening of a closing face then changes
+    /// with pressure on a scale (≈ 1.5 µm) far below the flow's floor width (10–16 µm);
+    /// a tip spring at g ≈ 0 can flip between open and in contact at every coupled
+    /// iteration (section 6.4's "sequential, 6 clusters" stops so at 32.64 s). A band of
+    /// c = 1e-5 lets that run go on, but makes closed springs depart from the bonded
+    /// stiffness, which changes the implicit solver's condensed set and breaks the
+    /// bit-exact restart of a checkpoint; not the default yet. Default 1e-6.
     pub contact_smoothing: f64,
     /// Half-width of the rounded corner of the friction law, as a fraction of the friction
     /// limit (see [`friction_force`]): the shear force follows the trial force up to
