@@ -254,6 +254,10 @@ pub struct SimState {
     pub slot_batches: Vec<Vec<usize>>,
     #[serde(default)]
     pub solver_counts: (usize, usize),
+    /// The implicit solver's anchor (`ImplicitSolver::anchor`); none in checkpoints of
+    /// earlier versions.
+    #[serde(default)]
+    pub anchor: Option<crate::mechanics::implicit::Anchor>,
 }
 
 /// The coupled simulation state.
@@ -362,6 +366,7 @@ impl Simulation {
                 .solver
                 .implicit()
                 .map_or((0, 0), |i| (i.total_factorizations, i.total_solves)),
+            anchor: self.solver.implicit().and_then(|i| i.anchor()),
         }
     }
 
@@ -374,6 +379,7 @@ impl Simulation {
         if let Some(i) = self.solver.implicit_mut() {
             i.replay_slots(&self.model, &self.state, &saved.slot_batches)?;
             (i.total_factorizations, i.total_solves) = saved.solver_counts;
+            i.set_anchor(saved.anchor);
         }
         self.time = saved.time;
         self.pressure = saved.pressure;

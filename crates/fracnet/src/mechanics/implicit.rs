@@ -90,6 +90,10 @@ impl Default for Slots {
 /// slot springs load the mesh along the slots' own normal directions, f = V β, so for
 /// other face pressures on slots, u_lin' = u_lin + K₀⁻¹ V Δβ and q_lin' = q_lin + G Δβ:
 /// [`ImplicitSolver::solve_near`] needs no back-substitution until it rebuilds u.
+/// A checkpoint carries it (`ImplicitSolver::anchor`): a full solve that finds the state
+/// already in equilibrium keeps the anchor of an earlier one, and the steps after it
+/// start from that anchor.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Anchor {
     u_lin: Vec<f64>,
     beta: HashMap<usize, f64>,
@@ -685,6 +689,16 @@ impl ImplicitSolver {
             anchor: self.anchor.clone(),
             pending: self.pending.clone(),
         }
+    }
+
+    /// The anchor of the last full solve that iterated, if any (for a checkpoint).
+    pub fn anchor(&self) -> Option<Anchor> {
+        self.anchor.as_deref().cloned()
+    }
+
+    /// Sets the anchor (from a checkpoint of a solver of the same model and slots).
+    pub fn set_anchor(&mut self, anchor: Option<Anchor>) {
+        self.anchor = anchor.map(std::sync::Arc::new);
     }
 
     /// Back to a [`Self::snapshot`] (with the state saved beside it).

@@ -111,9 +111,9 @@ pub struct MechanicsSettings {
     /// with pressure on a scale (≈ 1.5 µm) far below the flow's floor width (10–16 µm);
     /// a tip spring at g ≈ 0 can flip between open and in contact at every coupled
     /// iteration (section 6.4's "sequential, 6 clusters" stops so at 32.64 s). A band of
-    /// c = 1e-5 lets that run go on, but makes closed springs depart from the bonded
-    /// stiffness, which changes the implicit solver's condensed set and breaks the
-    /// bit-exact restart of a checkpoint; not the default yet. Default 1e-6.
+    /// c = 1e-5 lets that run go on (a checkpoint restart stays bit-exact with it since
+    /// the checkpoint carries the implicit solver's anchor); not the default until the
+    /// verification cases and studies have been rerun with it. Default 1e-6.
     pub contact_smoothing: f64,
     /// Half-width of the rounded corner of the friction law, as a fraction of the friction
     /// limit (see [`friction_force`]): the shear force follows the trial force up to
