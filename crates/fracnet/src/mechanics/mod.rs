@@ -112,8 +112,9 @@ pub struct MechanicsSettings {
     /// a tip spring at g ≈ 0 can flip between open and in contact at every coupled
     /// iteration (section 6.4's "sequential, 6 clusters" stops so at 32.64 s). A band of
     /// c = 1e-5 lets that run go on (a checkpoint restart stays bit-exact with it since
-    /// the checkpoint carries the implicit solver's anchor); not the default until the
-    /// verification cases and studies have been rerun with it. Default 1e-6.
+    /// the checkpoint carries the implicit solver's anchor), but it moves the KGD
+    /// M-vertex half-length at h = 0.25 m from 4.4 % to 5.7 % off (tolerance 5 %): the
+    /// closing tip region sees the softer contact. Not the default. Default 1e-6.
     pub contact_smoothing: f64,
     /// Half-width of the rounded corner of the friction law, as a fraction of the friction
     /// limit (see [`friction_force`]): the shear force follows the trial force up to
