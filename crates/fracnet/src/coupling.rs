@@ -468,22 +468,25 @@ impl Simulation {
             .unwrap_or_else(|| spring_kinematics(&self.model, &self.state, &self.state.u, s))
     }
 
+    /// The aperture dilation adds to spring `s` at shear elongation `sh`, m, and its
+    /// derivative with respect to `sh` (both 0 without dilation).
+    fn dilation(&self, s: usize, sh: f64) -> (f64, f64) {
+        let tan_psi = self.input.dilation.get(s / 2).copied().unwrap_or(0.0);
+        if tan_psi <= 0.0 {
+            return (0.0, 0.0);
+        }
+        shear_offset(&self.state, s, sh).map_or((0.0, 0.0), |x| {
+            dilation_width(tan_psi, x, self.input.min_width)
+        })
+    }
+
     /// The opening of spring `s` that the fluid sees, m: its normal elongation g plus the
     /// dilation of its faces' shear offset; and the derivative of the dilation with
     /// respect to the shear elongation (0 without dilation).
     fn opening(&self, s: usize) -> (f64, f64) {
         let (g, sh) = self.gap(s);
-        let tan_psi = self.input.dilation.get(s / 2).copied().unwrap_or(0.0);
-        if tan_psi <= 0.0 {
-            return (g, 0.0);
-        }
-        match shear_offset(&self.state, s, sh) {
-            Some(x) => {
-                let (d, dd) = dilation_width(tan_psi, x, self.input.min_width);
-                (g + d, dd)
-            }
-            None => (g, 0.0),
-        }
+        let (d, dd) = self.dilation(s, sh);
+        (g + d, dd)
     }
 
     /// Aperture added by dilation at each end [P, Q] of each network element, m.
@@ -493,7 +496,7 @@ impl Simulation {
             .iter()
             .map(|e| {
                 let k = e.interface as usize;
-                [2 * k, 2 * k + 1].map(|s| self.opening(s).0 - self.gap(s).0)
+                [2 * k, 2 * k + 1].map(|s| self.dilation(s, self.gap(s).1).0)
             })
             .collect()
     }
@@ -690,7 +693,7 @@ impl Simulation {
         let implicit = self.solver.implicit_mut().expect("checked above");
         let full = implicit.elongation_compliance(&self.model, &self.state, &loads, &probes)?;
         let rows = 2 * net.elements.len();
-        let mut c = faer::Mat::<f64>::from_fn(rows, full.ncols(), |r, col| full[(r, col)]);
+        let mut c = full.as_ref().subrows(0, rows).to_owned();
         for (i, &row) in sheared.iter().enumerate() {
             let d = openings[row].1;
             for col in 0..c.ncols() {

@@ -720,19 +720,15 @@ impl ScenarioRun {
                 _ => 0.0,
             })
             .collect();
-        // Dilation of broken interfaces on shear slip: their family's angle (a contact
-        // between zones, the smaller).
+        // Dilation of broken natural fractures and bedding planes on shear slip (the rock
+        // matrix has no dilation angle).
         let dilation = model
             .mesh
             .interfaces
             .iter()
             .map(|i| {
                 let psi = match i.tag {
-                    InterfaceTag::Matrix => i
-                        .triangles
-                        .map(|t| zone_matrix[tri_zone[t as usize] as usize].dilation_angle_deg)
-                        .into_iter()
-                        .fold(f64::INFINITY, f64::min),
+                    InterfaceTag::Matrix => 0.0,
                     InterfaceTag::NaturalFracture(j) => {
                         s.natural_fractures[j as usize].2.dilation_angle_deg
                     }

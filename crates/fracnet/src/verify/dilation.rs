@@ -25,6 +25,7 @@
 
 use super::{Check, VerifyError};
 use crate::coupling::{CouplingSettings, HydraulicInput, Simulation, Source};
+use crate::flow::lubrication::stored_volume;
 use crate::material::Elasticity;
 use crate::mechanics::{
     shear_offset, spring_kinematics, InterfaceStrength, Loads, MechModel, MechState,
@@ -100,26 +101,10 @@ fn model(per_half: usize) -> Result<(MechModel, MechState, u32), VerifyError> {
 
 /// (x − centre, mean |shear offset|) per crack vertex, by x.
 fn slip_profile(model: &MechModel, state: &MechState) -> Vec<(f64, f64)> {
-    let mut by_vertex: std::collections::BTreeMap<u32, (f64, usize)> = Default::default();
-    for (k, itf) in model.mesh.interfaces.iter().enumerate() {
-        if itf.tag != InterfaceTag::NaturalFracture(0) {
-            continue;
-        }
-        for j in 0..2 {
-            let s = 2 * k + j;
-            let (_, sh) = spring_kinematics(model, state, &state.u, s);
-            let slip = shear_offset(state, s, sh).unwrap_or(0.0).abs();
-            let e = by_vertex.entry(itf.vertices[j]).or_insert((0.0, 0));
-            e.0 += slip;
-            e.1 += 1;
-        }
-    }
-    let mut out: Vec<(f64, f64)> = by_vertex
-        .into_iter()
-        .map(|(v, (sum, n))| (model.mesh.vertices[v as usize][0] - CENTRE, sum / n as f64))
-        .collect();
-    out.sort_by(|a, b| a.0.total_cmp(&b.0));
-    out
+    super::crack_profile_of(model, |s| {
+        let (_, sh) = spring_kinematics(model, state, &state.u, s);
+        shear_offset(state, s, sh).unwrap_or(0.0).abs()
+    })
 }
 
 /// The pumped crack: its springs dilate at tan ψ = `tan_psi`.
@@ -162,18 +147,13 @@ fn simulation(model: MechModel, state: MechState, source: u32, tan_psi: f64) -> 
     )
 }
 
-/// Volume the dilation adds to the network, m² per unit height (trapezoids).
+/// Volume the dilation adds to the network, m² per unit height.
 fn dilation_volume(sim: &Simulation) -> f64 {
-    sim.network
-        .elements
-        .iter()
-        .zip(sim.dilation_widths())
-        .map(|(e, [a, b])| 0.5 * (a + b) * e.length)
-        .sum()
+    stored_volume(&sim.network, &sim.dilation_widths())
 }
 
-/// The `dilation` case: slip profile, dilation volume and pressure rise of a pumped
-/// sheared crack (module docs), h = a / 16.
+/// The `dilation` case: slip profile and dilation volume at h = a/16 and a/32, and the
+/// pressure rise of the crack pumped at a/32 (module docs).
 pub fn dilation() -> Result<Vec<Check>, VerifyError> {
     let case = "dilation";
     let (a, e_prime) = (HALF_LENGTH, plane_strain_modulus(YOUNGS, POISSON));

@@ -428,15 +428,23 @@ pub fn sneddon_model(
 
 /// Opening along the Sneddon crack: (x − 50, mean opening) per crack vertex, sorted by x.
 pub fn crack_profile(model: &MechModel, state: &MechState) -> Vec<(f64, f64)> {
+    crack_profile_of(model, |s| {
+        spring_kinematics(model, state, &state.u, s).0.max(0.0)
+    })
+}
+
+/// (x − 50, mean of `value(spring)` over the springs at the vertex) per vertex of the
+/// crack on natural fracture 0 at y = 50 (`sneddon_model` and the `dilation` case),
+/// sorted by x.
+pub fn crack_profile_of(model: &MechModel, value: impl Fn(usize) -> f64) -> Vec<(f64, f64)> {
     let mut by_vertex: std::collections::BTreeMap<u32, (f64, usize)> = Default::default();
     for (k, itf) in model.mesh.interfaces.iter().enumerate() {
         if itf.tag != InterfaceTag::NaturalFracture(0) {
             continue;
         }
         for j in 0..2 {
-            let (g, _) = spring_kinematics(model, state, &state.u, 2 * k + j);
             let e = by_vertex.entry(itf.vertices[j]).or_insert((0.0, 0));
-            e.0 += g.max(0.0);
+            e.0 += value(2 * k + j);
             e.1 += 1;
         }
     }
