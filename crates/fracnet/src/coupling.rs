@@ -35,8 +35,9 @@ use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure_with_fluid, commit, face_shares, natural_friction, shear_offset,
-    spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress, Solver,
+    apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, natural_friction,
+    shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress,
+    Solver,
 };
 use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
@@ -808,9 +809,9 @@ impl Simulation {
         } else {
             self.settings.max_iterations
         };
-        // Friction cycling (`hold_cycling_friction`): sliding or not, and flips, per spring;
-        // springs held a second time, springs let go.
-        let mut friction_seen: BTreeMap<usize, (bool, usize)> = BTreeMap::new();
+        // Regime cycling (`hold_cycling_friction`), per spring; springs held a second
+        // time, springs let go.
+        let mut friction_seen: BTreeMap<usize, Cycling> = BTreeMap::new();
         let mut reheld = std::collections::BTreeSet::new();
         let mut released = std::collections::BTreeSet::new();
         let mut it = 0;
@@ -848,7 +849,7 @@ impl Simulation {
             };
             mech_its += solved?.iterations;
             if newton {
-                self.hold_cycling_friction(&mut friction_seen, &released);
+                self.hold_cycling_friction(&mut friction_seen, &mut released);
             }
             let clock = Instant::now();
             let w = self.widths();
@@ -1034,32 +1035,70 @@ impl Simulation {
         })
     }
 
-    /// Holds the friction regime of closed broken springs that flip between stick and
-    /// slip from one coupled iteration to the next (`FLIPS_TO_HOLD` flips): the pressure
-    /// Newton otherwise cycles across their kink (measured on the built-in Table 3 case at
-    /// t = 0.144 s: three springs at a fracture junction went slip → stick → slip on
-    /// alternate iterations, the balance stalled at 0.3 of the step's volume down to
-    /// Δt = 1e-6 s and the run stopped). Held, the law is smooth in the step's unknowns;
-    /// the converged state is then checked against each spring's own law (`attempt`).
+    /// Holds the regime of broken springs that cycle from one coupled iteration to the
+    /// next (`FLIPS_TO_HOLD` flips), so that the pressure Newton sees a law smooth in the
+    /// step's unknowns; the converged state is then checked against each spring's own law
+    /// (`iterate`).
+    ///
+    /// - Stick ↔ slip: held in the regime it is in (measured on the built-in Table 3 case
+    ///   at t = 0.144 s: three springs at a fracture junction went slip → stick → slip on
+    ///   alternate iterations, the balance stalled at 0.3 of the step's volume down to
+    ///   Δt = 1e-6 s and the run stopped).
+    /// - Open ↔ closed: held open. At the onset of contact the tangent of the open side
+    ///   has no contact stiffness, so each full Newton step from there overshoots into
+    ///   contact and the line search backs off to the open side again (measured on
+    ///   section 6.4's "sequential, 6 clusters" at 32.64 s: a tip spring of the shut-in
+    ///   first stage went g = +4e-7 → −8e-8 → +1.6e-7 m, the balance stalled at 1.3e-3 of
+    ///   the step's volume down to the smallest Δt and the run stopped). A held-open
+    ///   spring that ends overlapping its partner is then iterated with its contact law
+    ///   from the overlap, where the contact tangent is right. One that overlaps by more
+    ///   than the contact band (`contact_band`) is let go at once: there the contact
+    ///   carries load, and a spring without it lets the faces pass through each other
+    ///   (measured: the two-well smoke case then stalled at its first step).
     fn hold_cycling_friction(
         &mut self,
-        seen: &mut BTreeMap<usize, (bool, usize)>,
-        released: &std::collections::BTreeSet<usize>,
+        seen: &mut BTreeMap<usize, Cycling>,
+        released: &mut std::collections::BTreeSet<usize>,
     ) {
+        let deep: Vec<usize> = self
+            .state
+            .held_friction
+            .iter()
+            .filter(|&(&s, &held)| {
+                held == Friction::Open
+                    && self.gap(s).0 < -contact_band(&self.model, &self.model.springs[s])
+            })
+            .map(|(&s, _)| s)
+            .collect();
+        for s in deep {
+            self.state.held_friction.remove(&s);
+            released.insert(s);
+        }
         for s in 0..self.model.springs.len() {
             if !self.state.springs[s].broken || self.state.held_friction.contains_key(&s) {
                 continue;
             }
             let (g, sh) = self.gap(s);
-            let Some(now) = natural_friction(&self.model, &self.state, s, g, sh) else {
-                continue;
-            };
-            let sliding = matches!(now, Friction::Slip(_));
-            let entry = seen.entry(s).or_insert((sliding, 0));
-            if entry.0 != sliding {
-                *entry = (sliding, entry.1 + 1);
+            let now = natural_friction(&self.model, &self.state, s, g, sh);
+            let (closed, sliding) = (now.is_some(), matches!(now, Some(Friction::Slip(_))));
+            let entry = seen.entry(s).or_insert(Cycling {
+                closed,
+                sliding,
+                contact_flips: 0,
+                friction_flips: 0,
+            });
+            if entry.closed != closed {
+                entry.contact_flips += 1;
+            } else if closed && entry.sliding != sliding {
+                entry.friction_flips += 1;
             }
-            if entry.1 >= FLIPS_TO_HOLD && !released.contains(&s) {
+            (entry.closed, entry.sliding) = (closed, sliding);
+            if released.contains(&s) {
+                continue;
+            }
+            if entry.contact_flips >= FLIPS_TO_HOLD {
+                self.state.held_friction.insert(s, Friction::Open);
+            } else if let Some(now) = now.filter(|_| entry.friction_flips >= FLIPS_TO_HOLD) {
                 self.state.held_friction.insert(s, now);
             }
         }
@@ -1369,6 +1408,18 @@ fn newton_step(
         }
     }
     dp
+}
+
+/// What [`Simulation::hold_cycling_friction`] saw of one broken spring over the coupled
+/// iterations of an attempt: its last regime and how often it flipped.
+#[derive(Debug, Clone, Copy)]
+struct Cycling {
+    closed: bool,
+    sliding: bool,
+    /// Open ↔ closed flips.
+    contact_flips: usize,
+    /// Stick ↔ slip flips while closed.
+    friction_flips: usize,
 }
 
 /// Rounds of the lag active set in one Newton correction.

@@ -1060,11 +1060,12 @@ mod tests {
         let regime_of = |f: Friction| match f {
             Friction::Stick => Regime::Stick,
             Friction::Slip(_) => Regime::Slip,
+            Friction::Open => Regime::Open,
         };
         assert_eq!(regime_of(natural), spring_law(&model, &state, s, g, sh).2);
         let other = match natural {
             Friction::Stick => Friction::Slip(-1.0),
-            Friction::Slip(_) => Friction::Stick,
+            Friction::Slip(_) | Friction::Open => Friction::Stick,
         };
         state.held_friction.insert(s, other);
         let (fnc, fs, regime) = spring_law(&model, &state, s, g, sh);
@@ -1088,6 +1089,22 @@ mod tests {
             assert!((fs + mu * (-fnc)).abs() <= 1e-12 * fnc.abs());
             assert_eq!(t[1][1], 0.0);
         }
+        // Held open, the overlapping faces carry only the open residual stiffness, in
+        // force and tangent, and the natural regime is still the contact's.
+        state.held_friction.insert(s, Friction::Open);
+        let eps = model.settings.open_stiffness_fraction;
+        let (fo, fso, regime) = spring_law(&model, &state, s, g, sh);
+        assert_eq!(regime, Regime::Open);
+        assert_eq!(fo, eps * sp.kn * g);
+        assert_eq!(fso, eps * sp.ks * (sh - state.springs[s].slip));
+        assert_eq!(
+            spring_tangent(&model, &state, s, g, sh),
+            [[eps * sp.kn, 0.0], [0.0, eps * sp.ks]]
+        );
+        assert_eq!(
+            crate::mechanics::natural_friction(&model, &state, s, g, sh),
+            Some(natural)
+        );
     }
 
     /// The anchored solve of changed face pressures reaches the same equilibrium as a

@@ -257,12 +257,15 @@ impl CohesiveZone {
 }
 
 /// The friction state of a closed broken spring: sticking, or sliding with the sign of its
-/// shear force.
+/// shear force; or, as a held regime only (`MechState::held_friction`), apart.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Friction {
     Stick,
     /// Sliding, with the shear force's sign (±1).
     Slip(f64),
+    /// Held open: the open law even where the faces overlap (g < 0). Never a natural
+    /// regime ([`natural_friction`] is `None` for an open spring).
+    Open,
 }
 
 /// The regime a spring is in at a given displacement.
@@ -451,7 +454,7 @@ pub fn spring_law(
         return (sp.kn * g, sp.ks * sh, Regime::Bonded);
     }
     let eps = model.settings.open_stiffness_fraction;
-    if g >= 0.0 {
+    if g >= 0.0 || held_open(state, s) {
         return (eps * sp.kn * g, eps * sp.ks * (sh - st.slip), Regime::Open);
     }
     let (fnc, trial, limit) = friction(model, state, s, g, sh);
@@ -460,7 +463,7 @@ pub fn spring_law(
     match state.held_friction.get(&s).copied() {
         Some(Friction::Slip(sign)) => (fnc, limit * sign, Regime::Slip),
         Some(Friction::Stick) => (fnc, trial, Regime::Stick),
-        None => {
+        Some(Friction::Open) | None => {
             let f = friction_force(trial, limit, model.settings.friction_smoothing);
             let regime = if f.sliding {
                 Regime::Slip
@@ -512,6 +515,11 @@ pub fn friction_force(trial: f64, limit: f64, delta: f64) -> FrictionForce {
         d_limit,
         sliding,
     }
+}
+
+/// Whether spring `s` is held open (`Friction::Open`) in the current iteration.
+fn held_open(state: &MechState, s: usize) -> bool {
+    state.held_friction.get(&s) == Some(&Friction::Open)
 }
 
 /// The friction state a closed broken spring would take at (g, sh) by its law alone,
@@ -753,7 +761,7 @@ pub fn spring_tangent(
         ];
     }
     let eps = model.settings.open_stiffness_fraction;
-    if g >= 0.0 {
+    if g >= 0.0 || held_open(state, s) {
         return [[eps * sp.kn, 0.0], [0.0, eps * sp.ks]];
     }
     let band = contact_band(model, sp);
@@ -766,7 +774,7 @@ pub fn spring_tangent(
         // F_s = −μ F_n(g) sign: ∂F_s/∂g = −μ k_c sign.
         Some(Friction::Slip(sign)) => [[kc, 0.0], [-mu * kc * sign, 0.0]],
         Some(Friction::Stick) => [[kc, 0.0], [0.0, sp.ks]],
-        None => {
+        Some(Friction::Open) | None => {
             let (_, trial, limit) = friction(model, state, s, g, sh);
             let f = friction_force(trial, limit, model.settings.friction_smoothing);
             // |F_s| = m(|trial|, L) with L = −μ F_n(g): ∂F_s/∂s = m_a k_s,
