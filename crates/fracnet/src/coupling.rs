@@ -1036,7 +1036,7 @@ impl Simulation {
     }
 
     /// Holds the regime of broken springs that cycle from one coupled iteration to the
-    /// next (`FLIPS_TO_HOLD` flips), so that the pressure Newton sees a law smooth in the
+    /// next (`FLIPS_TO_HOLD`, `CONTACT_FLIPS_TO_HOLD` flips), so that the pressure Newton sees a law smooth in the
     /// step's unknowns; the converged state is then checked against each spring's own law
     /// (`iterate`).
     ///
@@ -1096,7 +1096,7 @@ impl Simulation {
             if released.contains(&s) {
                 continue;
             }
-            if entry.contact_flips >= FLIPS_TO_HOLD {
+            if entry.contact_flips >= CONTACT_FLIPS_TO_HOLD {
                 self.state.held_friction.insert(s, Friction::Open);
             } else if let Some(now) = now.filter(|_| entry.friction_flips >= FLIPS_TO_HOLD) {
                 self.state.held_friction.insert(s, now);
@@ -1490,6 +1490,14 @@ const REHOLD_ITERATIONS: usize = 5;
 /// Stick/slip changes of one spring within a step's coupled iteration after which its
 /// regime is held (`Simulation::hold_cycling_friction`).
 const FLIPS_TO_HOLD: usize = 2;
+/// Open ↔ closed flips after which a broken spring is held open within an attempt
+/// (`Simulation::hold_cycling_friction`). Measured: at 2 the 0.03 Pa·s case of the
+/// section 4.3 study stopped at 14.3 s (springs flipping in the first, trust-region-capped
+/// iterations were held open); from its 14 s checkpoint it completes at 3 (184 steps, 83 s)
+/// and at 4 (246 steps), and without the open hold (253 steps, 125 s). Section 6.4's
+/// 6-cluster sequential case, resumed at 32.645 s, reached 61.5 s in 200 s of wall time
+/// at 3 and 52 s in 13 min at 2.
+const CONTACT_FLIPS_TO_HOLD: usize = 3;
 
 /// Iterates kept by Anderson acceleration of the Picard map.
 const ANDERSON_DEPTH: usize = 5;

@@ -107,14 +107,14 @@ pub struct MechanicsSettings {
     /// length L (see [`contact_force`]). The band's largest traction is k_n δ / (2A) =
     /// E c / (4 β) (β = `spring_thickness_fraction`): 5 MPa for E = 20 GPa at c = 1e-6,
     /// so under reservoir closure a shut face sits just beyond the band, overlapping its
-    /// partner by about 2 µm. Known limit: the opening of a closing face then changes
-    /// with pressure on a scale (≈ 1.5 µm) far below the flow's floor width (10–16 µm);
-    /// a tip spring at g ≈ 0 can flip between open and in contact at every coupled
-    /// iteration (section 6.4's "sequential, 6 clusters" stops so at 32.64 s). A band of
-    /// c = 1e-5 lets that run go on (a checkpoint restart stays bit-exact with it since
-    /// the checkpoint carries the implicit solver's anchor), but it moves the KGD
+    /// partner by about 2 µm. The opening of a closing face then changes with pressure
+    /// on a scale (≈ 1.5 µm) far below the flow's floor width (10–16 µm), so a tip
+    /// spring at g ≈ 0 can flip between open and in contact at every coupled iteration;
+    /// the coupled iteration holds such a spring open (`CONTACT_FLIPS_TO_HOLD` in
+    /// `coupling`; without it section 6.4's "sequential, 6 clusters" stopped at
+    /// 32.64 s). A band of c = 1e-5 also let that run go on, but it moves the KGD
     /// M-vertex half-length at h = 0.25 m from 4.4 % to 5.7 % off (tolerance 5 %): the
-    /// closing tip region sees the softer contact. Not the default. Default 1e-6.
+    /// closing tip region sees the softer contact. Default 1e-6.
     pub contact_smoothing: f64,
     /// Half-width of the rounded corner of the friction law, as a fraction of the friction
     /// limit (see [`friction_force`]): the shear force follows the trial force up to
