@@ -1,5 +1,8 @@
 //! The `fracnet` command line.
 
+// The summary.json object literal nests deeper than serde_json::json!'s default limit.
+#![recursion_limit = "256"]
+
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;

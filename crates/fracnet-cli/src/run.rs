@@ -752,6 +752,7 @@ impl Outputs {
                 "picard_iterations": r.counters.picard_iterations,
                 "mechanics_iterations": r.counters.mechanics_iterations,
                 "step_cuts": r.counters.cuts,
+                "open_retries": r.counters.open_retries,
                 "factorizations": r.sim.solver.factorizations(),
                 "linear_solves": r.sim.solver.implicit().map_or(0, |s| s.total_solves),
                 "stage_seconds": stage_seconds,

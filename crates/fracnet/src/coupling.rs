@@ -203,6 +203,9 @@ pub struct StepReport {
     /// Times the step was solved again with the damage its cohesive zones reached
     /// (`Simulation::raise_damage`).
     pub damage_rounds: usize,
+    /// Attempts repeated at the same Δt holding open the springs that cycled between open
+    /// and in contact (`CONTACT_FLIPS_TO_HOLD`).
+    pub open_retries: usize,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -299,6 +302,10 @@ pub struct Simulation {
     pub drawn: f64,
     /// Wall time by stage.
     pub times: StageTimes,
+    /// This attempt holds open the springs that cycle between open and in contact.
+    hold_open: bool,
+    /// The last attempt saw a spring cycle between open and in contact.
+    contact_cycled: bool,
 }
 
 impl Simulation {
@@ -330,6 +337,8 @@ impl Simulation {
             planes: Vec::new(),
             drawn: 0.0,
             times: StageTimes::default(),
+            hold_open: false,
+            contact_cycled: false,
         };
         sim.planes = (0..sim.input.plane_apertures.len() as u32)
             .filter(|&k| sim.input.plane_apertures[k as usize] > 0.0)
@@ -814,6 +823,7 @@ impl Simulation {
         let mut friction_seen: BTreeMap<usize, Cycling> = BTreeMap::new();
         let mut reheld = std::collections::BTreeSet::new();
         let mut released = std::collections::BTreeSet::new();
+        self.contact_cycled = false;
         let mut it = 0;
         let mut extensions = 0;
         while it < max_iterations {
@@ -1044,7 +1054,8 @@ impl Simulation {
     ///   at t = 0.144 s: three springs at a fracture junction went slip → stick → slip on
     ///   alternate iterations, the balance stalled at 0.3 of the step's volume down to
     ///   Δt = 1e-6 s and the run stopped).
-    /// - Open ↔ closed: held open. At the onset of contact the tangent of the open side
+    /// - Open ↔ closed, in an attempt repeated after one that failed with such a spring
+    ///   (`advance`): held open. At the onset of contact the tangent of the open side
     ///   has no contact stiffness, so each full Newton step from there overshoots into
     ///   contact and the line search backs off to the open side again (measured on
     ///   section 6.4's "sequential, 6 clusters" at 32.64 s: a tip spring of the shut-in
@@ -1054,7 +1065,7 @@ impl Simulation {
     ///   from the overlap, where the contact tangent is right. One that overlaps by more
     ///   than the contact band (`contact_band`) is let go at once: there the contact
     ///   carries load, and a spring without it lets the faces pass through each other
-    ///   (measured: the two-well smoke case then stalled at its first step).
+    ///   (measured: the driver's two-well test run then stalled at its first step).
     fn hold_cycling_friction(
         &mut self,
         seen: &mut BTreeMap<usize, Cycling>,
@@ -1080,25 +1091,31 @@ impl Simulation {
             }
             let (g, sh) = self.gap(s);
             let now = natural_friction(&self.model, &self.state, s, g, sh);
-            let (closed, sliding) = (now.is_some(), matches!(now, Some(Friction::Slip(_))));
             let entry = seen.entry(s).or_insert(Cycling {
-                closed,
-                sliding,
+                closed: now.is_some(),
                 contact_flips: 0,
-                friction_flips: 0,
+                friction: None,
             });
-            if entry.closed != closed {
+            if entry.closed != now.is_some() {
+                entry.closed = now.is_some();
                 entry.contact_flips += 1;
-            } else if closed && entry.sliding != sliding {
-                entry.friction_flips += 1;
-            }
-            (entry.closed, entry.sliding) = (closed, sliding);
-            if released.contains(&s) {
-                continue;
             }
             if entry.contact_flips >= CONTACT_FLIPS_TO_HOLD {
-                self.state.held_friction.insert(s, Friction::Open);
-            } else if let Some(now) = now.filter(|_| entry.friction_flips >= FLIPS_TO_HOLD) {
+                self.contact_cycled = true;
+                if self.hold_open && !released.contains(&s) {
+                    self.state.held_friction.insert(s, Friction::Open);
+                    continue;
+                }
+            }
+            let Some(now) = now else {
+                continue;
+            };
+            let sliding = matches!(now, Friction::Slip(_));
+            let friction = entry.friction.get_or_insert((sliding, 0));
+            if friction.0 != sliding {
+                *friction = (sliding, friction.1 + 1);
+            }
+            if friction.1 >= FLIPS_TO_HOLD && !released.contains(&s) {
                 self.state.held_friction.insert(s, now);
             }
         }
@@ -1108,6 +1125,7 @@ impl Simulation {
     /// down to `min_dt`. On error the state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
+        self.hold_open = false;
         let mut dt = dt.min(self.settings.max_dt);
         let mut report = StepReport::default();
         loop {
@@ -1144,9 +1162,16 @@ impl Simulation {
                     (a, over)
                 }
                 Err(e) => {
+                    self.state = start_state.clone();
+                    if self.contact_cycled && !self.hold_open {
+                        // Once more at the same Δt, holding the cycling springs open.
+                        self.hold_open = true;
+                        report.open_retries += 1;
+                        continue;
+                    }
+                    self.hold_open = false;
                     report.cuts += 1;
                     report.cut_reasons.push((dt, e.to_string()));
-                    self.state = start_state.clone();
                     if dt * 0.5 < self.settings.min_dt {
                         return Err(CouplingError::StepTooSmall {
                             min_dt: self.settings.min_dt,
@@ -1176,6 +1201,7 @@ impl Simulation {
             } else {
                 dt
             };
+            self.hold_open = false;
             let clock = Instant::now();
             self.accept(attempt, dt, &over, &mut report);
             self.times.failure += clock.elapsed().as_secs_f64();
@@ -1415,11 +1441,11 @@ fn newton_step(
 #[derive(Debug, Clone, Copy)]
 struct Cycling {
     closed: bool,
-    sliding: bool,
     /// Open ↔ closed flips.
     contact_flips: usize,
-    /// Stick ↔ slip flips while closed.
-    friction_flips: usize,
+    /// Whether it slid when last closed, and its stick ↔ slip flips (closed iterations
+    /// only).
+    friction: Option<(bool, usize)>,
 }
 
 /// Rounds of the lag active set in one Newton correction.
@@ -1490,13 +1516,13 @@ const REHOLD_ITERATIONS: usize = 5;
 /// Stick/slip changes of one spring within a step's coupled iteration after which its
 /// regime is held (`Simulation::hold_cycling_friction`).
 const FLIPS_TO_HOLD: usize = 2;
-/// Open ↔ closed flips after which a broken spring is held open within an attempt
-/// (`Simulation::hold_cycling_friction`). Measured: at 2 the 0.03 Pa·s case of the
-/// section 4.3 study stopped at 14.3 s (springs flipping in the first, trust-region-capped
-/// iterations were held open); from its 14 s checkpoint it completes at 3 (184 steps, 83 s)
-/// and at 4 (246 steps), and without the open hold (253 steps, 125 s). Section 6.4's
-/// 6-cluster sequential case, resumed at 32.645 s, reached 61.5 s in 200 s of wall time
-/// at 3 and 52 s in 13 min at 2.
+/// Open ↔ closed flips after which a broken spring counts as cycling between open and in
+/// contact; an attempt that fails with one is repeated at the same Δt holding such springs
+/// open (`Simulation::hold_cycling_friction`). Measured with the hold in every attempt:
+/// at 2 the 0.03 Pa·s case of the section 4.3 study stopped at 14.3 s (springs flipping in
+/// the first, trust-region-capped iterations were held open) and completes at 3; but
+/// holding open in every attempt also stopped a case that completes without it (section
+/// 6.4's 9-cluster sequential, at 34.7 s), hence the hold only in a repeated attempt.
 const CONTACT_FLIPS_TO_HOLD: usize = 3;
 
 /// Iterates kept by Anderson acceleration of the Picard map.

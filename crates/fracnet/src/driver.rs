@@ -527,6 +527,10 @@ pub struct Counters {
     pub picard_iterations: usize,
     pub mechanics_iterations: usize,
     pub cuts: usize,
+    /// Failed attempts repeated holding open the springs that cycled between open and in
+    /// contact (`StepReport::open_retries`).
+    #[serde(default)]
+    pub open_retries: usize,
 }
 
 /// A scenario being run.
@@ -930,6 +934,7 @@ impl ScenarioRun {
         self.counters.picard_iterations += rep.total_iterations;
         self.counters.mechanics_iterations += rep.mechanics_iterations;
         self.counters.cuts += rep.cuts;
+        self.counters.open_retries += rep.open_retries;
         self.check_guards()?;
         let rec = self.record(&rep);
         for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {

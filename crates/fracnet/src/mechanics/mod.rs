@@ -110,8 +110,8 @@ pub struct MechanicsSettings {
     /// partner by about 2 µm. The opening of a closing face then changes with pressure
     /// on a scale (≈ 1.5 µm) far below the flow's floor width (10–16 µm), so a tip
     /// spring at g ≈ 0 can flip between open and in contact at every coupled iteration;
-    /// the coupled iteration holds such a spring open (`CONTACT_FLIPS_TO_HOLD` in
-    /// `coupling`; without it section 6.4's "sequential, 6 clusters" stopped at
+    /// a failed attempt is then repeated holding such springs open (`CONTACT_FLIPS_TO_HOLD`
+    /// in `coupling`; without it section 6.4's "sequential, 6 clusters" stopped at
     /// 32.64 s). A band of c = 1e-5 also let that run go on, but it moves the KGD
     /// M-vertex half-length at h = 0.25 m from 4.4 % to 5.7 % off (tolerance 5 %): the
     /// closing tip region sees the softer contact. Default 1e-6.
