@@ -1046,9 +1046,9 @@ impl Simulation {
     }
 
     /// Holds the regime of broken springs that cycle from one coupled iteration to the
-    /// next (`FLIPS_TO_HOLD`, `CONTACT_FLIPS_TO_HOLD` flips), so that the pressure Newton sees a law smooth in the
-    /// step's unknowns; the converged state is then checked against each spring's own law
-    /// (`iterate`).
+    /// next (`FLIPS_TO_HOLD`, `CONTACT_FLIPS_TO_HOLD` flips), so that the pressure Newton
+    /// sees a law smooth in the step's unknowns; the converged state is then checked
+    /// against each spring's own law (`iterate`).
     ///
     /// - Stick ↔ slip: held in the regime it is in (measured on the built-in Table 3 case
     ///   at t = 0.144 s: three springs at a fracture junction went slip → stick → slip on
@@ -1122,7 +1122,9 @@ impl Simulation {
     }
 
     /// Advances by at most `dt`: the step is cut (halved) when it does not converge,
-    /// down to `min_dt`. On error the state is left at the start of the step.
+    /// down to `min_dt`. An attempt that fails after a spring cycled between open and in
+    /// contact is first repeated at the same Δt holding such springs open
+    /// (`hold_cycling_friction`). On error the state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.hold_open = false;
