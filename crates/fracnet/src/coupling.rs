@@ -37,7 +37,7 @@ use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
     apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, natural_friction,
     shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress,
-    Solver,
+    SolveReport, Solver,
 };
 use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
@@ -535,10 +535,15 @@ impl Simulation {
         self.stored() - self.joined - self.drawn
     }
 
+    /// Fluid not accounted for, m² per unit height: injected + joined + drawn − stored −
+    /// leaked (signed; a step that holds its balance leaves it almost unchanged).
+    pub fn unaccounted(&self) -> f64 {
+        self.injected + self.joined + self.drawn - self.stored() - self.leaked
+    }
+
     /// |injected + joined + drawn − stored − leaked| / injected.
     pub fn balance_error(&self) -> f64 {
-        (self.injected + self.joined + self.drawn - self.stored() - self.leaked).abs()
-            / self.injected.max(f64::MIN_POSITIVE)
+        self.unaccounted().abs() / self.injected.max(f64::MIN_POSITIVE)
     }
 
     /// Vertices where the fracture fluid enters the failure criterion: the tips of the
@@ -728,6 +733,8 @@ impl Simulation {
             return result;
         };
         match result {
+            // Newton's iterate was solved in full before it was accepted (`iterate`).
+            Ok(a) if self.settings.scheme == CouplingScheme::Newton => Ok(a),
             Ok(a) => {
                 implicit.materialise(&self.model, &mut self.state);
                 // The rebuilt u is checked against its loads (a full solve takes over
@@ -826,6 +833,7 @@ impl Simulation {
         self.contact_cycled = false;
         let mut it = 0;
         let mut extensions = 0;
+        let mut resolved = false;
         while it < max_iterations {
             it += 1;
             let loads = self.loads(&p);
@@ -833,7 +841,17 @@ impl Simulation {
             // The first solve of an attempt starts afresh (the state was committed and
             // interfaces broke since the last one); later ones change only the fracture
             // pressures.
-            let solved = if it == 1 {
+            // Right after the full solve that checks a converged iterate (below), the
+            // state is already in equilibrium at these pressures.
+            let checked = std::mem::take(&mut resolved);
+            let solved = if checked {
+                Ok(SolveReport {
+                    iterations: 0,
+                    relative_residual: 0.0,
+                    residual_over_load: 0.0,
+                    factorizations: 0,
+                })
+            } else if it == 1 {
                 self.solver.solve(&self.model, &mut self.state, &loads)
             } else {
                 self.solver.solve_near(&self.model, &mut self.state, &loads)
@@ -958,6 +976,29 @@ impl Simulation {
                     })
                     .collect();
                 if disagree.is_empty() {
+                    // The iterate lives in the implicit solver's slot space: it is
+                    // rebuilt and solved in full, and when that moves it (the mechanics'
+                    // tolerance can shift the stored volume by more than the balance
+                    // tolerance: measured 1e-4 of the step's volume at 11.81 s of the
+                    // section 4.4 "0.85 sequential" case, which stopped on the run's
+                    // balance guard at 11.97 s) the balance is judged again from there.
+                    if !checked {
+                        let loads = self.loads(&p);
+                        let clock = Instant::now();
+                        if let Some(implicit) = self.solver.implicit_mut() {
+                            implicit.materialise(&self.model, &mut self.state);
+                        }
+                        let full = self.solver.solve(&self.model, &mut self.state, &loads);
+                        self.times.mechanics += clock.elapsed().as_secs_f64();
+                        let full = full?;
+                        mech_its += full.iterations;
+                        if full.iterations > 0 {
+                            resolved = true;
+                            accepted = None;
+                            max_iterations = max_iterations.max(it + 1);
+                            continue;
+                        }
+                    }
                     self.state.held_friction.clear();
                     return Ok(Attempt {
                         p,
@@ -1508,7 +1549,7 @@ const ROUNDOFF_BALANCE: f64 = 1e-7;
 /// 9.1 s); cutting such a step only repeats the stall at smaller Δt. Each accepted step
 /// adds at most this fraction of that volume to the run's balance error, which
 /// summary.json reports.
-const STALL_BALANCE: f64 = 1e-6;
+pub const STALL_BALANCE: f64 = 1e-6;
 
 /// Times an attempt that converged on its last iteration with held springs disagreeing
 /// with their law is extended, and by how many iterations each time.

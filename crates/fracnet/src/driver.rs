@@ -2117,7 +2117,13 @@ mod tests {
         let mut r = ScenarioRun::new(&s).unwrap();
         let mut at_switch = None;
         while !r.finished() {
+            let before = (r.sim.unaccounted(), r.sim.stored(), r.sim.injected);
             r.step().unwrap();
+            // What a step may leave unaccounted for (`STALL_BALANCE`; tests/coupled.rs).
+            let left = (r.sim.unaccounted() - before.0).abs();
+            let bound =
+                crate::coupling::STALL_BALANCE * (r.sim.injected - before.2).max(1e-2 * before.1);
+            assert!(left <= bound, "{left:e} > {bound:e} at {} s", r.sim.time);
             assert!(r.sim.balance_error() <= 1e-6);
             if at_switch.is_none() && r.sim.time >= 0.5 * (1.0 - 1e-12) {
                 at_switch = Some(r.cluster_states()[0].volume_m3);

@@ -7,14 +7,32 @@
 //! and holds its element shut (fluid lag without a cavitation floor).
 //! - every step converges (Newton on the fracture pressures);
 //! - the volume balance |injected + joined − stored − leaked| / injected stays ≤ 1e-6
-//!   (the contract's bound; each step leaves at most 1e-7 of its volume);
+//!   (the contract's bound), and each step leaves at most `STALL_BALANCE` (1e-6) of its
+//!   volume unaccounted for in the state it ends in (`step_leaves_its_balance`);
 //! - the pressure at the injection point rises above the closure stress and the fracture
 //!   grows (more elements at the end).
 
-use fracnet::coupling::{CouplingSettings, HydraulicInput, Simulation, Source};
+use fracnet::coupling::{CouplingSettings, HydraulicInput, Simulation, Source, STALL_BALANCE};
 use fracnet::material::Elasticity;
 use fracnet::mechanics::*;
 use fracnet::mesh::*;
+
+/// The most an accepted step may leave unaccounted for, m² per unit height: the coupled
+/// iteration accepts a node balance of at most `STALL_BALANCE` of the step's injection
+/// (or of 1e-2 of the stored volume when larger), which bounds the change of the
+/// unaccounted volume — provided the state the step ends in is the one its balance was
+/// judged in. (A step whose final full mechanics solve moved the iterate changed the
+/// stored volume by 1e-4 of its injection at 11.81 s of section 4.4's "0.85 sequential"
+/// case, whose balance then drifted past 1e-6 and stopped the run.)
+fn step_leaves_its_balance(sim: &Simulation, (unaccounted, stored): (f64, f64), injected: f64) {
+    let left = (sim.unaccounted() - unaccounted).abs();
+    let bound = STALL_BALANCE * injected.max(1e-2 * stored);
+    assert!(
+        left <= bound,
+        "the step to {:.4} s left {left:.3e} m² unaccounted for, more than {bound:.3e}",
+        sim.time
+    );
+}
 
 #[test]
 fn pumped_flaw_grows_with_volume_balance() {
@@ -70,9 +88,11 @@ fn pumped_flaw_grows_with_volume_balance() {
     let initial = sim.network.elements.len();
     while sim.time < 2.0 - 1e-9 {
         let i = sim.time;
+        let before = (sim.unaccounted(), sim.stored());
         let rep = sim
             .advance(0.25f64.min(2.0 - sim.time))
             .unwrap_or_else(|e| panic!("step at {i} s: {e}"));
+        step_leaves_its_balance(&sim, before, 1e-3 * rep.dt);
         let bal = sim.balance_error();
         println!(
             "t {:.3} s, iterations {}, elements {}, p_inj {:.3e} Pa, balance {bal:.2e}",
@@ -107,9 +127,12 @@ fn leaking_fracture_keeps_a_drained_lag_at_its_tips() {
     let mut dt: f64 = 0.05;
     while sim.time < 4.0 - 1e-9 {
         let t = sim.time;
+        let before = (sim.unaccounted(), sim.stored());
         let rep = sim
             .advance(dt.min(4.0 - sim.time))
             .unwrap_or_else(|e| panic!("step at {t} s: {e}"));
+        let rate: f64 = sim.input.sources.iter().map(|s| s.rate).sum();
+        step_leaves_its_balance(&sim, before, rate * rep.dt);
         dt = rep.next_dt;
         let lowest = sim.pressure.values().copied().fold(f64::INFINITY, f64::min);
         assert!(
@@ -131,4 +154,30 @@ fn leaking_fracture_keeps_a_drained_lag_at_its_tips() {
         sim.injected,
         sim.leaked
     );
+}
+
+/// Section 4.4's "0.85 simultaneous" case at the study's smoke size (the built-in Table 3
+/// case, σ_h = 37.51 MPa, 2 m elements), pumped to 45 s: past 41.9 s the closing outer
+/// fractures made the final full mechanics solve of converged steps move the stored
+/// volume by up to 6.5 times what a step may leave unaccounted for (the run's balance
+/// reached 1.5e-7 at 60 s; with each step judged in the state it ends in, 6.0e-9).
+/// - every step leaves at most `STALL_BALANCE` of its volume (`step_leaves_its_balance`).
+#[test]
+fn closing_fractures_keep_each_steps_balance() {
+    use fracnet::driver::ScenarioRun;
+    use fracnet::scenario::Scenario;
+    let text = include_str!("../../../scenarios/default.toml")
+        .replace("element_size = 1.0", "element_size = 2.0")
+        .replace(r#"sxx = "43.44 MPa""#, r#"sxx = "37.51 MPa""#);
+    assert!(text.contains("element_size = 2.0") && text.contains("37.51"));
+    let s = Scenario::from_str(&text, "staging_smoke.toml").unwrap();
+    let mut r = ScenarioRun::new(&s).unwrap();
+    while r.sim.time < 45.0 {
+        let before = (r.sim.unaccounted(), r.sim.stored());
+        let injected = r.sim.injected;
+        r.step()
+            .unwrap_or_else(|e| panic!("step at {} s: {e}", r.sim.time));
+        step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
+    }
+    assert!(r.sim.balance_error() <= 1e-6);
 }
