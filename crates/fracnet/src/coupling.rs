@@ -784,8 +784,8 @@ impl Simulation {
         let floor = self.input.pore_pressure;
         let stored0 = stored_volume(&net, &w_old);
         let scale_v = injected.max(1e-3 * stored0).max(f64::MIN_POSITIVE);
-        // The volume a stalled attempt's residual is measured against (`STALL_BALANCE`).
-        let stall_scale = injected.max(1e-2 * stored0).max(f64::MIN_POSITIVE);
+        // The node residual a stalled attempt may end with (`STALL_BALANCE`).
+        let stall_limit = step_allowance(injected, stored0);
         let (t0, t1) = (self.time, self.time + dt);
         let mut leaked = vec![0.0; net.elements.len()];
         let mut leak_slope = vec![0.0; net.elements.len()];
@@ -939,9 +939,8 @@ impl Simulation {
             }
             // On the last iteration allowed: stalled within STALL_BALANCE with a small
             // correction (accepted below; backtracking from it would end the attempt).
-            let stalled = it == max_iterations
-                && change <= self.settings.tolerance
-                && rnorm <= STALL_BALANCE * stall_scale;
+            let stalled =
+                it == max_iterations && change <= self.settings.tolerance && rnorm <= stall_limit;
             // Newton with backtracking on Σ|R|.
             if let Some((p_acc, r_acc, dp)) = &accepted {
                 if rnorm > (1.0 - 1e-4 * alpha) * r_acc
@@ -1549,7 +1548,16 @@ const ROUNDOFF_BALANCE: f64 = 1e-7;
 /// 9.1 s); cutting such a step only repeats the stall at smaller Δt. Each accepted step
 /// adds at most this fraction of that volume to the run's balance error, which
 /// summary.json reports.
-pub const STALL_BALANCE: f64 = 1e-6;
+const STALL_BALANCE: f64 = 1e-6;
+
+/// The most a step that injects `injected` into a network storing `stored` (m² per unit
+/// height) may leave unaccounted for: `STALL_BALANCE` of the larger of its injection and
+/// 1e-2 of the stored volume. Every way the coupled iteration accepts a step keeps its
+/// node residual within this, so it bounds the step's change of
+/// [`Simulation::unaccounted`].
+pub fn step_allowance(injected: f64, stored: f64) -> f64 {
+    STALL_BALANCE * injected.max(1e-2 * stored).max(f64::MIN_POSITIVE)
+}
 
 /// Times an attempt that converged on its last iteration with held springs disagreeing
 /// with their law is extended, and by how many iterations each time.

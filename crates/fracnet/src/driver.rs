@@ -2119,10 +2119,9 @@ mod tests {
         while !r.finished() {
             let before = (r.sim.unaccounted(), r.sim.stored(), r.sim.injected);
             r.step().unwrap();
-            // What a step may leave unaccounted for (`STALL_BALANCE`; tests/coupled.rs).
+            // What a step may leave unaccounted for (tests/coupled.rs).
             let left = (r.sim.unaccounted() - before.0).abs();
-            let bound =
-                crate::coupling::STALL_BALANCE * (r.sim.injected - before.2).max(1e-2 * before.1);
+            let bound = crate::coupling::step_allowance(r.sim.injected - before.2, before.1);
             assert!(left <= bound, "{left:e} > {bound:e} at {} s", r.sim.time);
             assert!(r.sim.balance_error() <= 1e-6);
             if at_switch.is_none() && r.sim.time >= 0.5 * (1.0 - 1e-12) {

@@ -12,21 +12,21 @@
 //! - the pressure at the injection point rises above the closure stress and the fracture
 //!   grows (more elements at the end).
 
-use fracnet::coupling::{CouplingSettings, HydraulicInput, Simulation, Source, STALL_BALANCE};
+use fracnet::coupling::{step_allowance, CouplingSettings, HydraulicInput, Simulation, Source};
 use fracnet::material::Elasticity;
 use fracnet::mechanics::*;
 use fracnet::mesh::*;
 
-/// The most an accepted step may leave unaccounted for, m² per unit height: the coupled
-/// iteration accepts a node balance of at most `STALL_BALANCE` of the step's injection
-/// (or of 1e-2 of the stored volume when larger), which bounds the change of the
-/// unaccounted volume — provided the state the step ends in is the one its balance was
-/// judged in. (A step whose final full mechanics solve moved the iterate changed the
+/// An accepted step leaves at most `step_allowance` unaccounted for, m² per unit height:
+/// the coupled iteration accepts a node balance within it (`STALL_BALANCE`, 1e-6, of the
+/// step's injection or of 1e-2 of the stored volume when larger), which bounds the change
+/// of the unaccounted volume — provided the state the step ends in is the one its balance
+/// was judged in. (A step whose final full mechanics solve moved the iterate changed the
 /// stored volume by 1e-4 of its injection at 11.81 s of section 4.4's "0.85 sequential"
 /// case, whose balance then drifted past 1e-6 and stopped the run.)
 fn step_leaves_its_balance(sim: &Simulation, (unaccounted, stored): (f64, f64), injected: f64) {
     let left = (sim.unaccounted() - unaccounted).abs();
-    let bound = STALL_BALANCE * injected.max(1e-2 * stored);
+    let bound = step_allowance(injected, stored);
     assert!(
         left <= bound,
         "the step to {:.4} s left {left:.3e} m² unaccounted for, more than {bound:.3e}",
