@@ -35,9 +35,9 @@ use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, natural_friction,
-    shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress,
-    SolveReport, Solver,
+    apply_failure, check_failure_with_fluid, commit, contact_band, contact_force, face_shares,
+    natural_friction, shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel,
+    MechState, Overstress, SolveReport, Solver,
 };
 use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
@@ -206,6 +206,11 @@ pub struct StepReport {
     /// Attempts repeated at the same Δt holding open the springs that cycled between open
     /// and in contact (`CONTACT_FLIPS_TO_HOLD`).
     pub open_retries: usize,
+    /// Held-open springs that the accepted attempt left overlapping their partners (its
+    /// contact law did not converge; `Attempt::overlap`).
+    pub open_overlaps: usize,
+    /// The largest contact stress those overlaps leave out, Pa.
+    pub open_overlap_stress_pa: f64,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -231,6 +236,11 @@ struct Attempt {
     drawn: f64,
     iterations: usize,
     mechanics_iterations: usize,
+    /// Springs held open that overlap their partners (within the contact band) in this
+    /// solution, and the largest contact stress their contact law would carry there, Pa:
+    /// an open-hold retry whose iteration with those springs' contact law did not
+    /// converge keeps its held-open solution (`Simulation::iterate`).
+    overlap: (usize, f64),
 }
 
 /// What of a [`Simulation`] changes as it runs: enough, with the model and input it was
@@ -834,6 +844,22 @@ impl Simulation {
         let mut it = 0;
         let mut extensions = 0;
         let mut resolved = false;
+        // An open-hold retry's solution in which held-open springs overlap their partners
+        // by less than the contact band (beyond it they are let go at once,
+        // `hold_cycling_friction`), with its state. Their contact law is then iterated
+        // from there; where that does not converge, the attempt ends with this solution
+        // (the missing contact stress is reported, `StepReport::open_overlap_stress_pa`)
+        // instead of being cut: at the onset of contact with the smoothed law, Newton
+        // overshoots from either side, at any Δt (measured on section 6.4's "sequential,
+        // 6 clusters" at 37.73 s: the held-open solution converged to 6e-10 with a spring
+        // of the shut-in first stage 4e-7 m into contact, 0.27 of the band, 0.7 MPa of
+        // contact stress; with the contact law the balance stalled at 6e-3 of the step's
+        // volume down to Δt = 1e-6 s and the run stopped).
+        let mut fallback: Option<(
+            Attempt,
+            MechState,
+            Option<crate::mechanics::implicit::Snapshot>,
+        )> = None;
         while it < max_iterations {
             it += 1;
             let loads = self.loads(&p);
@@ -932,6 +958,7 @@ impl Simulation {
                         drawn: 0.0,
                         iterations: it,
                         mechanics_iterations: mech_its,
+                        overlap: (0, 0.0),
                     });
                 }
                 p = anderson.next(&p, &p_new, self.settings.relaxation);
@@ -974,7 +1001,14 @@ impl Simulation {
                             .map(|r| (s, r))
                     })
                     .collect();
-                if disagree.is_empty() {
+                // Only held-open springs that now overlap their partners disagree: the
+                // solution is kept (checked like a converged one) in case the iteration
+                // with their contact law, which follows, fails.
+                let overlapping = !disagree.is_empty()
+                    && disagree
+                        .iter()
+                        .all(|(s, _)| self.state.held_friction.get(s) == Some(&Friction::Open));
+                if disagree.is_empty() || (overlapping && fallback.is_none()) {
                     // The iterate lives in the implicit solver's slot space: it is
                     // rebuilt and solved in full, and when that moves it (the mechanics'
                     // tolerance can shift the stored volume by more than the balance
@@ -998,15 +1032,39 @@ impl Simulation {
                             continue;
                         }
                     }
-                    self.state.held_friction.clear();
-                    return Ok(Attempt {
-                        p,
-                        leaked,
-                        sink_leaked,
-                        drawn,
-                        iterations: it,
-                        mechanics_iterations: mech_its,
-                    });
+                    if disagree.is_empty() {
+                        self.state.held_friction.clear();
+                        return Ok(Attempt {
+                            p,
+                            leaked,
+                            sink_leaked,
+                            drawn,
+                            iterations: it,
+                            mechanics_iterations: mech_its,
+                            overlap: (0, 0.0),
+                        });
+                    }
+                    let stress = disagree
+                        .iter()
+                        .map(|&(s, _)| {
+                            let sp = &self.model.springs[s];
+                            let g = self.gap(s).0;
+                            contact_force(sp.kn, g, contact_band(&self.model, sp)).abs() / sp.area
+                        })
+                        .fold(0.0, f64::max);
+                    fallback = Some((
+                        Attempt {
+                            p: p.clone(),
+                            leaked: leaked.clone(),
+                            sink_leaked: sink_leaked.clone(),
+                            drawn,
+                            iterations: it,
+                            mechanics_iterations: mech_its,
+                            overlap: (disagree.len(), stress),
+                        },
+                        self.state.clone(),
+                        self.solver.implicit().map(|i| i.snapshot()),
+                    ));
                 }
                 if it == max_iterations {
                     // Converged, but held springs disagree with their own law: the
@@ -1076,6 +1134,16 @@ impl Simulation {
             for (pi, d) in p.iter_mut().zip(&dp) {
                 *pi = (*pi + d).max(floor);
             }
+        }
+        if let Some((mut a, state, snapshot)) = fallback {
+            self.state = state;
+            if let (Some(i), Some(snap)) = (self.solver.implicit_mut(), snapshot) {
+                i.restore(snap);
+            }
+            self.state.held_friction.clear();
+            a.iterations = it;
+            a.mechanics_iterations = mech_its;
+            return Ok(a);
         }
         Err(CouplingError::NotConverged {
             iterations: max_iterations,
@@ -1225,6 +1293,8 @@ impl Simulation {
                 }
             };
             report.total_iterations += attempt.iterations;
+            report.open_overlaps += attempt.overlap.0;
+            report.open_overlap_stress_pa = report.open_overlap_stress_pa.max(attempt.overlap.1);
             report.mechanics_iterations += attempt.mechanics_iterations;
             report.iterations = attempt.iterations;
             report.dt = dt;

@@ -11,6 +11,10 @@
 //!   volume unaccounted for in the state it ends in (`step_leaves_its_balance`);
 //! - the pressure at the injection point rises above the closure stress and the fracture
 //!   grows (more elements at the end).
+//!
+//! One case is full size (`a_spring_left_at_the_onset_of_contact_keeps_its_step`, section
+//! 6.4's six-cluster sequential treatment to 38 s, about 95 s in release): no smaller
+//! mesh of it (1.75, 2, 2.5, 3 m) reaches the onset of contact it checks.
 
 use fracnet::coupling::{step_allowance, CouplingSettings, HydraulicInput, Simulation, Source};
 use fracnet::material::Elasticity;
@@ -180,4 +184,56 @@ fn closing_fractures_keep_each_steps_balance() {
         step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
     }
     assert!(r.sim.balance_error() <= 1e-6);
+}
+
+/// Section 6.4's "sequential, 6 clusters" at full size (1.5 m), to 38 s (about 2.5 min in
+/// release on the 2-core workplace machine). At 37.73 s, early in the second stage, a
+/// spring of the shut-in first stage near C1, at (30.3, 96.5) m, sits at the onset of
+/// contact: the open-hold retry converges with it 4e-7 m into contact, and with its
+/// contact law Newton overshoots at every Δt (the run stopped there before). The retry
+/// now keeps its held-open solution: the step must conserve volume like any other, the
+/// run must say that it left a spring overlapping, and the contact stress it left out
+/// can be no more than the contact band carries at its far edge (k_n δ / 2 per area).
+#[test]
+fn a_spring_left_at_the_onset_of_contact_keeps_its_step() {
+    use fracnet::driver::ScenarioRun;
+    use fracnet::study::Study;
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/studies/laminated_staging.toml");
+    let study = Study::from_file(&file, false).unwrap();
+    let case = study
+        .cases
+        .iter()
+        .find(|c| c.name == "sequential, 6 clusters")
+        .expect("the study's six-cluster sequential case");
+    let mut r = ScenarioRun::new(&case.scenario).unwrap();
+    while r.sim.time < 38.0 {
+        let before = (r.sim.unaccounted(), r.sim.stored());
+        let injected = r.sim.injected;
+        r.step()
+            .unwrap_or_else(|e| panic!("step at {} s: {e}", r.sim.time));
+        step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
+    }
+    assert!(r.sim.balance_error() <= 1e-6);
+    assert!(r.counters.open_overlaps >= 1, "{:?}", r.counters);
+    let band_edge = r
+        .sim
+        .model
+        .springs
+        .iter()
+        .map(|sp| {
+            contact_force(
+                sp.kn,
+                -contact_band(&r.sim.model, sp),
+                contact_band(&r.sim.model, sp),
+            )
+            .abs()
+                / sp.area
+        })
+        .fold(0.0, f64::max);
+    let left_out = r.counters.max_open_overlap_stress_pa;
+    assert!(
+        left_out > 0.0 && left_out <= band_edge,
+        "contact stress left out {left_out:.3e} Pa, band edge {band_edge:.3e} Pa"
+    );
 }
