@@ -753,8 +753,6 @@ impl Outputs {
                 "mechanics_iterations": r.counters.mechanics_iterations,
                 "step_cuts": r.counters.cuts,
                 "open_retries": r.counters.open_retries,
-                "open_overlaps": r.counters.open_overlaps,
-                "max_open_overlap_stress_pa": r.counters.max_open_overlap_stress_pa,
                 "factorizations": r.sim.solver.factorizations(),
                 "linear_solves": r.sim.solver.implicit().map_or(0, |s| s.total_solves),
                 "stage_seconds": stage_seconds,

@@ -35,9 +35,9 @@ use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure_with_fluid, commit, contact_band, contact_force, face_shares,
-    natural_friction, shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel,
-    MechState, Overstress, SolveReport, Solver,
+    apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, natural_friction,
+    shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress,
+    SolveReport, Solver,
 };
 use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
@@ -206,11 +206,6 @@ pub struct StepReport {
     /// Attempts repeated at the same Δt holding open the springs that cycled between open
     /// and in contact (`CONTACT_FLIPS_TO_HOLD`).
     pub open_retries: usize,
-    /// Held-open springs that the accepted attempt left overlapping their partners (its
-    /// contact law did not converge; `Attempt::overlap`).
-    pub open_overlaps: usize,
-    /// The largest contact stress those overlaps leave out, Pa.
-    pub open_overlap_stress_pa: f64,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -236,11 +231,6 @@ struct Attempt {
     drawn: f64,
     iterations: usize,
     mechanics_iterations: usize,
-    /// Springs held open that overlap their partners (within the contact band) in this
-    /// solution, and the largest contact stress their contact law would carry there, Pa:
-    /// an open-hold retry whose iteration with those springs' contact law did not
-    /// converge keeps its held-open solution (`Simulation::iterate`).
-    overlap: (usize, f64),
 }
 
 /// What of a [`Simulation`] changes as it runs: enough, with the model and input it was
@@ -312,9 +302,10 @@ pub struct Simulation {
     pub drawn: f64,
     /// Wall time by stage.
     pub times: StageTimes,
-    /// This attempt holds open the springs that cycle between open and in contact.
+    /// This attempt holds open the springs that cycle between open and in contact, or
+    /// between stick and slip within the contact band.
     hold_open: bool,
-    /// The last attempt saw a spring cycle between open and in contact.
+    /// The last attempt saw a spring cycle so (`hold_cycling_friction`).
     contact_cycled: bool,
 }
 
@@ -844,22 +835,6 @@ impl Simulation {
         let mut it = 0;
         let mut extensions = 0;
         let mut resolved = false;
-        // An open-hold retry's solution in which held-open springs overlap their partners
-        // by less than the contact band (beyond it they are let go at once,
-        // `hold_cycling_friction`), with its state. Their contact law is then iterated
-        // from there; where that does not converge, the attempt ends with this solution
-        // (the missing contact stress is reported, `StepReport::open_overlap_stress_pa`)
-        // instead of being cut: at the onset of contact with the smoothed law, Newton
-        // overshoots from either side, at any Δt (measured on section 6.4's "sequential,
-        // 6 clusters" at 37.73 s: the held-open solution converged to 6e-10 with a spring
-        // of the shut-in first stage 4e-7 m into contact, 0.27 of the band, 0.7 MPa of
-        // contact stress; with the contact law the balance stalled at 6e-3 of the step's
-        // volume down to Δt = 1e-6 s and the run stopped).
-        let mut fallback: Option<(
-            Attempt,
-            MechState,
-            Option<crate::mechanics::implicit::Snapshot>,
-        )> = None;
         while it < max_iterations {
             it += 1;
             let loads = self.loads(&p);
@@ -958,7 +933,6 @@ impl Simulation {
                         drawn: 0.0,
                         iterations: it,
                         mechanics_iterations: mech_its,
-                        overlap: (0, 0.0),
                     });
                 }
                 p = anderson.next(&p, &p_new, self.settings.relaxation);
@@ -1001,14 +975,7 @@ impl Simulation {
                             .map(|r| (s, r))
                     })
                     .collect();
-                // Only held-open springs that now overlap their partners disagree: the
-                // solution is kept (checked like a converged one) in case the iteration
-                // with their contact law, which follows, fails.
-                let overlapping = !disagree.is_empty()
-                    && disagree
-                        .iter()
-                        .all(|(s, _)| self.state.held_friction.get(s) == Some(&Friction::Open));
-                if disagree.is_empty() || (overlapping && fallback.is_none()) {
+                if disagree.is_empty() {
                     // The iterate lives in the implicit solver's slot space: it is
                     // rebuilt and solved in full, and when that moves it (the mechanics'
                     // tolerance can shift the stored volume by more than the balance
@@ -1032,39 +999,15 @@ impl Simulation {
                             continue;
                         }
                     }
-                    if disagree.is_empty() {
-                        self.state.held_friction.clear();
-                        return Ok(Attempt {
-                            p,
-                            leaked,
-                            sink_leaked,
-                            drawn,
-                            iterations: it,
-                            mechanics_iterations: mech_its,
-                            overlap: (0, 0.0),
-                        });
-                    }
-                    let stress = disagree
-                        .iter()
-                        .map(|&(s, _)| {
-                            let sp = &self.model.springs[s];
-                            let g = self.gap(s).0;
-                            contact_force(sp.kn, g, contact_band(&self.model, sp)).abs() / sp.area
-                        })
-                        .fold(0.0, f64::max);
-                    fallback = Some((
-                        Attempt {
-                            p: p.clone(),
-                            leaked: leaked.clone(),
-                            sink_leaked: sink_leaked.clone(),
-                            drawn,
-                            iterations: it,
-                            mechanics_iterations: mech_its,
-                            overlap: (disagree.len(), stress),
-                        },
-                        self.state.clone(),
-                        self.solver.implicit().map(|i| i.snapshot()),
-                    ));
+                    self.state.held_friction.clear();
+                    return Ok(Attempt {
+                        p,
+                        leaked,
+                        sink_leaked,
+                        drawn,
+                        iterations: it,
+                        mechanics_iterations: mech_its,
+                    });
                 }
                 if it == max_iterations {
                     // Converged, but held springs disagree with their own law: the
@@ -1135,16 +1078,6 @@ impl Simulation {
                 *pi = (*pi + d).max(floor);
             }
         }
-        if let Some((mut a, state, snapshot)) = fallback {
-            self.state = state;
-            if let (Some(i), Some(snap)) = (self.solver.implicit_mut(), snapshot) {
-                i.restore(snap);
-            }
-            self.state.held_friction.clear();
-            a.iterations = it;
-            a.mechanics_iterations = mech_its;
-            return Ok(a);
-        }
         Err(CouplingError::NotConverged {
             iterations: max_iterations,
             change,
@@ -1174,6 +1107,14 @@ impl Simulation {
     ///   than the contact band (`contact_band`) is let go at once: there the contact
     ///   carries load, and a spring without it lets the faces pass through each other
     ///   (measured: the driver's two-well test run then stalled at its first step).
+    /// - Stick ↔ slip within the contact band (barely in contact, where the friction
+    ///   limit μ k_n g² / 2δ is nearly zero and the slip direction turns on elongations
+    ///   of 1e-8 m): treated as open ↔ closed, held open in the repeated attempt
+    ///   (measured on section 6.4's "Texas two-step, 6 clusters" at 37.35 s: a spring of
+    ///   the shut-in first stage near C1, 9e-8 m into contact, went stick → slip → stick,
+    ///   was held sliding one way and converged, then disagreed with its own law (sliding
+    ///   the other way); held that way the balance went to 3e-2 of the step, down to
+    ///   Δt = 1.8e-6 s, and the run stopped).
     fn hold_cycling_friction(
         &mut self,
         seen: &mut BTreeMap<usize, Cycling>,
@@ -1224,6 +1165,13 @@ impl Simulation {
                 *friction = (sliding, friction.1 + 1);
             }
             if friction.1 >= FLIPS_TO_HOLD && !released.contains(&s) {
+                if g > -contact_band(&self.model, &self.model.springs[s]) {
+                    self.contact_cycled = true;
+                    if self.hold_open {
+                        self.state.held_friction.insert(s, Friction::Open);
+                        continue;
+                    }
+                }
                 self.state.held_friction.insert(s, now);
             }
         }
@@ -1231,8 +1179,8 @@ impl Simulation {
 
     /// Advances by at most `dt`: the step is cut (halved) when it does not converge,
     /// down to `min_dt`. An attempt that fails after a spring cycled between open and in
-    /// contact is first repeated at the same Δt holding such springs open
-    /// (`hold_cycling_friction`). On error the state is left at the start of the step.
+    /// contact, or between stick and slip within the contact band, is first repeated at
+    /// the same Δt holding such springs open (`hold_cycling_friction`). On error the state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.hold_open = false;
@@ -1293,8 +1241,6 @@ impl Simulation {
                 }
             };
             report.total_iterations += attempt.iterations;
-            report.open_overlaps += attempt.overlap.0;
-            report.open_overlap_stress_pa = report.open_overlap_stress_pa.max(attempt.overlap.1);
             report.mechanics_iterations += attempt.mechanics_iterations;
             report.iterations = attempt.iterations;
             report.dt = dt;

@@ -531,12 +531,6 @@ pub struct Counters {
     /// contact (`StepReport::open_retries`).
     #[serde(default)]
     pub open_retries: usize,
-    /// Springs that accepted steps left overlapping their partners while held open
-    /// (`StepReport::open_overlaps`), and the largest contact stress they left out, Pa.
-    #[serde(default)]
-    pub open_overlaps: usize,
-    #[serde(default)]
-    pub max_open_overlap_stress_pa: f64,
 }
 
 /// A scenario being run.
@@ -941,11 +935,6 @@ impl ScenarioRun {
         self.counters.mechanics_iterations += rep.mechanics_iterations;
         self.counters.cuts += rep.cuts;
         self.counters.open_retries += rep.open_retries;
-        self.counters.open_overlaps += rep.open_overlaps;
-        self.counters.max_open_overlap_stress_pa = self
-            .counters
-            .max_open_overlap_stress_pa
-            .max(rep.open_overlap_stress_pa);
         self.check_guards()?;
         let rec = self.record(&rep);
         for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {

@@ -12,9 +12,9 @@
 //! - the pressure at the injection point rises above the closure stress and the fracture
 //!   grows (more elements at the end).
 //!
-//! One case is full size (`a_spring_left_at_the_onset_of_contact_keeps_its_step`, section
-//! 6.4's six-cluster sequential treatment to 38 s, about 95 s in release): no smaller
-//! mesh of it (1.75, 2, 2.5, 3 m) reaches the onset of contact it checks.
+//! One case is full size (`a_spring_cycling_barely_in_contact_is_held_open`: section
+//! 6.4's six-cluster Texas two-step to 37.6 s, about 60 s in release): no smaller mesh of
+//! the six-cluster sequential case (1.75, 2, 2.5, 3 m) stopped where it did.
 
 use fracnet::coupling::{step_allowance, CouplingSettings, HydraulicInput, Simulation, Source};
 use fracnet::material::Elasticity;
@@ -186,16 +186,16 @@ fn closing_fractures_keep_each_steps_balance() {
     assert!(r.sim.balance_error() <= 1e-6);
 }
 
-/// Section 6.4's "sequential, 6 clusters" at full size (1.5 m), to 38 s (about 2.5 min in
-/// release on the 2-core workplace machine). At 37.73 s, early in the second stage, a
-/// spring of the shut-in first stage near C1, at (30.3, 96.5) m, sits at the onset of
-/// contact: the open-hold retry converges with it 4e-7 m into contact, and with its
-/// contact law Newton overshoots at every Δt (the run stopped there before). The retry
-/// now keeps its held-open solution: the step must conserve volume like any other, the
-/// run must say that it left a spring overlapping, and the contact stress it left out
-/// can be no more than the contact band carries at its far edge (k_n δ / 2 per area).
+/// Section 6.4's "Texas two-step, 6 clusters" at full size (1.5 m) to 37.6 s, a little
+/// past the step that stopped it, early in its second stage (about 60 s in release on the
+/// 2-core workplace machine). There a spring of the shut-in first stage near C1, at
+/// (30.3, 96.5) m, sat at the onset of contact: 9e-8 m into contact, where the friction
+/// limit is nearly zero, it cycled between stick and slip and, held sliding either way,
+/// disagreed with its own law down to the smallest Δt (the run stopped at 37.35 s). Such
+/// a spring now triggers the open-hold retry and is held open there; every step must
+/// still conserve volume.
 #[test]
-fn a_spring_left_at_the_onset_of_contact_keeps_its_step() {
+fn a_spring_cycling_barely_in_contact_is_held_open() {
     use fracnet::driver::ScenarioRun;
     use fracnet::study::Study;
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -204,10 +204,10 @@ fn a_spring_left_at_the_onset_of_contact_keeps_its_step() {
     let case = study
         .cases
         .iter()
-        .find(|c| c.name == "sequential, 6 clusters")
-        .expect("the study's six-cluster sequential case");
+        .find(|c| c.name == "Texas two-step, 6 clusters")
+        .expect("the study's six-cluster Texas two-step");
     let mut r = ScenarioRun::new(&case.scenario).unwrap();
-    while r.sim.time < 38.0 {
+    while r.sim.time < 37.6 {
         let before = (r.sim.unaccounted(), r.sim.stored());
         let injected = r.sim.injected;
         r.step()
@@ -215,25 +215,4 @@ fn a_spring_left_at_the_onset_of_contact_keeps_its_step() {
         step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
     }
     assert!(r.sim.balance_error() <= 1e-6);
-    assert!(r.counters.open_overlaps >= 1, "{:?}", r.counters);
-    let band_edge = r
-        .sim
-        .model
-        .springs
-        .iter()
-        .map(|sp| {
-            contact_force(
-                sp.kn,
-                -contact_band(&r.sim.model, sp),
-                contact_band(&r.sim.model, sp),
-            )
-            .abs()
-                / sp.area
-        })
-        .fold(0.0, f64::max);
-    let left_out = r.counters.max_open_overlap_stress_pa;
-    assert!(
-        left_out > 0.0 && left_out <= band_edge,
-        "contact stress left out {left_out:.3e} Pa, band edge {band_edge:.3e} Pa"
-    );
 }
