@@ -38,6 +38,20 @@ fn step_leaves_its_balance(sim: &Simulation, (unaccounted, stored): (f64, f64), 
     );
 }
 
+/// Runs scenario `s` to `until`, s: every step must converge and leave its balance
+/// (`step_leaves_its_balance`), and the run's balance must end within the contract's 1e-6.
+fn runs_keeping_each_steps_balance(s: &fracnet::scenario::Scenario, until: f64) {
+    let mut r = fracnet::driver::ScenarioRun::new(s).unwrap();
+    while r.sim.time < until {
+        let before = (r.sim.unaccounted(), r.sim.stored());
+        let injected = r.sim.injected;
+        r.step()
+            .unwrap_or_else(|e| panic!("step at {} s: {e}", r.sim.time));
+        step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
+    }
+    assert!(r.sim.balance_error() <= 1e-6);
+}
+
 #[test]
 fn pumped_flaw_grows_with_volume_balance() {
     let mut spec = MeshSpec::rectangle(80.0, 80.0, 6.0, 7);
@@ -168,22 +182,13 @@ fn leaking_fracture_keeps_a_drained_lag_at_its_tips() {
 /// - every step leaves at most `STALL_BALANCE` of its volume (`step_leaves_its_balance`).
 #[test]
 fn closing_fractures_keep_each_steps_balance() {
-    use fracnet::driver::ScenarioRun;
     use fracnet::scenario::Scenario;
     let text = include_str!("../../../scenarios/default.toml")
         .replace("element_size = 1.0", "element_size = 2.0")
         .replace(r#"sxx = "43.44 MPa""#, r#"sxx = "37.51 MPa""#);
     assert!(text.contains("element_size = 2.0") && text.contains("37.51"));
     let s = Scenario::from_str(&text, "staging_smoke.toml").unwrap();
-    let mut r = ScenarioRun::new(&s).unwrap();
-    while r.sim.time < 45.0 {
-        let before = (r.sim.unaccounted(), r.sim.stored());
-        let injected = r.sim.injected;
-        r.step()
-            .unwrap_or_else(|e| panic!("step at {} s: {e}", r.sim.time));
-        step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
-    }
-    assert!(r.sim.balance_error() <= 1e-6);
+    runs_keeping_each_steps_balance(&s, 45.0);
 }
 
 /// Section 6.4's "Texas two-step, 6 clusters" at full size (1.5 m) to 37.6 s, a little
@@ -196,7 +201,6 @@ fn closing_fractures_keep_each_steps_balance() {
 /// still conserve volume.
 #[test]
 fn a_spring_cycling_barely_in_contact_is_held_open() {
-    use fracnet::driver::ScenarioRun;
     use fracnet::study::Study;
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../scenarios/studies/laminated_staging.toml");
@@ -206,13 +210,5 @@ fn a_spring_cycling_barely_in_contact_is_held_open() {
         .iter()
         .find(|c| c.name == "Texas two-step, 6 clusters")
         .expect("the study's six-cluster Texas two-step");
-    let mut r = ScenarioRun::new(&case.scenario).unwrap();
-    while r.sim.time < 37.6 {
-        let before = (r.sim.unaccounted(), r.sim.stored());
-        let injected = r.sim.injected;
-        r.step()
-            .unwrap_or_else(|e| panic!("step at {} s: {e}", r.sim.time));
-        step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
-    }
-    assert!(r.sim.balance_error() <= 1e-6);
+    runs_keeping_each_steps_balance(&case.scenario, 37.6);
 }
