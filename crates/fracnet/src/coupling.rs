@@ -1180,7 +1180,8 @@ impl Simulation {
     /// Advances by at most `dt`: the step is cut (halved) when it does not converge,
     /// down to `min_dt`. An attempt that fails after a spring cycled between open and in
     /// contact, or between stick and slip within the contact band, is first repeated at
-    /// the same Δt holding such springs open (`hold_cycling_friction`). On error the state is left at the start of the step.
+    /// the same Δt holding such springs open (`hold_cycling_friction`). On error the
+    /// state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.hold_open = false;
