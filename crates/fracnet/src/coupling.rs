@@ -307,6 +307,9 @@ pub struct Simulation {
     hold_open: bool,
     /// The last attempt saw a spring cycle so (`hold_cycling_friction`).
     contact_cycled: bool,
+    /// The friction regime of each broken spring in contact at the start of the step
+    /// (`hold_cycling_friction`).
+    start_friction: BTreeMap<usize, Friction>,
 }
 
 impl Simulation {
@@ -340,6 +343,7 @@ impl Simulation {
             times: StageTimes::default(),
             hold_open: false,
             contact_cycled: false,
+            start_friction: BTreeMap::new(),
         };
         sim.planes = (0..sim.input.plane_apertures.len() as u32)
             .filter(|&k| sim.input.plane_apertures[k as usize] > 0.0)
@@ -1104,9 +1108,16 @@ impl Simulation {
     ///   the step's volume down to the smallest Δt and the run stopped). A held-open
     ///   spring that ends overlapping its partner is then iterated with its contact law
     ///   from the overlap, where the contact tangent is right. One that overlaps by more
-    ///   than the contact band (`contact_band`) is let go at once: there the contact
-    ///   carries load, and a spring without it lets the faces pass through each other
-    ///   (measured: the driver's two-well test run then stalled at its first step).
+    ///   than the contact band (`contact_band`) is let go of the open hold at once: there
+    ///   the contact carries load, and a spring without it lets the faces pass through
+    ///   each other (measured: the driver's two-well test run then stalled at its first
+    ///   step). If it was in contact at the start of the step it is held in the friction
+    ///   regime it had then, the one a small enough step keeps (measured on section 6.4's
+    ///   "Texas two-step, 9 clusters" at 43.22 s: a tip spring of C1 sticking 2e-6 m into
+    ///   contact opened, was held open, overlapped by 1.7e-6 m and was let go; with its
+    ///   contact law it then went stick → slip → stick 3–4e-7 m into contact, its shear
+    ///   elongation jumping between 5e-8 and 1.2e-5 m, the balance at 3e-2–0.3 of the
+    ///   step down to Δt = 1.7e-6 s, and the run stopped).
     /// - Stick ↔ slip within the contact band (barely in contact, where the friction
     ///   limit μ k_n g² / 2δ is nearly zero and the slip direction turns on elongations
     ///   of 1e-8 m): treated as open ↔ closed, held open in the repeated attempt
@@ -1131,7 +1142,10 @@ impl Simulation {
             .map(|(&s, _)| s)
             .collect();
         for s in deep {
-            self.state.held_friction.remove(&s);
+            match self.start_friction.get(&s) {
+                Some(&start) => self.state.held_friction.insert(s, start),
+                None => self.state.held_friction.remove(&s),
+            };
             released.insert(s);
         }
         for s in 0..self.model.springs.len() {
@@ -1185,6 +1199,13 @@ impl Simulation {
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.hold_open = false;
+        self.start_friction = (0..self.model.springs.len())
+            .filter(|&s| self.state.springs[s].broken)
+            .filter_map(|s| {
+                let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
+                natural_friction(&self.model, &self.state, s, g, sh).map(|f| (s, f))
+            })
+            .collect();
         let mut dt = dt.min(self.settings.max_dt);
         let mut report = StepReport::default();
         loop {

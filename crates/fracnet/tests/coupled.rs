@@ -191,6 +191,21 @@ fn closing_fractures_keep_each_steps_balance() {
     runs_keeping_each_steps_balance(&s, 45.0);
 }
 
+/// Runs case `name` of section 6.4's Table 15 study (`laminated_staging.toml`, full
+/// size) to `until`, keeping each step's balance.
+fn runs_table_15_case(name: &str, until: f64) {
+    use fracnet::study::Study;
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/studies/laminated_staging.toml");
+    let study = Study::from_file(&file, false).unwrap();
+    let case = study
+        .cases
+        .iter()
+        .find(|c| c.name == name)
+        .unwrap_or_else(|| panic!("the study has no case {name}"));
+    runs_keeping_each_steps_balance(&case.scenario, until);
+}
+
 /// Section 6.4's "Texas two-step, 6 clusters" at full size (1.5 m) to 37.6 s, a little
 /// past the step that stopped it, early in its second stage (about 60 s in release on the
 /// 2-core workplace machine). There a spring of the shut-in first stage near C1, at
@@ -201,14 +216,18 @@ fn closing_fractures_keep_each_steps_balance() {
 /// still conserve volume.
 #[test]
 fn a_spring_cycling_barely_in_contact_is_held_open() {
-    use fracnet::study::Study;
-    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../scenarios/studies/laminated_staging.toml");
-    let study = Study::from_file(&file, false).unwrap();
-    let case = study
-        .cases
-        .iter()
-        .find(|c| c.name == "Texas two-step, 6 clusters")
-        .expect("the study's six-cluster Texas two-step");
-    runs_keeping_each_steps_balance(&case.scenario, 37.6);
+    runs_table_15_case("Texas two-step, 6 clusters", 37.6);
+}
+
+/// Section 6.4's "Texas two-step, 9 clusters" at full size to 43.3 s, a little past the
+/// step that stopped it in its second stage (about 250 s in release on the 2-core
+/// workplace machine). There a tip spring of C1 at (21.3, 147.3) m, sticking 2e-6 m into
+/// contact at the start of the step, opened, was held open, overlapped beyond the
+/// contact band and was let go to its contact law, under which it cycled between stick
+/// and slip down to the smallest Δt (the run stopped at 43.22 s). Let go of the open
+/// hold, it is now held in the regime it had at the start of the step; every step must
+/// still conserve volume.
+#[test]
+fn a_spring_let_go_of_an_open_hold_keeps_its_start_regime() {
+    runs_table_15_case("Texas two-step, 9 clusters", 43.3);
 }
