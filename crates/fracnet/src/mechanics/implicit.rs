@@ -466,24 +466,42 @@ impl ImplicitSolver {
             .collect()
     }
 
-    /// The dense matrix I + Φ'(q) G of the condensed Newton iteration (rows 2i, 2i + 1
-    /// of slot i scaled by its departure tangent).
-    fn newton_matrix(&self, tangents: &[[[f64; 2]; 2]]) -> Mat<f64> {
+    /// (I + Φ'(q) G)⁻¹ B. A row whose departure tangent is zero (a slot that behaves
+    /// as bonded: a broken spring sticking beyond the contact band) is the identity's,
+    /// so x = b there and only the other rows are solved, by dense LU with partial
+    /// pivoting of their own block: the cost of a solve follows the slots whose law
+    /// departs from the bonded one, not all the broken springs (non-finite entries when
+    /// the block is singular).
+    fn newton_solve(&self, tangents: &[[[f64; 2]; 2]], b: faer::MatRef<'_, f64>) -> Mat<f64> {
         let m2 = 2 * tangents.len();
+        let departs = |r: usize| tangents[r / 2][r % 2] != [0.0, 0.0];
+        let (active, fixed): (Vec<usize>, Vec<usize>) = (0..m2).partition(|&r| departs(r));
+        let mut x = b.to_owned();
+        if active.is_empty() {
+            return x;
+        }
+        // Row r of Φ' G at column c, from G's columns (G is exactly symmetric).
         let g = &self.slots.green;
-        let mut a = Mat::<f64>::identity(m2, m2);
-        for (i, d) in tangents.iter().enumerate() {
-            for r in 0..2 {
-                let (w0, w1) = (d[r][0], d[r][1]);
-                if w0 == 0.0 && w1 == 0.0 {
-                    continue;
-                }
-                for c in 0..m2 {
-                    a[(2 * i + r, c)] += w0 * g[(2 * i, c)] + w1 * g[(2 * i + 1, c)];
-                }
+        let entry = |r: usize, c: usize| {
+            let d = tangents[r / 2][r % 2];
+            let i = r / 2;
+            d[0] * g[(c, 2 * i)] + d[1] * g[(c, 2 * i + 1)]
+        };
+        let a = Mat::<f64>::from_fn(active.len(), active.len(), |ra, ca| {
+            entry(active[ra], active[ca]) + f64::from(u8::from(ra == ca))
+        });
+        let rhs = Mat::<f64>::from_fn(active.len(), b.ncols(), |ra, j| {
+            let r = active[ra];
+            b[(r, j)] - fixed.iter().map(|&c| entry(r, c) * b[(c, j)]).sum::<f64>()
+        });
+        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
+        let xa = a.partial_piv_lu().solve(&rhs);
+        for (ra, &r) in active.iter().enumerate() {
+            for j in 0..b.ncols() {
+                x[(r, j)] = xa[(ra, j)];
             }
         }
-        a
+        x
     }
 
     /// For departure forces ψ (the mesh at u(ψ) = u_lin − K₀⁻¹ V ψ, its slots at
@@ -525,7 +543,9 @@ impl ImplicitSolver {
                 .into_iter()
                 .map(|stiff| {
                     let tangents = self.departure_tangents(model, state, &q, stiff);
-                    dense_solve(self.newton_matrix(&tangents), &f)
+                    let rhs = Mat::<f64>::from_fn(f.len(), 1, |i, _| -f[i]);
+                    let x = self.newton_solve(&tangents, rhs.as_ref());
+                    (0..f.len()).map(|i| x[(i, 0)]).collect::<Vec<f64>>()
                 })
                 .find(|d| d.iter().all(|x| x.is_finite()))
             else {
@@ -825,8 +845,7 @@ impl ImplicitSolver {
                 }
             }
         }
-        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        let psi = self.newton_matrix(&tangents).partial_piv_lu().solve(&rhs);
+        let psi = self.newton_solve(&tangents, rhs.as_ref());
         let mut spread = Mat::<f64>::zeros(b.nrows(), b.ncols());
         for j in 0..b.ncols() {
             let col: Vec<f64> = (0..m2).map(|i| psi[(i, j)]).collect();
@@ -864,24 +883,20 @@ impl ImplicitSolver {
                 beta[(2 * self.slots.index[&s], c)] += w;
             }
         }
-        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        let x = self.newton_matrix(&tangents).partial_piv_lu().solve(&beta);
+        let x = self.newton_solve(&tangents, beta.as_ref());
+        // G is exactly symmetric (`add_slots`): row `row` is read as column `row`, in
+        // the same order, contiguous in memory.
         let g = &self.slots.green;
         Ok(Mat::<f64>::from_fn(probes.len(), loads.len(), |p, c| {
             let (s, component) = probes[p];
             let row = 2 * self.slots.index[&s] + component.min(1);
-            (0..m2).map(|k| g[(row, k)] * x[(k, c)]).sum()
+            g.col(row)
+                .iter()
+                .zip(x.col(c).iter())
+                .map(|(a, b)| a * b)
+                .sum()
         }))
     }
-}
-
-/// −A⁻¹ h by dense LU with partial pivoting (non-finite entries when A is singular).
-fn dense_solve(a: Mat<f64>, h: &[f64]) -> Vec<f64> {
-    faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-    let lu = a.partial_piv_lu();
-    let rhs = Mat::<f64>::from_fn(h.len(), 1, |i, _| -h[i]);
-    let x = lu.solve(&rhs);
-    (0..h.len()).map(|i| x[(i, 0)]).collect()
 }
 
 /// Calls `emit(row, col, value)` for every lower-triangle entry of the bonded stiffness
@@ -1216,6 +1231,38 @@ mod tests {
             }
         }
         let x = solver.solve_tangent(&model, &state, b.as_ref()).unwrap();
+        // Both kinds of rows in the condensed solve (`newton_solve`): slots whose law
+        // departs from the bonded one (open) and slots that behave as bonded (shut).
+        let q = solver.current_coordinates(&model, &state);
+        let rows: Vec<[f64; 2]> = solver
+            .departure_tangents(&model, &state, &q, false)
+            .into_iter()
+            .flatten()
+            .collect();
+        let bonded = rows.iter().filter(|r| **r == [0.0, 0.0]).count();
+        assert!(
+            bonded > 0 && bonded < rows.len(),
+            "{bonded} of {} rows bonded",
+            rows.len()
+        );
+        // The reduced solve against the whole I + Φ' G, for loads on every row.
+        let t = solver.departure_tangents(&model, &state, &q, false);
+        let m2 = rows.len();
+        let g = &solver.slots.green;
+        let full = Mat::<f64>::from_fn(m2, m2, |r, c| {
+            let d = t[r / 2][r % 2];
+            let i = r / 2;
+            f64::from(u8::from(r == c)) + d[0] * g[(2 * i, c)] + d[1] * g[(2 * i + 1, c)]
+        });
+        let loads = Mat::<f64>::from_fn(m2, 2, |r, j| ((r * 7 + j * 3) % 5) as f64 - 2.0);
+        let reduced = solver.newton_solve(&t, loads.as_ref());
+        let whole = full.partial_piv_lu().solve(&loads);
+        let scale = whole.norm_max();
+        let off = (&reduced - &whole).norm_max();
+        assert!(
+            off <= 1e-10 * scale,
+            "reduced solve off by {off:e} of {scale:e}"
+        );
         let k = dense_tangent_for_check(&model, &state, false);
         let free: Vec<usize> = (0..n).filter(|i| !model.fixed.contains(i)).collect();
         let kd = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| k[free[i]][free[j]]);
