@@ -308,7 +308,7 @@ pub struct Simulation {
     /// The last attempt saw a spring cycle so (`hold_cycling_friction`).
     contact_cycled: bool,
     /// The friction regime of each broken spring in contact at the start of the step
-    /// (`hold_cycling_friction`).
+    /// (`hold_cycling_friction` holds sticking ones).
     start_friction: BTreeMap<usize, Friction>,
 }
 
@@ -1111,13 +1111,16 @@ impl Simulation {
     ///   than the contact band (`contact_band`) is let go of the open hold at once: there
     ///   the contact carries load, and a spring without it lets the faces pass through
     ///   each other (measured: the driver's two-well test run then stalled at its first
-    ///   step). If it was in contact at the start of the step it is held in the friction
-    ///   regime it had then, the one a small enough step keeps (measured on section 6.4's
-    ///   "Texas two-step, 9 clusters" at 43.22 s: a tip spring of C1 sticking 2e-6 m into
-    ///   contact opened, was held open, overlapped by 1.7e-6 m and was let go; with its
-    ///   contact law it then went stick → slip → stick 3–4e-7 m into contact, its shear
-    ///   elongation jumping between 5e-8 and 1.2e-5 m, the balance at 3e-2–0.3 of the
-    ///   step down to Δt = 1.7e-6 s, and the run stopped).
+    ///   step). If it was sticking at the start of the step it is held sticking, the
+    ///   regime a small enough step keeps (measured on section 6.4's "Texas two-step, 9
+    ///   clusters" at 43.22 s: a tip spring of C1 sticking 2e-6 m into contact opened, was
+    ///   held open, overlapped by 1.7e-6 m and was let go; with its contact law it then
+    ///   went stick → slip → stick 3–4e-7 m into contact, its shear elongation jumping
+    ///   between 5e-8 and 1.2e-5 m, the balance at 3e-2–0.3 of the step down to
+    ///   Δt = 1.7e-6 s, and the run stopped). One that was sliding is let go to its law:
+    ///   held sliding with the sign of the step's start, section 4.4's 0.85 simultaneous
+    ///   case at 2 m stopped at 24.30 s (the balance at 1e2 of the step at the smallest Δt;
+    ///   it completes with the sliding ones let go).
     /// - Stick ↔ slip within the contact band (barely in contact, where the friction
     ///   limit μ k_n g² / 2δ is nearly zero and the slip direction turns on elongations
     ///   of 1e-8 m): treated as open ↔ closed, held open in the repeated attempt
@@ -1143,8 +1146,8 @@ impl Simulation {
             .collect();
         for s in deep {
             match self.start_friction.get(&s) {
-                Some(&start) => self.state.held_friction.insert(s, start),
-                None => self.state.held_friction.remove(&s),
+                Some(&Friction::Stick) => self.state.held_friction.insert(s, Friction::Stick),
+                _ => self.state.held_friction.remove(&s),
             };
             released.insert(s);
         }

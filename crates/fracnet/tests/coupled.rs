@@ -225,9 +225,9 @@ fn a_spring_cycling_barely_in_contact_is_held_open() {
 /// contact at the start of the step, opened, was held open, overlapped beyond the
 /// contact band and was let go to its contact law, under which it cycled between stick
 /// and slip down to the smallest Δt (the run stopped at 43.22 s). Let go of the open
-/// hold, it is now held in the regime it had at the start of the step; every step must
-/// still conserve volume.
+/// hold, it is now held sticking, as at the start of the step; every step must still
+/// conserve volume.
 #[test]
-fn a_spring_let_go_of_an_open_hold_keeps_its_start_regime() {
+fn a_spring_let_go_of_an_open_hold_keeps_sticking() {
     runs_table_15_case("Texas two-step, 9 clusters", 43.3);
 }

@@ -20,7 +20,8 @@
 //!   H(q) = q − q_lin + G φ(q) = 0,   q_lin = Vᵀ u_lin,  u_lin = u + K₀⁻¹ (r(u) + V φ(q(u)))
 //! ```
 //!
-//! solved by Newton on the dense (I + G Φ') with a backtracking line search; the mesh
+//! solved by Newton on the dense (I + Φ' G), on the rows of the slots whose law departs
+//! from the bonded one (`newton_solve`), with a backtracking line search; the mesh
 //! displacement follows as u = u_lin − K₀⁻¹ V φ(q). So a solve costs two sparse
 //! back-substitutions whatever the regime changes, where refactoring the whole stiffness
 //! for every change of contact state cost 52 factorisations per time step on the Table 3
