@@ -220,7 +220,7 @@ fn a_spring_cycling_barely_in_contact_is_held_open() {
 }
 
 /// Section 6.4's "Texas two-step, 9 clusters" at full size to 43.3 s, a little past the
-/// step that stopped it in its second stage (about 250 s in release on the 2-core
+/// step that stopped it in its second stage (about 110 s in release on the 2-core
 /// workplace machine). There a tip spring of C1 at (21.3, 147.3) m, sticking 2e-6 m into
 /// contact at the start of the step, opened, was held open, overlapped beyond the
 /// contact band and was let go to its contact law, under which it cycled between stick
