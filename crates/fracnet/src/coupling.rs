@@ -307,9 +307,8 @@ pub struct Simulation {
     hold_open: bool,
     /// The last attempt saw a spring cycle so (`hold_cycling_friction`).
     contact_cycled: bool,
-    /// The friction regime of each broken spring in contact at the start of the step
-    /// (`hold_cycling_friction` holds sticking ones).
-    start_friction: BTreeMap<usize, Friction>,
+    /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
+    start_sticking: std::collections::BTreeSet<usize>,
 }
 
 impl Simulation {
@@ -343,7 +342,7 @@ impl Simulation {
             times: StageTimes::default(),
             hold_open: false,
             contact_cycled: false,
-            start_friction: BTreeMap::new(),
+            start_sticking: std::collections::BTreeSet::new(),
         };
         sim.planes = (0..sim.input.plane_apertures.len() as u32)
             .filter(|&k| sim.input.plane_apertures[k as usize] > 0.0)
@@ -1145,10 +1144,11 @@ impl Simulation {
             .map(|(&s, _)| s)
             .collect();
         for s in deep {
-            match self.start_friction.get(&s) {
-                Some(&Friction::Stick) => self.state.held_friction.insert(s, Friction::Stick),
-                _ => self.state.held_friction.remove(&s),
-            };
+            if self.start_sticking.contains(&s) {
+                self.state.held_friction.insert(s, Friction::Stick);
+            } else {
+                self.state.held_friction.remove(&s);
+            }
             released.insert(s);
         }
         for s in 0..self.model.springs.len() {
@@ -1202,11 +1202,11 @@ impl Simulation {
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.hold_open = false;
-        self.start_friction = (0..self.model.springs.len())
+        self.start_sticking = (0..self.model.springs.len())
             .filter(|&s| self.state.springs[s].broken)
-            .filter_map(|s| {
+            .filter(|&s| {
                 let (g, sh) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
-                natural_friction(&self.model, &self.state, s, g, sh).map(|f| (s, f))
+                natural_friction(&self.model, &self.state, s, g, sh) == Some(Friction::Stick)
             })
             .collect();
         let mut dt = dt.min(self.settings.max_dt);

@@ -491,9 +491,20 @@ impl ImplicitSolver {
         let a = Mat::<f64>::from_fn(active.len(), active.len(), |ra, ca| {
             entry(active[ra], active[ca]) + f64::from(u8::from(ra == ca))
         });
+        // The rows' coupling to the identity rows, once for all columns of B (column ra:
+        // row active[ra] of Φ' G at the identity rows), and B at those rows.
+        let coupling = Mat::<f64>::from_fn(fixed.len(), active.len(), |fc, ra| {
+            entry(active[ra], fixed[fc])
+        });
+        let b_fixed = Mat::<f64>::from_fn(fixed.len(), b.ncols(), |fc, j| b[(fixed[fc], j)]);
         let rhs = Mat::<f64>::from_fn(active.len(), b.ncols(), |ra, j| {
-            let r = active[ra];
-            b[(r, j)] - fixed.iter().map(|&c| entry(r, c) * b[(c, j)]).sum::<f64>()
+            let known: f64 = coupling
+                .col(ra)
+                .iter()
+                .zip(b_fixed.col(j).iter())
+                .map(|(e, x)| e * x)
+                .sum();
+            b[(active[ra], j)] - known
         });
         faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
         let xa = a.partial_piv_lu().solve(&rhs);
@@ -1235,11 +1246,8 @@ mod tests {
         // Both kinds of rows in the condensed solve (`newton_solve`): slots whose law
         // departs from the bonded one (open) and slots that behave as bonded (shut).
         let q = solver.current_coordinates(&model, &state);
-        let rows: Vec<[f64; 2]> = solver
-            .departure_tangents(&model, &state, &q, false)
-            .into_iter()
-            .flatten()
-            .collect();
+        let t = solver.departure_tangents(&model, &state, &q, false);
+        let rows: Vec<[f64; 2]> = t.iter().flatten().copied().collect();
         let bonded = rows.iter().filter(|r| **r == [0.0, 0.0]).count();
         assert!(
             bonded > 0 && bonded < rows.len(),
@@ -1247,7 +1255,6 @@ mod tests {
             rows.len()
         );
         // The reduced solve against the whole I + Φ' G, for loads on every row.
-        let t = solver.departure_tangents(&model, &state, &q, false);
         let m2 = rows.len();
         let g = &solver.slots.green;
         let full = Mat::<f64>::from_fn(m2, m2, |r, c| {
