@@ -492,7 +492,14 @@ impl ImplicitSolver {
             entry(active[ra], active[ca]) + f64::from(u8::from(ra == ca))
         });
         // The rows' coupling to the identity rows, once for all columns of B (column ra:
-        // row active[ra] of Φ' G at the identity rows), and B at those rows.
+        // row active[ra] of Φ' G at the identity rows), and B at those rows. Identity
+        // rows where B is zero in every column add exact zeros: they are left out, which
+        // leaves every sum bit for bit as it was (the compliance's B is zero but at the
+        // wet springs).
+        let fixed: Vec<usize> = fixed
+            .into_iter()
+            .filter(|&r| (0..b.ncols()).any(|j| b[(r, j)] != 0.0))
+            .collect();
         let coupling = Mat::<f64>::from_fn(fixed.len(), active.len(), |fc, ra| {
             entry(active[ra], fixed[fc])
         });
@@ -897,16 +904,17 @@ impl ImplicitSolver {
         }
         let x = self.newton_solve(&tangents, beta.as_ref());
         // G is exactly symmetric (`add_slots`): row `row` is read as column `row`, in
-        // the same order, contiguous in memory.
+        // the same order, contiguous in memory. x is zero at the identity rows without a
+        // load (x = β there): only its nonzero rows enter the sums, in the same order.
+        let support: Vec<Vec<usize>> = (0..loads.len())
+            .map(|c| (0..m2).filter(|&r| x[(r, c)] != 0.0).collect())
+            .collect();
         let g = &self.slots.green;
         Ok(Mat::<f64>::from_fn(probes.len(), loads.len(), |p, c| {
             let (s, component) = probes[p];
-            let row = 2 * self.slots.index[&s] + component.min(1);
-            g.col(row)
-                .iter()
-                .zip(x.col(c).iter())
-                .map(|(a, b)| a * b)
-                .sum()
+            let g_row = g.col(2 * self.slots.index[&s] + component.min(1));
+            let x_col = x.col(c);
+            support[c].iter().map(|&r| g_row[r] * x_col[r]).sum()
         }))
     }
 }
