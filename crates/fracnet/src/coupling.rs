@@ -262,6 +262,56 @@ pub struct SimState {
     /// earlier versions.
     #[serde(default)]
     pub anchor: Option<crate::mechanics::implicit::Anchor>,
+    /// Steps in a row that kept their Δt (`next_step_length`); none in checkpoints of
+    /// earlier versions.
+    #[serde(default)]
+    pub kept_steps: usize,
+}
+
+/// Steps in a row kept at one Δt, with no cut and few breaks but more than
+/// `EASY_ITERATIONS` coupled iterations, after which the next step is tried 1.5× longer.
+/// An iteration count that does not fall as Δt does is not Δt's doing: measured on
+/// section 4.4's 0.85 simultaneous case run to 35 s, cuts at 13.84 s left Δt near
+/// 1.5e-6 s, where steps still took 9–13 iterations (a spring barely in contact at C2's
+/// shut tip went stick → slip → stick in each), so Δt was kept and the run advanced
+/// 0.03 s in 960 steps. A longer step that fails is cut back to this one.
+pub const KEPT_STEPS_TO_GROW: usize = 10;
+
+/// Coupled iterations within which a step counts as easy (the next one is longer).
+pub const EASY_ITERATIONS: usize = 8;
+
+/// What the step controller reads of an accepted step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepOutcome {
+    /// Length of the accepted step, s.
+    pub dt: f64,
+    /// Interfaces over their strength at its end.
+    pub overstressed: usize,
+    /// Attempts rejected before it.
+    pub cuts: usize,
+    /// Coupled iterations of the accepted attempt.
+    pub iterations: usize,
+}
+
+/// The next step's length and the new count of steps kept in a row (`kept` before).
+/// Shorter when more interfaces were over their strength than may break in one step
+/// (the tip lags behind; a rejection would not help, since a cascade after the last
+/// breaks does not shrink with Δt); longer when few were, nothing was cut and the
+/// iteration was easy, or after `KEPT_STEPS_TO_GROW` steps kept in a row.
+pub fn next_step_length(
+    settings: &CouplingSettings,
+    step: StepOutcome,
+    kept: usize,
+) -> (f64, usize) {
+    let dt = step.dt;
+    if step.overstressed > settings.max_breaks_per_step {
+        return ((0.5 * dt).max(settings.min_dt), 0);
+    }
+    let calm = 2 * step.overstressed < settings.max_breaks_per_step && step.cuts == 0;
+    if calm && (step.iterations <= EASY_ITERATIONS || kept + 1 >= KEPT_STEPS_TO_GROW) {
+        return ((1.5 * dt).min(settings.max_dt), 0);
+    }
+    (dt, if calm { kept + 1 } else { 0 })
 }
 
 /// The coupled simulation state.
@@ -309,6 +359,8 @@ pub struct Simulation {
     contact_cycled: bool,
     /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
     start_sticking: std::collections::BTreeSet<usize>,
+    /// Steps in a row that kept their Δt (`next_step_length`).
+    pub kept_steps: usize,
 }
 
 impl Simulation {
@@ -343,6 +395,7 @@ impl Simulation {
             hold_open: false,
             contact_cycled: false,
             start_sticking: std::collections::BTreeSet::new(),
+            kept_steps: 0,
         };
         sim.planes = (0..sim.input.plane_apertures.len() as u32)
             .filter(|&k| sim.input.plane_apertures[k as usize] > 0.0)
@@ -381,6 +434,7 @@ impl Simulation {
                 .implicit()
                 .map_or((0, 0), |i| (i.total_factorizations, i.total_solves)),
             anchor: self.solver.implicit().and_then(|i| i.anchor()),
+            kept_steps: self.kept_steps,
         }
     }
 
@@ -410,6 +464,7 @@ impl Simulation {
             .collect();
         self.drawn = saved.drawn;
         self.times = saved.times;
+        self.kept_steps = saved.kept_steps;
         self.input.sources = sources;
         self.network = FlowNetwork::default();
         self.refresh_network();
@@ -1270,20 +1325,16 @@ impl Simulation {
             report.iterations = attempt.iterations;
             report.dt = dt;
             report.overstressed = over.len();
-            // Next step: shorter when more interfaces were over their strength than may
-            // break in one step (the tip lags behind; a rejection would not help, since
-            // a cascade after the last breaks does not shrink with Δt), longer when
-            // nothing broke and the iteration was easy.
-            report.next_dt = if over.len() > self.settings.max_breaks_per_step {
-                (0.5 * dt).max(self.settings.min_dt)
-            } else if 2 * over.len() < self.settings.max_breaks_per_step
-                && report.cuts == 0
-                && attempt.iterations <= 8
-            {
-                (1.5 * dt).min(self.settings.max_dt)
-            } else {
-                dt
-            };
+            (report.next_dt, self.kept_steps) = next_step_length(
+                &self.settings,
+                StepOutcome {
+                    dt,
+                    overstressed: over.len(),
+                    cuts: report.cuts,
+                    iterations: attempt.iterations,
+                },
+                self.kept_steps,
+            );
             self.hold_open = false;
             let clock = Instant::now();
             self.accept(attempt, dt, &over, &mut report);
@@ -1703,6 +1754,46 @@ impl Anderson {
 mod tests {
     use super::*;
     use crate::flow::network::FlowElement;
+
+    /// The step controller: an easy step lengthens Δt at once; a hard one keeps it, but
+    /// only `KEPT_STEPS_TO_GROW` times in a row; a cut resets the count; a cascade of
+    /// breaks halves Δt. Without the count a hard step keeps Δt for ever and the last
+    /// assertion on the tenth hard step fails.
+    #[test]
+    fn a_step_length_kept_steps_in_a_row_is_tried_longer() {
+        let settings = CouplingSettings {
+            min_dt: 1e-6,
+            ..CouplingSettings::default()
+        };
+        let hard = StepOutcome {
+            dt: 1e-3,
+            overstressed: 0,
+            cuts: 0,
+            iterations: EASY_ITERATIONS + 5,
+        };
+        let easy = StepOutcome {
+            iterations: EASY_ITERATIONS,
+            ..hard
+        };
+        assert_eq!(next_step_length(&settings, easy, 3), (1.5 * 1e-3, 0));
+        let cut = StepOutcome { cuts: 1, ..hard };
+        assert_eq!(
+            next_step_length(&settings, cut, KEPT_STEPS_TO_GROW - 1),
+            (1e-3, 0)
+        );
+        let cascade = StepOutcome {
+            overstressed: settings.max_breaks_per_step + 1,
+            ..hard
+        };
+        assert_eq!(next_step_length(&settings, cascade, 5), (0.5 * 1e-3, 0));
+        let mut kept = 0;
+        for n in 1..KEPT_STEPS_TO_GROW {
+            let (dt, k) = next_step_length(&settings, hard, kept);
+            assert_eq!((dt, k), (1e-3, n), "hard step {n}");
+            kept = k;
+        }
+        assert_eq!(next_step_length(&settings, hard, kept), (1.5 * 1e-3, 0));
+    }
 
     /// The Newton correction never takes a non-source node below the pore-pressure floor
     /// (the lag active set is made consistent before the correction is returned, so the
