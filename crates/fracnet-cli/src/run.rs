@@ -452,13 +452,14 @@ pub fn execute(
                     }
                 }
                 let line = format!(
-                    "t {:8.3} s  pumped {:8.3} m³  p_w {:7.3} MPa  net {:6.3} MPa  half-length {:6.2} m  step {} ({} iterations)",
+                    "t {:8.3} s  pumped {:8.3} m³  p_w {:7.3} MPa  net {:6.3} MPa  half-length {:6.2} m  step {} (Δt {:.2e} s, {} iterations)",
                     rec.time_s,
                     rec.injected_m3,
                     rec.wellbore_pressure_pa * 1e-6,
                     rec.net_pressure_pa * 1e-6,
                     rec.half_length_m,
                     r.counters.time_steps,
+                    rep.dt,
                     rec.coupling_iterations
                 );
                 match &bar {

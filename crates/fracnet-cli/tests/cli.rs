@@ -516,7 +516,9 @@ fn a_fracture_reaching_the_domain_boundary_stops_the_run_with_its_outputs() {
 
 /// Ctrl-C (SIGINT) stops a run after its current step: exit status 130, every output
 /// written, the summary `stopped` with the reason and the time reached (the built-in
-/// default, 60 s of pumping in about 20 s of wall time, interrupted after 1 s).
+/// default, 60 s of pumping in about 20 s of wall time, interrupted once its first
+/// checkpoint, at 5 s of pumping, is written: a fixed wait of 1 s after the start
+/// interrupted it before its first step on a machine loaded by two other runs).
 #[test]
 fn an_interrupted_run_keeps_its_outputs_and_says_why() {
     let dir = scratch("interrupted");
@@ -526,13 +528,15 @@ fn an_interrupted_run_keeps_its_outputs_and_says_why() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    // The handler is set before scenario.toml is written.
+    // The handler is set before scenario.toml is written, the checkpoint after a step.
     let started = std::time::Instant::now();
-    while !dir.join("scenario.toml").exists() {
-        assert!(started.elapsed().as_secs() < 120, "the run never started");
+    while !fracnet::checkpoint::path_in(&dir).exists() {
+        assert!(
+            started.elapsed().as_secs() < 300,
+            "the run never checkpointed"
+        );
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    std::thread::sleep(std::time::Duration::from_secs(1));
     let status = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
