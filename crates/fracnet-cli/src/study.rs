@@ -208,7 +208,7 @@ fn write_figures(st: &Study, results: &[CaseResult], out: &Path) -> Result<Vec<S
     for m in &st.charts {
         let bars = fracnet::output::plots::Bars {
             title: format!("{} — {m}", st.name),
-            y_label: m.clone(),
+            y_label: fracnet::study::metric_axis_label(m),
             bars: results
                 .iter()
                 .map(|r| {
@@ -216,7 +216,7 @@ fn write_figures(st: &Study, results: &[CaseResult], out: &Path) -> Result<Vec<S
                         .summary
                         .as_ref()
                         .and_then(|s| fracnet::study::metric(s, m));
-                    (r.name.clone(), v.unwrap_or(f64::NAN))
+                    (fracnet::study::chart_label(r), v.unwrap_or(f64::NAN))
                 })
                 .collect(),
         };

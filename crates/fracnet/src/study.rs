@@ -202,6 +202,44 @@ pub const SUMMARY_KEYS: &[&str] = &[
     "counters",
 ];
 
+/// The axis label of a summary.json path: its words, then its unit read off the key's
+/// suffix (`_m` → m, `_m2` → m², `_m3` → m³, `_pa` → Pa, `_s` → s; none for counts and
+/// fractions), then the path itself, e.g. `total fracture length, m
+/// (total_fracture_length_m)`.
+pub fn metric_axis_label(path: &str) -> String {
+    const UNITS: &[(&str, &str)] = &[
+        ("_m2", "m²"),
+        ("_m3", "m³"),
+        ("_pa", "Pa"),
+        ("_m", "m"),
+        ("_s", "s"),
+    ];
+    let (stem, unit) = UNITS
+        .iter()
+        .find_map(|(suffix, unit)| path.strip_suffix(suffix).map(|stem| (stem, Some(*unit))))
+        .unwrap_or((path, None));
+    let words = stem.replace(['_', '.'], " ");
+    match unit {
+        Some(unit) => format!("{words}, {unit} ({path})"),
+        None => format!("{words} ({path})"),
+    }
+}
+
+/// A case's name on a chart: with the time it stopped at when it did not complete, so
+/// that a partial run's value is not read as a whole one.
+pub fn chart_label(case: &CaseResult) -> String {
+    let reached = case
+        .summary
+        .as_ref()
+        .and_then(|s| s.get("time_s"))
+        .and_then(serde_json::Value::as_f64);
+    match (case.status.as_str(), reached) {
+        ("completed", _) => case.name.clone(),
+        (status, Some(t)) => format!("{} ({status} at {t:.1} s)", case.name),
+        (status, None) => format!("{} ({status})", case.name),
+    }
+}
+
 /// Folder name of a variant: lower-case letters, digits and single dashes.
 pub fn slug(name: &str) -> String {
     let mut s = String::new();
@@ -771,6 +809,40 @@ mod tests {
     use super::*;
 
     const BASE: &str = include_str!("../../../scenarios/smoke.toml");
+
+    /// Chart axes carry the metric's words and unit; a case that stopped says when.
+    #[test]
+    fn charts_name_units_and_stopped_cases() {
+        assert_eq!(
+            metric_axis_label("total_fracture_length_m"),
+            "total fracture length, m (total_fracture_length_m)"
+        );
+        assert_eq!(
+            metric_axis_label("treatment.C1.effective_area_m2"),
+            "treatment C1 effective area, m² (treatment.C1.effective_area_m2)"
+        );
+        assert_eq!(
+            metric_axis_label("near_wellbore_tortuosity"),
+            "near wellbore tortuosity (near_wellbore_tortuosity)"
+        );
+        let mut case = CaseResult {
+            name: "sequential, 9 clusters".into(),
+            slug: "sequential-9-clusters".into(),
+            status: "stopped".into(),
+            reason: Some("the time step fell below its smallest".into()),
+            wall_time_s: 1.0,
+            summary: Some(serde_json::json!({ "time_s": 79.773752 })),
+        };
+        assert_eq!(
+            chart_label(&case),
+            "sequential, 9 clusters (stopped at 79.8 s)"
+        );
+        case.status = "completed".into();
+        assert_eq!(chart_label(&case), "sequential, 9 clusters");
+        case.status = "failed".into();
+        case.summary = None;
+        assert_eq!(chart_label(&case), "sequential, 9 clusters (failed)");
+    }
 
     fn study(body: &str) -> Result<Study, Vec<ScenarioError>> {
         // A folder per call: the tests run in parallel and each writes its base.

@@ -232,6 +232,22 @@ fn draw(path: &Path, chart: &Chart, size: (u32, u32)) -> Result<(), String> {
     Ok(())
 }
 
+/// `v` to `digits` significant digits, without trailing zeros (12345.6 → 12346,
+/// 431.6915 → 431.7, 0.0012346 → 0.001235).
+pub fn significant(v: f64, digits: usize) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let magnitude = v.abs().log10().floor() as i64;
+    let decimals = (digits as i64 - 1 - magnitude).max(0) as usize;
+    let text = format!("{v:.decimals$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
+    }
+}
+
 /// A bar chart: one horizontal bar per (label, value), the labels on the left and each
 /// value written at the end of its bar, so that many long case names stay legible.
 #[derive(Debug, Clone, PartialEq)]
@@ -301,10 +317,7 @@ fn draw_bars(path: &Path, bars: &Bars, size: (u32, u32)) -> Result<(), String> {
             .map_err(|e| err(&e))?;
         }
         let shown = if v.is_finite() {
-            format!("{:.4}", v)
-                .trim_end_matches('0')
-                .trim_end_matches('.')
-                .to_string()
+            significant(*v, 4)
         } else {
             "no value".into()
         };
@@ -688,6 +701,16 @@ pub fn write_histories(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bar_values_keep_four_significant_digits() {
+        assert_eq!(significant(431.6915, 4), "431.7");
+        assert_eq!(significant(12345.6, 4), "12346");
+        assert_eq!(significant(0.0012346, 4), "0.001235");
+        assert_eq!(significant(-2.5, 4), "-2.5");
+        assert_eq!(significant(3.0, 4), "3");
+        assert_eq!(significant(0.0, 4), "0");
+    }
 
     #[test]
     fn a_chart_is_written_as_png_atomically() {
