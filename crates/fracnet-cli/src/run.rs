@@ -459,7 +459,7 @@ pub fn execute(
                     rec.net_pressure_pa * 1e-6,
                     rec.half_length_m,
                     r.counters.time_steps,
-                    rep.dt,
+                    rec.dt_s,
                     rec.coupling_iterations
                 );
                 match &bar {

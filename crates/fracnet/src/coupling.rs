@@ -360,7 +360,7 @@ pub struct Simulation {
     /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
     start_sticking: std::collections::BTreeSet<usize>,
     /// Steps in a row that kept their Δt (`next_step_length`).
-    pub kept_steps: usize,
+    kept_steps: usize,
 }
 
 impl Simulation {
