@@ -517,7 +517,32 @@ pub fn friction_force(trial: f64, limit: f64, delta: f64) -> FrictionForce {
     }
 }
 
-/// Whether spring `s` is held open (`Friction::Open`) in the current iteration.
+/// The smallest trial force magnitude at which [`friction_force`] gives the shear force
+/// magnitude `force` (at most `limit`): `force` itself up to (1 − δ)L, the inverse of the
+/// corner's quadratic inside it, (1 + δ)L at the limit. A spring committed after sliding
+/// keeps its force with its slip set to this trial force: set to the force itself (plain
+/// Coulomb's rule) its trial force lands inside the corner, where the law gives up to δL/4
+/// less, so every commit of a sliding spring shed up to 1.25 % of its friction and the
+/// next step started out of equilibrium. Measured on section 6.4's six-cluster Texas
+/// two-step, whose steps are the same under both rules to 32.6 s: at the start of the 48
+/// steps that followed no break, the fracture volume at unchanged pressures differed from
+/// the committed one by up to 1.2e-7 m² (at 32.10 s: 5e-7 of the stored volume, 50 times
+/// the node residual a step may be accepted with); with the force kept, by 5e-18 m².
+pub fn friction_trial_for(force: f64, limit: f64, delta: f64) -> f64 {
+    let lo = (1.0 - delta) * limit;
+    if force <= lo || delta <= 0.0 {
+        return force;
+    }
+    if force >= limit {
+        return (1.0 + delta) * limit;
+    }
+    // a − (a − lo)² / w = m with b = a − lo: b² − w b + w (m − lo) = 0, the smaller root.
+    let w = 4.0 * delta * limit;
+    let b = 0.5 * (w - (w * (w - 4.0 * (force - lo))).max(0.0).sqrt());
+    lo + b
+}
+
+/// Whether spring `s` is held open (`Friction::Open`) in the current iteration./// Whether spring `s` is held open (`Friction::Open`) in the current iteration.
 fn held_open(state: &MechState, s: usize) -> bool {
     state.held_friction.get(&s) == Some(&Friction::Open)
 }
@@ -1237,7 +1262,13 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
         let (g, sh) = spring_kinematics(model, state, &state.u, s);
         let (_, fs, regime) = spring_law(model, state, s, g, sh);
         match regime {
-            Regime::Slip => state.springs[s].slip = sh - fs / model.springs[s].ks,
+            // The slip that leaves the spring's own law at the same force: committing is
+            // bookkeeping and must not move the equilibrium it records.
+            Regime::Slip => {
+                let (_, _, limit) = friction(model, state, s, g, sh);
+                let a = friction_trial_for(fs.abs(), limit, model.settings.friction_smoothing);
+                state.springs[s].slip = sh - a.copysign(fs) / model.springs[s].ks;
+            }
             Regime::Softening => {
                 if let Some(cz) = state.springs[s].cohesive.as_mut() {
                     cz.max_opening = g.min(cz.critical_opening);
@@ -1385,6 +1416,59 @@ mod tests {
     }
 
     use super::*;
+
+    /// Committing a sliding spring leaves its force where it was: held at the friction
+    /// limit, and sliding naturally inside the rounded corner (trial force 0.99 L). With
+    /// plain Coulomb's commit (slip = s − F/k_s) the spring's own law gave 1.25 % and 0.6 %
+    /// less after the commit, and the first and second assertions failed. The inverse
+    /// (`friction_trial_for`) is checked against the law across the corner.
+    #[test]
+    fn committing_a_sliding_spring_keeps_its_force() {
+        let model = test_model(4.0, 4.0, 3, 10e6, 10e6);
+        let mut state = MechState::initial(&model);
+        state.precut_where(&model, |k| k == 0);
+        let s = 0;
+        let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
+        assert!(g < 0.0, "the precut spring is in contact");
+        let ks = model.springs[s].ks;
+        let (_, _, limit) = friction(&model, &state, s, g, sh);
+        let force_after_commit = |state: &mut MechState| {
+            let before = spring_law(&model, state, s, g, sh);
+            assert_eq!(before.2, Regime::Slip);
+            commit(&model, state, 1.0);
+            state.held_friction.clear();
+            let after = spring_law(&model, state, s, g, sh);
+            (before.1, after.1)
+        };
+        // Held sliding (force −L whatever the trial force).
+        state.held_friction.insert(s, Friction::Slip(-1.0));
+        let (before, after) = force_after_commit(&mut state);
+        assert!(
+            (after - before).abs() <= 1e-12 * limit,
+            "{before} → {after}"
+        );
+        // Sliding by its own law inside the corner.
+        state.springs[s].slip = sh - 0.99 * limit / ks;
+        let (before, after) = force_after_commit(&mut state);
+        assert!(before < 0.99 * limit && before > 0.98 * limit);
+        assert!(
+            (after - before).abs() <= 1e-12 * limit,
+            "{before} → {after}"
+        );
+        let delta = model.settings.friction_smoothing;
+        for i in 0..=100 {
+            let a = limit * (1.0 - delta + 2.0 * delta * f64::from(i) / 100.0);
+            let m = friction_force(a, limit, delta).force;
+            let back = friction_force(friction_trial_for(m, limit, delta), limit, delta).force;
+            assert!((back - m).abs() <= 1e-9 * limit, "a = {a}: {m} → {back}");
+        }
+        assert_eq!(
+            friction_trial_for(limit, limit, delta),
+            (1.0 + delta) * limit
+        );
+        assert_eq!(friction_trial_for(0.5 * limit, limit, delta), 0.5 * limit);
+        assert_eq!(friction_trial_for(limit, limit, 0.0), limit);
+    }
 
     /// The rounded friction law is continuous with a continuous slope across both ends of
     /// its corner, its derivatives match central differences (1e-6 relative: the step is
