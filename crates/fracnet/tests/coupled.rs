@@ -207,8 +207,8 @@ fn runs_table_15_case(name: &str, until: f64) {
 }
 
 /// Section 6.4's "sequential, 6 clusters" at full size (1.5 m) to 64.3 s, a little past
-/// the first step of its third stage (230 s in release on the 2-core workplace machine,
-/// with two studies running beside it). Before sliding springs were committed at the
+/// the first step of its third stage (115 s in release on the 2-core workplace machine
+/// alone, 230 s with two studies beside it). Before sliding springs were committed at the
 /// force they held (`mechanics::friction_trial_for`) the run stopped at 64.13 s: after
 /// the third stage's first step and a break at a tip of the second stage's fracture,
 /// every Δt down to 9.6e-7 s failed with the node residual at 2.3e-3 of the stored
