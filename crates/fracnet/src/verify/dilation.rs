@@ -266,12 +266,14 @@ pub fn dilation() -> Result<Vec<Check>, VerifyError> {
         (sim.network.elements.len() - elements) as f64,
     ));
     // Newton on the pressures converges only with the dilation's derivative in its
-    // Jacobian: measured 8.2 iterations per step; with the derivative left out the run had
-    // not finished after 14 minutes.
+    // Jacobian (with it left out the run had not finished after 14 minutes), and each step
+    // starts in equilibrium only if committing the sliding springs keeps their force:
+    // measured 3.75 iterations per step; 8.2 when the commit set the slip by plain
+    // Coulomb's rule (`mechanics::friction_trial_for`). At most 6 catches either.
     out.push(Check::at_most(
         case,
         "coupled iterations per step (the Jacobian carries ∂(dilation)/∂p)".into(),
-        12.0,
+        6.0,
         iterations as f64 / steps.max(1) as f64,
     ));
     out.push(Check::at_most(
