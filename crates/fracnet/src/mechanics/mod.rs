@@ -542,7 +542,7 @@ pub fn friction_trial_for(force: f64, limit: f64, delta: f64) -> f64 {
     lo + b
 }
 
-/// Whether spring `s` is held open (`Friction::Open`) in the current iteration./// Whether spring `s` is held open (`Friction::Open`) in the current iteration.
+/// Whether spring `s` is held open (`Friction::Open`) in the current iteration.
 fn held_open(state: &MechState, s: usize) -> bool {
     state.held_friction.get(&s) == Some(&Friction::Open)
 }
