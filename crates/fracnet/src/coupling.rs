@@ -1408,6 +1408,10 @@ impl Simulation {
             .take(self.settings.max_breaks_per_step)
             .collect();
         let broken = chosen.len();
+        // Breaking moves the elongation of a compressed spring (`break_interface`): the
+        // content that changes in elements already in the network (a cohesive zone
+        // failing in shear) is not pumped fluid, like the initial content of joined ones.
+        let before = self.stored();
         for o in chosen {
             apply_failure(
                 &self.model,
@@ -1418,6 +1422,7 @@ impl Simulation {
             );
         }
         report.broken = broken;
+        self.joined += self.stored() - before;
         self.refresh_network();
         report.elements = self.network.elements.len();
     }

@@ -336,10 +336,20 @@ impl MechState {
     }
 
     /// Marks interface `k` broken (both its springs) at the current displacement, which
-    /// becomes the origin of its faces' shear offset.
+    /// becomes the origin of its faces' shear offset. A spring in compression keeps the
+    /// normal force it carried: its elongation is shifted to where the contact law
+    /// ([`contact_force`]) gives the bonded force k_n g. Without the shift the contact's
+    /// smoothing band takes up to k_n δ/2 of the force away at the break, so the faces
+    /// close by up to δ/2 within the next step whatever its length, and the fluid of the
+    /// closed element has nowhere to go.
     pub fn break_interface(&mut self, model: &MechModel, k: usize, failure: Failure) {
         for s in [2 * k, 2 * k + 1] {
-            let (_, sh) = spring_kinematics(model, self, &self.u, s);
+            let (g, sh) = spring_kinematics(model, self, &self.u, s);
+            if g < 0.0 {
+                let sp = &model.springs[s];
+                let closed = contact_elongation(sp.kn, sp.kn * g, contact_band(model, sp));
+                self.springs[s].g_offset += closed - g;
+            }
             self.break_shear.insert(s, sh);
             self.springs[s].broken = true;
             self.springs[s].cohesive = None;
@@ -595,6 +605,16 @@ pub fn contact_force(kn: f64, g: f64, band: f64) -> f64 {
         -kn * g * g / (2.0 * band)
     } else {
         kn * (g + 0.5 * band)
+    }
+}
+
+/// The elongation g < 0 at which [`contact_force`] is `force` (≤ 0), m: its inverse.
+pub fn contact_elongation(kn: f64, force: f64, band: f64) -> f64 {
+    let linear = force / kn;
+    if linear <= -0.5 * band {
+        linear - 0.5 * band
+    } else {
+        -(-2.0 * band * linear).max(0.0).sqrt()
     }
 }
 
@@ -1468,6 +1488,46 @@ mod tests {
         );
         assert_eq!(friction_trial_for(0.5 * limit, limit, delta), 0.5 * limit);
         assert_eq!(friction_trial_for(limit, limit, 0.0), limit);
+    }
+
+    /// An interface broken in compression carries the normal force it carried bonded, at
+    /// the same displacement: deep in contact (1.5 δ) and within the contact's smoothing
+    /// band (0.1 δ). Without the shift of `break_interface` the contact law gave 1/3 less
+    /// at g = −1.5 δ (measured: −6.02e6 → −4.01e6 N/m) and 20 times less at g = −0.1 δ;
+    /// the faces then closed by up to δ/2 in the next solve. The inverse
+    /// `contact_elongation` is checked across the band and beyond.
+    #[test]
+    fn a_spring_broken_in_compression_keeps_its_force() {
+        let model = test_model(4.0, 4.0, 3, 10e6, 10e6);
+        let band = contact_band(&model, &model.springs[0]);
+        for depth in [1.5, 0.1] {
+            let mut state = MechState::initial(&model);
+            for s in [0, 1] {
+                state.springs[s].g_offset = -depth * band;
+            }
+            let bonded = [0, 1].map(|s| {
+                let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
+                spring_law(&model, &state, s, g, sh)
+            });
+            state.precut_where(&model, |k| k == 0);
+            for s in [0, 1] {
+                let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
+                let broken = spring_law(&model, &state, s, g, sh);
+                assert!(matches!(broken.2, Regime::Stick | Regime::Slip));
+                let before = bonded[s].0;
+                assert!(
+                    (broken.0 - before).abs() <= 1e-12 * before.abs(),
+                    "depth {depth} δ, spring {s}: {before} → {}",
+                    broken.0
+                );
+            }
+        }
+        let kn = model.springs[0].kn;
+        for i in 1..=200 {
+            let g = -3.0 * band * f64::from(i) / 200.0;
+            let back = contact_elongation(kn, contact_force(kn, g, band), band);
+            assert!((back - g).abs() <= 1e-9 * band, "g = {g}: {back}");
+        }
     }
 
     /// The rounded friction law is continuous with a continuous slope across both ends of
