@@ -21,7 +21,10 @@
 //! for why); it breaks as a whole, both springs.
 //! A broken spring carries no tension (a residual stiffness `open_stiffness_fraction · k`
 //! keeps the system positive definite), resists interpenetration with the same penalty
-//! k_n, and obeys Coulomb friction with the residual angle: |F_s| ≤ tan φ_r (−F_n).
+//! k_n (smoothed over a band δ at the onset of contact), and obeys Coulomb friction with
+//! the residual angle: |F_s| ≤ tan φ_r (−F_n). An interface that breaks in compression
+//! keeps the normal force it carried (its elongation is shifted onto the contact law:
+//! [`MechState::break_interface`]).
 //!
 //! Two quasi-static solvers find the equilibrium f_int(u) = f_ext behind one interface
 //! ([`Solver`]): dynamic relaxation (the dissertation's method) and an implicit
