@@ -1408,21 +1408,24 @@ impl Simulation {
             .take(self.settings.max_breaks_per_step)
             .collect();
         let broken = chosen.len();
-        // Breaking moves the elongation of a compressed spring (`break_interface`): the
-        // content that changes in elements already in the network (a cohesive zone
-        // failing in shear) is not pumped fluid, like the initial content of joined ones.
-        let before = self.stored();
-        for o in chosen {
-            apply_failure(
-                &self.model,
-                &mut self.state,
-                o,
-                self.model.rock.fracture_energy,
-                self.time,
-            );
+        if broken > 0 {
+            // Breaking moves the elongation of a compressed spring (`break_interface`):
+            // the content that changes in elements already in the network (a cohesive
+            // zone failing in shear) is not pumped fluid, like the initial content of
+            // joined ones.
+            let before = self.stored();
+            for o in chosen {
+                apply_failure(
+                    &self.model,
+                    &mut self.state,
+                    o,
+                    self.model.rock.fracture_energy,
+                    self.time,
+                );
+            }
+            self.joined += self.stored() - before;
         }
         report.broken = broken;
-        self.joined += self.stored() - before;
         self.refresh_network();
         report.elements = self.network.elements.len();
     }
