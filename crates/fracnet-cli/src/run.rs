@@ -217,6 +217,15 @@ pub fn set_threads(threads: usize) {
     }
 }
 
+/// Runs `f` on a thread of the global pool. The sweeps and the sparse back-substitutions
+/// then share their work with the pool's other threads by work stealing, where from a
+/// thread outside the pool every parallel part wakes a pool thread and sleeps until it is
+/// done. Measured on the built-in Table 3 case on the 2-core workplace machine, the two
+/// binaries one after the other (the same time series to the byte): see CHANGELOG.
+pub fn in_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    rayon::scope(|_| f())
+}
+
 /// How often a run writes its checkpoint: `--checkpoint-every` (a time: `"10 s"`, `"2 min"`,
 /// or seconds; 0 turns checkpoints off), by default every output interval.
 pub fn checkpoint_interval(arg: Option<&str>, s: &Scenario) -> Result<f64, String> {
@@ -264,7 +273,7 @@ pub fn run(
         None => fracnet::scenario::DEFAULT_SCENARIO.to_string(),
         Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
     };
-    execute(&s, &text, out, quiet, start, every, None)
+    in_pool(|| execute(&s, &text, out, quiet, start, every, None))
 }
 
 /// `fracnet resume DIR`: continues the run in DIR from its checkpoint.
@@ -319,7 +328,7 @@ pub fn resume(dir: &Path, quiet: bool, checkpoint_every: Option<&str>) -> ExitCo
         );
     }
     set_threads(s.threads);
-    execute(&s, &text, dir, quiet, start, every, Some(c))
+    in_pool(|| execute(&s, &text, dir, quiet, start, every, Some(c)))
 }
 
 /// Runs scenario `s` (its file's text `text`) into `out`, every output written as the run

@@ -71,6 +71,7 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
     // The cases share one pool of every core: a case alone on the machine (the last one
     // running) still uses them all.
     run::set_threads(0);
+    let pooled = jobs <= rayon::current_num_threads();
     eprintln!(
         "study: {} — {n} cases{}, {jobs} at a time; outputs in {}",
         st.name,
@@ -113,7 +114,11 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                 let dir = out.join(&case.slug);
                 let t = Instant::now();
                 let every = case.scenario.output_interval;
-                let code = run::execute(&case.scenario, &case.text, &dir, true, t, every, None);
+                let exec = || run::execute(&case.scenario, &case.text, &dir, true, t, every, None);
+                // Each case on a thread of the pool (`run::in_pool`) while there are no
+                // more cases at a time than its threads; with more, a pool thread waiting
+                // on its share of a sweep could take up a whole waiting case.
+                let code = if pooled { run::in_pool(exec) } else { exec() };
                 let wall = t.elapsed().as_secs_f64();
                 let res = case_result(case, &dir, wall, Some(code));
                 let left = running.fetch_sub(1, Ordering::SeqCst) - 1;

@@ -39,7 +39,6 @@ use crate::mechanics::{
     shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress,
     SolveReport, Solver,
 };
-use faer::linalg::solvers::Solve;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -1616,8 +1615,7 @@ fn solve_held(jac: &faer::Mat<f64>, r: &[f64], p: &[f64], floor: f64, held: &[bo
             -r[row] * scale
         };
     }
-    let lu = jac.partial_piv_lu();
-    let x = lu.solve(&rhs);
+    let x = crate::mechanics::implicit::dense_lu_solve(jac, rhs.as_ref());
     (0..n).map(|i| x[(i, 0)]).collect()
 }
 

@@ -160,12 +160,49 @@ const SLOT_BLOCK: usize = 64;
 /// its compliance stalled at a balance residual of 6 times the step's volume).
 const SLIP_STIFFNESS_FRACTION: f64 = 1e-3;
 
-/// Tasks the sparse factorisation and the dense algebra split their work into, whatever
-/// the number of threads: with faer's default (one task per thread of the pool) the
-/// round-off, and so every displacement's last bits, changed between one and two threads
-/// (measured: 136 366 of 136 536 values differed on the a/48 Sneddon mesh); with a fixed
-/// split the result is the same bit for bit (`tests/reproducible.rs`).
+/// Tasks the sparse factorisation and its back-substitutions split their work into,
+/// whatever the number of threads: with faer's default (one task per thread of the pool)
+/// the round-off, and so every displacement's last bits, changed between one and two
+/// threads (measured: 136 366 of 136 536 values differed on the a/48 Sneddon mesh); with a
+/// fixed split the result is the same bit for bit (`tests/reproducible.rs`). One task
+/// would be faster on 2 cores but moves the round-off of every solve, and with it
+/// trajectories that sit on the edge of a stop (measured: section 6.4's nine-cluster Texas
+/// two-step then stopped at 36.52 s instead of completing).
 const FACTOR_TASKS: usize = 2;
+
+/// A X = B by dense LU with partial pivoting, on one thread: the dense solves (the
+/// condensed Newton, the compliance, the coupled Jacobian) run hundreds of times a time
+/// step on blocks of a few hundred rows, where splitting them over the pool cost more in
+/// waking its threads than it saved, and their result is the same bit for bit either way
+/// (measured on the built-in Table 3 case: the same time series to the byte). The thread
+/// count is passed to faer here, not through its process-wide setting, which the cases of
+/// a study running at the same time would otherwise change under each other's solves.
+pub(crate) fn dense_lu_solve(mut a: Mat<f64>, b: faer::MatRef<'_, f64>) -> Mat<f64> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::lu::partial_pivoting::{factor, solve};
+    let n = a.nrows();
+    assert_eq!(n, a.ncols(), "dense_lu_solve: square matrices only");
+    let par = faer::Par::Seq;
+    let mut fwd = vec![0usize; n];
+    let mut bwd = vec![0usize; n];
+    let scratch = factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default()).or(
+        solve::solve_in_place_scratch::<usize, f64>(n, b.ncols(), par),
+    );
+    let mut buffer = MemBuffer::new(scratch);
+    let stack = MemStack::new(&mut buffer);
+    let (_, perm) = factor::lu_in_place(
+        a.as_mut(),
+        &mut fwd,
+        &mut bwd,
+        par,
+        stack,
+        Default::default(),
+    );
+    let mut x = b.to_owned();
+    // L (unit lower) and U share the factored storage; each solve reads its own triangle.
+    solve::solve_in_place(a.as_ref(), a.as_ref(), perm, x.as_mut(), par, stack);
+    x
+}
 
 /// Degrees of freedom [2a, 2a+1, 2b, 2b+1] of spring `s` and the coefficients of its
 /// normal and shear directions on them (elongation = direction · u).
@@ -513,8 +550,7 @@ impl ImplicitSolver {
                 .sum();
             b[(active[ra], j)] - known
         });
-        faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        let xa = a.partial_piv_lu().solve(&rhs);
+        let xa = dense_lu_solve(a, rhs.as_ref());
         for (ra, &r) in active.iter().enumerate() {
             for j in 0..b.ncols() {
                 x[(r, j)] = xa[(ra, j)];
@@ -1225,6 +1261,38 @@ mod tests {
 
     /// The condensed tangent solve (Woodbury on the bonded factor) agrees with a dense
     /// solve of the same tangent to round-off, and the condensed compliance with it.
+    /// `dense_lu_solve` on a system that needs row exchanges (a zero first pivot, a
+    /// nonsymmetric fill): the residual of each column within 1e-12 of |A| |x| + |b| (the
+    /// backward error of LU with partial pivoting on a 30 × 30 matrix is a few units of
+    /// round-off, 1e-16, times growth; 1e-12 leaves room for both).
+    #[test]
+    fn dense_lu_solve_solves_a_system_that_needs_pivoting() {
+        let n = 30;
+        let a = Mat::<f64>::from_fn(n, n, |i, j| {
+            if i == 0 && j == 0 {
+                0.0
+            } else {
+                ((i * 31 + j * 17) % 23) as f64 - 11.0 + if i == j { 40.0 } else { 0.0 }
+            }
+        });
+        let b = Mat::<f64>::from_fn(n, 3, |i, j| (i as f64 + 1.0) * (j as f64 - 1.5));
+        let x = dense_lu_solve(a.clone(), b.as_ref());
+        for j in 0..3 {
+            for i in 0..n {
+                let (mut ax, mut size) = (0.0, b[(i, j)].abs());
+                for k in 0..n {
+                    ax += a[(i, k)] * x[(k, j)];
+                    size += (a[(i, k)] * x[(k, j)]).abs();
+                }
+                let r = (ax - b[(i, j)]).abs();
+                assert!(
+                    r <= 1e-12 * size,
+                    "row {i}, column {j}: residual {r:e} of {size:e}"
+                );
+            }
+        }
+    }
+
     /// Tolerance 1e-8 relative: the dense LU and the sparse Cholesky round differently,
     /// and the penalty springs make K ill-conditioned (≈ 1e6).
     #[test]
