@@ -229,12 +229,12 @@ fn main() -> ExitCode {
             coupled: true,
             budget_seconds,
             ..
-        } => bench::coupled(budget_seconds),
+        } => run::in_pool(|| bench::coupled(budget_seconds)),
         Command::Bench {
             sizes,
             dr_max_triangles,
             ..
-        } => bench::run(&sizes, dr_max_triangles),
+        } => run::in_pool(|| bench::run(&sizes, dr_max_triangles)),
     }
 }
 
