@@ -167,7 +167,10 @@ const SLIP_STIFFNESS_FRACTION: f64 = 1e-3;
 /// fixed split the result is the same bit for bit (`tests/reproducible.rs`). One task
 /// would be faster on 2 cores but moves the round-off of every solve, and with it
 /// trajectories that sit on the edge of a stop (measured: section 6.4's nine-cluster Texas
-/// two-step then stopped at 36.52 s instead of completing).
+/// two-step then stopped at 36.52 s instead of completing). The factorisation and the
+/// back-substitutions set it through faer's process-wide setting, which is safe only while
+/// every setter in the process sets this same value (the cases of a study share it); the
+/// dense solves pass their own (`dense_lu_solve`).
 const FACTOR_TASKS: usize = 2;
 
 /// A X = B by dense LU with partial pivoting, on one thread: the dense solves (the
