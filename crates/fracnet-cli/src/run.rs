@@ -763,6 +763,7 @@ impl Outputs {
                 "mechanics_iterations": r.counters.mechanics_iterations,
                 "step_cuts": r.counters.cuts,
                 "open_retries": r.counters.open_retries,
+                "corner_retries": r.counters.corner_retries,
                 "factorizations": r.sim.solver.factorizations(),
                 "linear_solves": r.sim.solver.implicit().map_or(0, |s| s.total_solves),
                 "stage_seconds": stage_seconds,

@@ -35,9 +35,9 @@ use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
-    apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, natural_friction,
-    shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel, MechState, Overstress,
-    SolveReport, Solver,
+    apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, in_friction_corner,
+    natural_friction, shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel,
+    MechState, Overstress, SolveReport, Solver,
 };
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -205,6 +205,10 @@ pub struct StepReport {
     /// Attempts repeated at the same Δt holding open the springs that cycled between open
     /// and in contact (`CONTACT_FLIPS_TO_HOLD`).
     pub open_retries: usize,
+    /// Attempts repeated at the same Δt holding sliding the springs that slid in the
+    /// rounded corner of their friction law within the contact band
+    /// (`CORNER_ITERATIONS_TO_HOLD`).
+    pub corner_retries: usize,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -356,6 +360,11 @@ pub struct Simulation {
     hold_open: bool,
     /// The last attempt saw a spring cycle so (`hold_cycling_friction`).
     contact_cycled: bool,
+    /// This attempt holds sliding the springs that slide in the rounded corner of their
+    /// friction law within the contact band.
+    hold_corner: bool,
+    /// The last attempt saw such a spring (`hold_cycling_friction`).
+    corner_seen: bool,
     /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
     start_sticking: std::collections::BTreeSet<usize>,
     /// Steps in a row that kept their Δt (`next_step_length`).
@@ -393,6 +402,8 @@ impl Simulation {
             times: StageTimes::default(),
             hold_open: false,
             contact_cycled: false,
+            hold_corner: false,
+            corner_seen: false,
             start_sticking: std::collections::BTreeSet::new(),
             kept_steps: 0,
         };
@@ -889,6 +900,7 @@ impl Simulation {
         let mut reheld = std::collections::BTreeSet::new();
         let mut released = std::collections::BTreeSet::new();
         self.contact_cycled = false;
+        self.corner_seen = false;
         let mut it = 0;
         let mut extensions = 0;
         let mut resolved = false;
@@ -1182,6 +1194,24 @@ impl Simulation {
     ///   was held sliding one way and converged, then disagreed with its own law (sliding
     ///   the other way); held that way the balance went to 3e-2 of the step, down to
     ///   Δt = 1.8e-6 s, and the run stopped).
+    /// - Sliding in the rounded corner of the friction law within the contact band
+    ///   ([`in_friction_corner`]), in `CORNER_ITERATIONS_TO_HOLD` iterations, in an
+    ///   attempt repeated after one that failed with such a spring (`advance`): held
+    ///   sliding. It does not cycle, but there the limit is nearly zero and the shear
+    ///   tangent falls from k_s to 0 over shear elongations of 1e-9 m, so the
+    ///   compliance the pressure Newton is built on is wrong by more than the change it
+    ///   predicts (measured on section 6.4's two-well design 1 at full size, 5.22 s: a
+    ///   spring of A2's fracture 7.5e-7 m into contact, whose shear tangent went from
+    ///   0.024 to 0.003 k_n between iterations; the fracture widths changed by 4–16
+    ///   times the compliance's prediction, the balance stalled at 4.6e-6 of the
+    ///   step down to the smallest Δt, and the run stopped. Held sliding, the same
+    ///   attempt then converged quadratically, Σ|R| 4.7e-10 → 3.6e-13 m²). The held
+    ///   law carries the full limit L, where the corner's carries (1 − δ) L to L: at
+    ///   most δ = `friction_smoothing` of a limit that is itself nearly zero. Only in a
+    ///   repeated attempt: held in every attempt, springs of the driver's two-well test
+    ///   2e-7 m into contact were held sliding one way and found sliding the other at
+    ///   convergence, and the run failed at 5 ms down to the smallest Δt (balance 52
+    ///   times the step's volume).
     fn hold_cycling_friction(
         &mut self,
         seen: &mut BTreeMap<usize, Cycling>,
@@ -1215,6 +1245,7 @@ impl Simulation {
                 closed: now.is_some(),
                 contact_flips: 0,
                 friction: None,
+                corner: 0,
             });
             if entry.closed != now.is_some() {
                 entry.closed = now.is_some();
@@ -1231,6 +1262,20 @@ impl Simulation {
                 continue;
             };
             let sliding = matches!(now, Friction::Slip(_));
+            if sliding
+                && !released.contains(&s)
+                && g > -contact_band(&self.model, &self.model.springs[s])
+                && in_friction_corner(&self.model, &self.state, s, g, sh)
+            {
+                entry.corner += 1;
+                if entry.corner >= CORNER_ITERATIONS_TO_HOLD {
+                    self.corner_seen = true;
+                    if self.hold_corner {
+                        self.state.held_friction.insert(s, now);
+                        continue;
+                    }
+                }
+            }
             let friction = entry.friction.get_or_insert((sliding, 0));
             if friction.0 != sliding {
                 *friction = (sliding, friction.1 + 1);
@@ -1251,11 +1296,14 @@ impl Simulation {
     /// Advances by at most `dt`: the step is cut (halved) when it does not converge,
     /// down to `min_dt`. An attempt that fails after a spring cycled between open and in
     /// contact, or between stick and slip within the contact band, is first repeated at
-    /// the same Δt holding such springs open (`hold_cycling_friction`). On error the
-    /// state is left at the start of the step.
+    /// the same Δt holding such springs open (`hold_cycling_friction`); one that fails
+    /// after a spring slid in the rounded corner of its friction law within the contact
+    /// band (and its open-hold repetition, if any) is repeated holding such springs
+    /// sliding. On error the state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.hold_open = false;
+        self.hold_corner = false;
         self.start_sticking = (0..self.model.springs.len())
             .filter(|&s| self.state.springs[s].broken)
             .filter(|&s| {
@@ -1300,13 +1348,24 @@ impl Simulation {
                 }
                 Err(e) => {
                     self.state = start_state.clone();
-                    if self.contact_cycled && !self.hold_open {
-                        // Once more at the same Δt, holding the cycling springs open.
-                        self.hold_open = true;
-                        report.open_retries += 1;
-                        continue;
+                    if !self.hold_corner {
+                        if self.contact_cycled && !self.hold_open {
+                            // Once more at the same Δt, holding the cycling springs open.
+                            self.hold_open = true;
+                            report.open_retries += 1;
+                            continue;
+                        }
+                        if self.corner_seen {
+                            // Once more, holding sliding the springs in the friction
+                            // corner.
+                            self.hold_open = false;
+                            self.hold_corner = true;
+                            report.corner_retries += 1;
+                            continue;
+                        }
                     }
                     self.hold_open = false;
+                    self.hold_corner = false;
                     report.cuts += 1;
                     report.cut_reasons.push((dt, e.to_string()));
                     if dt * 0.5 < self.settings.min_dt {
@@ -1335,6 +1394,7 @@ impl Simulation {
                 self.kept_steps,
             );
             self.hold_open = false;
+            self.hold_corner = false;
             let clock = Instant::now();
             self.accept(attempt, dt, &over, &mut report);
             self.times.failure += clock.elapsed().as_secs_f64();
@@ -1587,6 +1647,8 @@ struct Cycling {
     /// Whether it slid when last closed, and its stick ↔ slip flips (closed iterations
     /// only).
     friction: Option<(bool, usize)>,
+    /// Iterations it was seen sliding in the friction corner within the contact band.
+    corner: usize,
 }
 
 /// Rounds of the lag active set in one Newton correction.
@@ -1665,6 +1727,10 @@ const REHOLD_ITERATIONS: usize = 5;
 /// Stick/slip changes of one spring within a step's coupled iteration after which its
 /// regime is held (`Simulation::hold_cycling_friction`).
 const FLIPS_TO_HOLD: usize = 2;
+/// Iterations of a step's coupled iteration in which a spring sliding within the contact
+/// band is seen in the rounded corner of its friction law before it is held sliding
+/// (`Simulation::hold_cycling_friction`): as for stick ↔ slip flips, once is chance.
+const CORNER_ITERATIONS_TO_HOLD: usize = 2;
 /// Open ↔ closed flips after which a broken spring counts as cycling between open and in
 /// contact; an attempt that fails with one is repeated at the same Δt holding such springs
 /// open (`Simulation::hold_cycling_friction`). Measured with the hold in every attempt:

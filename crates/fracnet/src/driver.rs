@@ -531,6 +531,11 @@ pub struct Counters {
     /// contact (`StepReport::open_retries`).
     #[serde(default)]
     pub open_retries: usize,
+    /// Failed attempts repeated holding sliding the springs that slid in the rounded
+    /// corner of their friction law within the contact band
+    /// (`StepReport::corner_retries`).
+    #[serde(default)]
+    pub corner_retries: usize,
 }
 
 /// A scenario being run.
@@ -935,6 +940,7 @@ impl ScenarioRun {
         self.counters.mechanics_iterations += rep.mechanics_iterations;
         self.counters.cuts += rep.cuts;
         self.counters.open_retries += rep.open_retries;
+        self.counters.corner_retries += rep.corner_retries;
         self.check_guards()?;
         let rec = self.record(&rep);
         for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {

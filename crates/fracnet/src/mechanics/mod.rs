@@ -582,6 +582,21 @@ pub fn natural_friction(
     )
 }
 
+/// Whether closed broken spring `s` at (g, sh) is in the rounded corner of its friction
+/// law ([`friction_force`]): its trial shear force between (1 − δ) and (1 + δ) of the
+/// friction limit L, where the shear tangent falls from k_s to 0 over a trial force of
+/// 2δL. Within the contact band L = μ k_n g² / 2δ_c vanishes as the faces part, so
+/// there the law bends on shear elongations of 1e-9 m.
+pub fn in_friction_corner(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64) -> bool {
+    if !state.springs[s].broken || g >= 0.0 {
+        return false;
+    }
+    let (_, trial, limit) = friction(model, state, s, g, sh);
+    let delta = model.settings.friction_smoothing;
+    let a = trial.abs();
+    a > (1.0 - delta) * limit && a < (1.0 + delta) * limit
+}
+
 /// Contact force, trial shear force and friction limit of a closed broken spring at
 /// normal elongation g < 0 (the shear elongation taken from `state`'s slip), N/m.
 fn friction(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64) -> (f64, f64, f64) {
@@ -1491,6 +1506,46 @@ mod tests {
         );
         assert_eq!(friction_trial_for(0.5 * limit, limit, delta), 0.5 * limit);
         assert_eq!(friction_trial_for(limit, limit, 0.0), limit);
+    }
+
+    /// `in_friction_corner` is where the law's shear tangent is between k_s (sticking)
+    /// and 0 (sliding at the limit): trial forces of 0.9 and 1.1 of the limit are
+    /// outside, 0.96, 1.0 and 1.04 inside (δ = 0.05).
+    #[test]
+    fn the_friction_corner_is_where_the_shear_tangent_bends() {
+        let model = test_model(4.0, 4.0, 3, 10e6, 10e6);
+        let mut state = MechState::initial(&model);
+        state.precut_where(&model, |k| k == 0);
+        let s = 0;
+        let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
+        assert!(g < 0.0, "the precut spring is in contact");
+        let ks = model.springs[s].ks;
+        let (_, _, limit) = friction(&model, &state, s, g, sh);
+        for (x, inside) in [
+            (0.9, false),
+            (0.96, true),
+            (1.0, true),
+            (1.04, true),
+            (1.1, false),
+        ] {
+            state.springs[s].slip = sh - x * limit / ks;
+            let corner = in_friction_corner(&model, &state, s, g, sh);
+            let shear = spring_tangent(&model, &state, s, g, sh)[1][1] / ks;
+            assert_eq!(corner, inside, "trial {x} L");
+            if inside {
+                assert!(
+                    shear > 0.0 && shear < 1.0,
+                    "trial {x} L: tangent {shear} k_s"
+                );
+            } else {
+                assert!(
+                    shear == 0.0 || shear == 1.0,
+                    "trial {x} L: tangent {shear} k_s"
+                );
+            }
+        }
+        state.springs[s].broken = false;
+        assert!(!in_friction_corner(&model, &state, s, g, sh), "bonded");
     }
 
     /// An interface broken in compression carries the normal force it carried bonded, at
