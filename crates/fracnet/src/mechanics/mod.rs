@@ -1455,6 +1455,19 @@ mod tests {
 
     use super::*;
 
+    /// A small model whose interface 0 is cut, its spring 0 in contact: the model, its
+    /// state, the spring's (g, sh), its k_s and its friction limit.
+    fn precut_in_contact() -> (MechModel, MechState, (f64, f64), f64, f64) {
+        let model = test_model(4.0, 4.0, 3, 10e6, 10e6);
+        let mut state = MechState::initial(&model);
+        state.precut_where(&model, |k| k == 0);
+        let (g, sh) = spring_kinematics(&model, &state, &state.u, 0);
+        assert!(g < 0.0, "the precut spring is in contact");
+        let ks = model.springs[0].ks;
+        let (_, _, limit) = friction(&model, &state, 0, g, sh);
+        (model, state, (g, sh), ks, limit)
+    }
+
     /// Committing a sliding spring leaves its force where it was: held at the friction
     /// limit, and sliding naturally inside the rounded corner (trial force 0.99 L). With
     /// plain Coulomb's commit (slip = s − F/k_s) the spring's own law gave 1.25 % and 0.6 %
@@ -1462,14 +1475,8 @@ mod tests {
     /// (`friction_trial_for`) is checked against the law across the corner.
     #[test]
     fn committing_a_sliding_spring_keeps_its_force() {
-        let model = test_model(4.0, 4.0, 3, 10e6, 10e6);
-        let mut state = MechState::initial(&model);
-        state.precut_where(&model, |k| k == 0);
+        let (model, mut state, (g, sh), ks, limit) = precut_in_contact();
         let s = 0;
-        let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
-        assert!(g < 0.0, "the precut spring is in contact");
-        let ks = model.springs[s].ks;
-        let (_, _, limit) = friction(&model, &state, s, g, sh);
         let force_after_commit = |state: &mut MechState| {
             let before = spring_law(&model, state, s, g, sh);
             assert_eq!(before.2, Regime::Slip);
@@ -1513,14 +1520,8 @@ mod tests {
     /// outside, 0.96, 1.0 and 1.04 inside (δ = 0.05).
     #[test]
     fn the_friction_corner_is_where_the_shear_tangent_bends() {
-        let model = test_model(4.0, 4.0, 3, 10e6, 10e6);
-        let mut state = MechState::initial(&model);
-        state.precut_where(&model, |k| k == 0);
+        let (model, mut state, (g, sh), ks, limit) = precut_in_contact();
         let s = 0;
-        let (g, sh) = spring_kinematics(&model, &state, &state.u, s);
-        assert!(g < 0.0, "the precut spring is in contact");
-        let ks = model.springs[s].ks;
-        let (_, _, limit) = friction(&model, &state, s, g, sh);
         for (x, inside) in [
             (0.9, false),
             (0.96, true),
