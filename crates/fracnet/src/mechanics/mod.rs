@@ -592,9 +592,9 @@ pub fn in_friction_corner(model: &MechModel, state: &MechState, s: usize, g: f64
         return false;
     }
     let (_, trial, limit) = friction(model, state, s, g, sh);
-    let delta = model.settings.friction_smoothing;
-    let a = trial.abs();
-    a > (1.0 - delta) * limit && a < (1.0 + delta) * limit
+    let f = friction_force(trial, limit, model.settings.friction_smoothing);
+    // Sliding with some shear stiffness left: the corner, by the law's own branches.
+    f.sliding && f.d_trial > 0.0
 }
 
 /// Contact force, trial shear force and friction limit of a closed broken spring at
