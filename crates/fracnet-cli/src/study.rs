@@ -9,6 +9,23 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
+/// A pool of `threads` for the cases one worker of a study runs, one after another.
+/// Measured with two cases at a time on the 2-core workplace machine, every time series
+/// the same to the byte (the factorisation's task split is fixed, `FACTOR_TASKS`):
+/// - one pool shared by both workers: section 6.2's study 507.9 s (993.5 s summed over
+///   its 24 cases), three cases 4-6 times as long as alone, in their mechanics solves
+///   (A1 dip 30: 131.7 s against 26.6 s run alone); section 4.3's 99.7 s (171.1 s);
+/// - a pool of one thread per worker: 337.1 s (646.0 s) and 125.8 s (222.3 s; every case
+///   15-50 % slower, without the other core when the other case waits);
+/// - a pool of both cores per worker (this): 383.4 s (759.7 s; no case above 47 s) and
+///   102.1 s (181.3 s); the last case running keeps both cores.
+fn case_pool(threads: usize) -> Option<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .ok()
+}
+
 /// Reads the summary a case left, if any.
 fn read_summary(dir: &Path) -> Option<serde_json::Value> {
     let bytes = std::fs::read(dir.join("summary.json")).ok()?;
@@ -68,8 +85,7 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
     let n = st.cases.len();
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     let jobs = if jobs == 0 { cores } else { jobs }.clamp(1, n);
-    // The cases share one pool of every core: a case alone on the machine (the last one
-    // running) still uses them all.
+    // One case at a time runs in the shared pool of every core.
     run::set_threads(0);
     let pooled = jobs <= rayon::current_num_threads();
     eprintln!(
@@ -95,44 +111,53 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
         }
         next.store(n, Ordering::SeqCst);
     }
+    // With several cases at a time each worker has a pool of its own, of every core
+    // (`case_pool`): in one shared pool a case's thread, waiting on its share of a sweep
+    // or a solve, takes up the other case's pieces.
     std::thread::scope(|scope| {
         for _ in 0..jobs {
-            scope.spawn(|| loop {
-                if run::interrupted() {
-                    break;
+            scope.spawn(|| {
+                let pool = (jobs > 1).then(|| case_pool(cores)).flatten();
+                loop {
+                    if run::interrupted() {
+                        break;
+                    }
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(case) = st.cases.get(i) else {
+                        break;
+                    };
+                    let now = running.fetch_add(1, Ordering::SeqCst) + 1;
+                    eprintln!(
+                        "[{}/{n} done, {now} running] {}: started",
+                        done.load(Ordering::SeqCst),
+                        case.name
+                    );
+                    let dir = out.join(&case.slug);
+                    let t = Instant::now();
+                    let every = case.scenario.output_interval;
+                    let exec =
+                        || run::execute(&case.scenario, &case.text, &dir, true, t, every, None);
+                    // One case at a time: on a thread of the shared pool (`run::in_pool`).
+                    let code = match &pool {
+                        Some(pool) => pool.install(exec),
+                        None if pooled => run::in_pool(exec),
+                        None => exec(),
+                    };
+                    let wall = t.elapsed().as_secs_f64();
+                    let res = case_result(case, &dir, wall, Some(code));
+                    let left = running.fetch_sub(1, Ordering::SeqCst) - 1;
+                    let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
+                    eprintln!(
+                        "[{finished}/{n} done, {left} running] {}: {} in {wall:.1} s{}",
+                        case.name,
+                        res.status,
+                        res.reason
+                            .as_deref()
+                            .map(|r| format!(" ({r})"))
+                            .unwrap_or_default()
+                    );
+                    results.lock().expect("results lock")[i] = Some(res);
                 }
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                let Some(case) = st.cases.get(i) else {
-                    break;
-                };
-                let now = running.fetch_add(1, Ordering::SeqCst) + 1;
-                eprintln!(
-                    "[{}/{n} done, {now} running] {}: started",
-                    done.load(Ordering::SeqCst),
-                    case.name
-                );
-                let dir = out.join(&case.slug);
-                let t = Instant::now();
-                let every = case.scenario.output_interval;
-                let exec = || run::execute(&case.scenario, &case.text, &dir, true, t, every, None);
-                // Each case on a thread of the pool (`run::in_pool`) while there are no
-                // more cases at a time than its threads; with more, a pool thread waiting
-                // on its share of a sweep could take up a whole waiting case.
-                let code = if pooled { run::in_pool(exec) } else { exec() };
-                let wall = t.elapsed().as_secs_f64();
-                let res = case_result(case, &dir, wall, Some(code));
-                let left = running.fetch_sub(1, Ordering::SeqCst) - 1;
-                let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
-                eprintln!(
-                    "[{finished}/{n} done, {left} running] {}: {} in {wall:.1} s{}",
-                    case.name,
-                    res.status,
-                    res.reason
-                        .as_deref()
-                        .map(|r| format!(" ({r})"))
-                        .unwrap_or_default()
-                );
-                results.lock().expect("results lock")[i] = Some(res);
             });
         }
     });
