@@ -137,7 +137,8 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                     let every = case.scenario.output_interval;
                     let exec =
                         || run::execute(&case.scenario, &case.text, &dir, true, t, every, None);
-                    // One case at a time: on a thread of the shared pool (`run::in_pool`).
+                    // Several cases at a time: each in its worker's own pool; one at a
+                    // time: on a thread of the shared pool (`run::in_pool`).
                     let code = match &pool {
                         Some(pool) => pool.install(exec),
                         None if pooled => run::in_pool(exec),
