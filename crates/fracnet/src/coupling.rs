@@ -209,6 +209,9 @@ pub struct StepReport {
     /// rounded corner of their friction law within the contact band
     /// (`CORNER_ITERATIONS_TO_HOLD`).
     pub corner_retries: usize,
+    /// Attempts repeated at the same Δt taking the full Newton steps that flipped a
+    /// spring between open and in contact (`RELINEARISE_FLIPS`).
+    pub relinearise_retries: usize,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -365,6 +368,13 @@ pub struct Simulation {
     hold_corner: bool,
     /// The last attempt saw such a spring (`hold_cycling_friction`).
     corner_seen: bool,
+    /// This attempt takes a full Newton step that flipped a spring between open and in
+    /// contact and raised Σ|R|, instead of backtracking from it (`RELINEARISE_FLIPS`).
+    relinearise: bool,
+    /// The last mechanics solve flipped a spring between open and in contact.
+    flipped_now: bool,
+    /// An attempt at this Δt saw such a flip.
+    flip_seen: bool,
     /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
     start_sticking: std::collections::BTreeSet<usize>,
     /// Steps in a row that kept their Δt (`next_step_length`).
@@ -404,6 +414,9 @@ impl Simulation {
             contact_cycled: false,
             hold_corner: false,
             corner_seen: false,
+            relinearise: false,
+            flipped_now: false,
+            flip_seen: false,
             start_sticking: std::collections::BTreeSet::new(),
             kept_steps: 0,
         };
@@ -901,6 +914,7 @@ impl Simulation {
         let mut released = std::collections::BTreeSet::new();
         self.contact_cycled = false;
         self.corner_seen = false;
+        let mut relinearised = 0;
         let mut it = 0;
         let mut extensions = 0;
         let mut resolved = false;
@@ -946,6 +960,7 @@ impl Simulation {
                 (solved, _) => solved,
             };
             mech_its += solved?.iterations;
+            self.flipped_now = false;
             if newton {
                 self.hold_cycling_friction(&mut friction_seen, &mut released);
             }
@@ -1011,8 +1026,19 @@ impl Simulation {
             // correction (accepted below; backtracking from it would end the attempt).
             let stalled =
                 it == max_iterations && change <= self.settings.tolerance && rnorm <= stall_limit;
-            // Newton with backtracking on Σ|R|.
-            if let Some((p_acc, r_acc, dp)) = &accepted {
+            // Newton with backtracking on Σ|R|. In a relinearising attempt a full step
+            // that flipped a spring between open and in contact is taken even when it
+            // raised Σ|R| (at most RELINEARISE_FLIPS times): the next Newton step is
+            // then built on the side of the contact the step landed on.
+            let take_flip = self.relinearise
+                && self.flipped_now
+                && alpha == 1.0
+                && relinearised < RELINEARISE_FLIPS
+                && accepted.as_ref().is_some_and(|a| rnorm > a.1);
+            if take_flip {
+                relinearised += 1;
+            }
+            if let Some((p_acc, r_acc, dp)) = accepted.as_ref().filter(|_| !take_flip) {
                 if rnorm > (1.0 - 1e-4 * alpha) * r_acc
                     && alpha > 1.0 / 64.0
                     && balance > self.settings.balance_tolerance
@@ -1250,6 +1276,8 @@ impl Simulation {
             if entry.closed != now.is_some() {
                 entry.closed = now.is_some();
                 entry.contact_flips += 1;
+                self.flipped_now = true;
+                self.flip_seen = true;
             }
             if entry.contact_flips >= CONTACT_FLIPS_TO_HOLD {
                 self.contact_cycled = true;
@@ -1299,11 +1327,15 @@ impl Simulation {
     /// the same Δt holding such springs open (`hold_cycling_friction`); one that fails
     /// after a spring slid in the rounded corner of its friction law within the contact
     /// band (and its open-hold repetition, if any) is repeated holding such springs
-    /// sliding. On error the state is left at the start of the step.
+    /// sliding. Last, before the cut, an attempt at this Δt that saw a spring flip between
+    /// open and in contact is repeated taking the full Newton steps that flip one
+    /// (`RELINEARISE_FLIPS`). On error the state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.hold_open = false;
         self.hold_corner = false;
+        self.relinearise = false;
+        self.flip_seen = false;
         self.start_sticking = (0..self.model.springs.len())
             .filter(|&s| self.state.springs[s].broken)
             .filter(|&s| {
@@ -1348,7 +1380,7 @@ impl Simulation {
                 }
                 Err(e) => {
                     self.state = start_state.clone();
-                    if !self.hold_corner {
+                    if !self.hold_corner && !self.relinearise {
                         if self.contact_cycled && !self.hold_open {
                             // Once more at the same Δt, holding the cycling springs open.
                             self.hold_open = true;
@@ -1364,8 +1396,19 @@ impl Simulation {
                             continue;
                         }
                     }
+                    if self.flip_seen && !self.relinearise {
+                        // Once more, taking the full steps that flip a spring between
+                        // open and in contact.
+                        self.hold_open = false;
+                        self.hold_corner = false;
+                        self.relinearise = true;
+                        report.relinearise_retries += 1;
+                        continue;
+                    }
                     self.hold_open = false;
                     self.hold_corner = false;
+                    self.relinearise = false;
+                    self.flip_seen = false;
                     report.cuts += 1;
                     report.cut_reasons.push((dt, e.to_string()));
                     if dt * 0.5 < self.settings.min_dt {
@@ -1395,6 +1438,7 @@ impl Simulation {
             );
             self.hold_open = false;
             self.hold_corner = false;
+            self.relinearise = false;
             let clock = Instant::now();
             self.accept(attempt, dt, &over, &mut report);
             self.times.failure += clock.elapsed().as_secs_f64();
@@ -1731,6 +1775,15 @@ const FLIPS_TO_HOLD: usize = 2;
 /// band is seen in the rounded corner of its friction law before it is held sliding
 /// (`Simulation::hold_cycling_friction`): as for stick ↔ slip flips, once is chance.
 const CORNER_ITERATIONS_TO_HOLD: usize = 2;
+
+/// Full Newton steps that flip a spring between open and in contact taken in a
+/// relinearising attempt though they raise Σ|R| (`Simulation::advance`). Measured on the
+/// nine-cluster Texas two-step of section 6.4 (Table 15), which stalled at 64.17 s with a
+/// bedding-plane spring going open <-> in contact on alternate iterations: the compliance
+/// at the open spring misses the contact the full step lands in, and backtracking keeps
+/// the iterate on the open side; two taken steps let it converge.
+const RELINEARISE_FLIPS: usize = 2;
+
 /// Open ↔ closed flips after which a broken spring counts as cycling between open and in
 /// contact; an attempt that fails with one is repeated at the same Δt holding such springs
 /// open (`Simulation::hold_cycling_friction`). Measured with the hold in every attempt:

@@ -536,6 +536,10 @@ pub struct Counters {
     /// (`StepReport::corner_retries`).
     #[serde(default)]
     pub corner_retries: usize,
+    /// Failed attempts repeated taking the full Newton steps that flipped a spring
+    /// between open and in contact (`StepReport::relinearise_retries`).
+    #[serde(default)]
+    pub relinearise_retries: usize,
 }
 
 /// A scenario being run.
@@ -941,6 +945,7 @@ impl ScenarioRun {
         self.counters.cuts += rep.cuts;
         self.counters.open_retries += rep.open_retries;
         self.counters.corner_retries += rep.corner_retries;
+        self.counters.relinearise_retries += rep.relinearise_retries;
         self.check_guards()?;
         let rec = self.record(&rep);
         for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {

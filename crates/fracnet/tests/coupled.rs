@@ -13,8 +13,9 @@
 //!   grows (more elements at the end).
 //!
 //! Two cases are full size (section 6.4's six-cluster sequential case to 64.3 s and its
-//! nine-cluster Texas two-step to 43.3 s): no smaller mesh of the six-cluster sequential
-//! case (1.75, 2, 2.5, 3 m) stopped where it did.
+//! nine-cluster Texas two-step to 43.3 s, which also covers the relinearising retry): no
+//! smaller mesh of the six-cluster sequential case (1.75, 2, 2.5, 3 m) stopped where it
+//! did.
 
 use fracnet::coupling::{step_allowance, CouplingSettings, HydraulicInput, Simulation, Source};
 use fracnet::material::Elasticity;
@@ -40,7 +41,11 @@ fn step_leaves_its_balance(sim: &Simulation, (unaccounted, stored): (f64, f64), 
 
 /// Runs scenario `s` to `until`, s: every step must converge and leave its balance
 /// (`step_leaves_its_balance`), and the run's balance must end within the contract's 1e-6.
-fn runs_keeping_each_steps_balance(s: &fracnet::scenario::Scenario, until: f64) {
+/// Returns the run's counters.
+fn runs_keeping_each_steps_balance(
+    s: &fracnet::scenario::Scenario,
+    until: f64,
+) -> fracnet::driver::Counters {
     let mut r = fracnet::driver::ScenarioRun::new(s).unwrap();
     while r.sim.time < until {
         let before = (r.sim.unaccounted(), r.sim.stored());
@@ -50,6 +55,7 @@ fn runs_keeping_each_steps_balance(s: &fracnet::scenario::Scenario, until: f64) 
         step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
     }
     assert!(r.sim.balance_error() <= 1e-6);
+    r.counters
 }
 
 #[test]
@@ -193,7 +199,7 @@ fn closing_fractures_keep_each_steps_balance() {
 
 /// Runs case `name` of section 6.4's Table 15 study (`laminated_staging.toml`, full
 /// size) to `until`, keeping each step's balance.
-fn runs_table_15_case(name: &str, until: f64) {
+fn runs_table_15_case(name: &str, until: f64) -> fracnet::driver::Counters {
     use fracnet::study::Study;
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../scenarios/studies/laminated_staging.toml");
@@ -203,7 +209,7 @@ fn runs_table_15_case(name: &str, until: f64) {
         .iter()
         .find(|c| c.name == name)
         .unwrap_or_else(|| panic!("the study has no case {name}"));
-    runs_keeping_each_steps_balance(&case.scenario, until);
+    runs_keeping_each_steps_balance(&case.scenario, until)
 }
 
 /// Section 6.4's "sequential, 6 clusters" at full size (1.5 m) to 64.3 s, a little past
@@ -227,8 +233,14 @@ fn six_clusters_sequential_passes_its_third_stage_start() {
 /// contact band and was let go to its contact law, under which it cycled between stick
 /// and slip down to the smallest Δt (the run stopped at 43.22 s). Let go of the open
 /// hold, it is now held sticking, as at the start of the step; every step must still
-/// conserve volume.
+/// conserve volume. Since the relinearising retry (`RELINEARISE_FLIPS`) the case takes
+/// other steps and completes its 96 s; the retry is taken before 43.3 s, and the steps
+/// it gives must keep their balance like any other.
 #[test]
 fn a_spring_let_go_of_an_open_hold_keeps_sticking() {
-    runs_table_15_case("Texas two-step, 9 clusters", 43.3);
+    let counters = runs_table_15_case("Texas two-step, 9 clusters", 43.3);
+    assert!(
+        counters.relinearise_retries > 0,
+        "no relinearising retry before 43.3 s: the test no longer covers it"
+    );
 }
