@@ -371,9 +371,10 @@ pub struct Simulation {
     /// This attempt takes a full Newton step that flipped a spring between open and in
     /// contact and raised Σ|R|, instead of backtracking from it (`RELINEARISE_FLIPS`).
     relinearise: bool,
-    /// The last mechanics solve flipped a spring between open and in contact.
+    /// At the last Newton iterate a broken spring not held went open <-> in contact
+    /// (set by `hold_cycling_friction`).
     flipped_now: bool,
-    /// An attempt at this Δt saw such a flip.
+    /// An attempt at this Δt (damage rounds included) saw such a flip.
     flip_seen: bool,
     /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
     start_sticking: std::collections::BTreeSet<usize>,
@@ -1238,6 +1239,9 @@ impl Simulation {
     ///   2e-7 m into contact were held sliding one way and found sliding the other at
     ///   convergence, and the run failed at 5 ms down to the smallest Δt (balance 52
     ///   times the step's volume).
+    ///
+    /// A spring not held that went open <-> in contact since the iterate it was last
+    /// seen at sets `flipped_now` and `flip_seen` (the relinearising retry, `advance`).
     fn hold_cycling_friction(
         &mut self,
         seen: &mut BTreeMap<usize, Cycling>,
@@ -1327,9 +1331,10 @@ impl Simulation {
     /// the same Δt holding such springs open (`hold_cycling_friction`); one that fails
     /// after a spring slid in the rounded corner of its friction law within the contact
     /// band (and its open-hold repetition, if any) is repeated holding such springs
-    /// sliding. Last, before the cut, an attempt at this Δt that saw a spring flip between
-    /// open and in contact is repeated taking the full Newton steps that flip one
-    /// (`RELINEARISE_FLIPS`). On error the state is left at the start of the step.
+    /// sliding. Last, before the cut, when an attempt at this Δt saw a spring flip between
+    /// open and in contact, the attempt is repeated with no spring held, taking the full
+    /// Newton steps that flip one (`RELINEARISE_FLIPS`). On error the state is left at
+    /// the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.hold_open = false;
@@ -1777,7 +1782,8 @@ const FLIPS_TO_HOLD: usize = 2;
 const CORNER_ITERATIONS_TO_HOLD: usize = 2;
 
 /// Full Newton steps that flip a spring between open and in contact taken in a
-/// relinearising attempt though they raise Σ|R| (`Simulation::advance`). Measured on the
+/// relinearising attempt though they raise Σ|R| (`Simulation::iterate`; the attempt is
+/// repeated so in `Simulation::advance`). Measured on the
 /// nine-cluster Texas two-step of section 6.4 (Table 15), which stalled at 64.17 s with a
 /// bedding-plane spring going open <-> in contact on alternate iterations: the compliance
 /// at the open spring misses the contact the full step lands in, and backtracking keeps

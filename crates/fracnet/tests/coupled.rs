@@ -234,8 +234,9 @@ fn six_clusters_sequential_passes_its_third_stage_start() {
 /// and slip down to the smallest Δt (the run stopped at 43.22 s). Let go of the open
 /// hold, it is now held sticking, as at the start of the step; every step must still
 /// conserve volume. Since the relinearising retry (`RELINEARISE_FLIPS`) the case takes
-/// other steps and completes its 96 s; the retry is taken before 43.3 s, and the steps
-/// it gives must keep their balance like any other.
+/// other steps and completes its 96 s, so the hold this test is named for may no longer
+/// be met on the way; the retry is taken before 43.3 s, and the steps it gives must keep
+/// their balance like any other.
 #[test]
 fn a_spring_let_go_of_an_open_hold_keeps_sticking() {
     let counters = runs_table_15_case("Texas two-step, 9 clusters", 43.3);
