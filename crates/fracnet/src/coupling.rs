@@ -1783,11 +1783,12 @@ const CORNER_ITERATIONS_TO_HOLD: usize = 2;
 
 /// Full Newton steps that flip a spring between open and in contact taken in a
 /// relinearising attempt though they raise Σ|R| (`Simulation::iterate`; the attempt is
-/// repeated so in `Simulation::advance`). Measured on the
-/// nine-cluster Texas two-step of section 6.4 (Table 15), which stalled at 64.17 s with a
-/// bedding-plane spring going open <-> in contact on alternate iterations: the compliance
-/// at the open spring misses the contact the full step lands in, and backtracking keeps
-/// the iterate on the open side; two taken steps let it converge.
+/// repeated so in `Simulation::advance`). Measured on the nine-cluster Texas two-step of
+/// section 6.4 (Table 15), which stalled at 64.17 s with a bedding-plane spring going
+/// open <-> in contact on alternate iterations: the compliance at the open spring misses
+/// the contact the full step lands in, and backtracking keeps the iterate on the open
+/// side. With at most two such steps in the repeated attempt the case completes its 96 s
+/// from the start (418.9 m of fracture, balance 4.8e-9).
 const RELINEARISE_FLIPS: usize = 2;
 
 /// Open ↔ closed flips after which a broken spring counts as cycling between open and in
