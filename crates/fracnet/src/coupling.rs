@@ -358,19 +358,14 @@ pub struct Simulation {
     pub drawn: f64,
     /// Wall time by stage.
     pub times: StageTimes,
-    /// This attempt holds open the springs that cycle between open and in contact, or
-    /// between stick and slip within the contact band.
-    hold_open: bool,
-    /// The last attempt saw a spring cycle so (`hold_cycling_friction`).
+    /// How this attempt repeats a failed one at the same Δt ([`Retry`]).
+    retry: Retry,
+    /// The last attempt saw a spring cycle between open and in contact, or between stick
+    /// and slip within the contact band (`hold_cycling_friction`).
     contact_cycled: bool,
-    /// This attempt holds sliding the springs that slide in the rounded corner of their
-    /// friction law within the contact band.
-    hold_corner: bool,
-    /// The last attempt saw such a spring (`hold_cycling_friction`).
+    /// The last attempt saw a spring slide in the rounded corner of its friction law
+    /// within the contact band (`hold_cycling_friction`).
     corner_seen: bool,
-    /// This attempt takes a full Newton step that flipped a spring between open and in
-    /// contact and raised Σ|R|, instead of backtracking from it (`RELINEARISE_FLIPS`).
-    relinearise: bool,
     /// At the last Newton iterate a broken spring not held went open <-> in contact
     /// (set by `hold_cycling_friction`).
     flipped_now: bool,
@@ -411,11 +406,9 @@ impl Simulation {
             planes: Vec::new(),
             drawn: 0.0,
             times: StageTimes::default(),
-            hold_open: false,
+            retry: Retry::None,
             contact_cycled: false,
-            hold_corner: false,
             corner_seen: false,
-            relinearise: false,
             flipped_now: false,
             flip_seen: false,
             start_sticking: std::collections::BTreeSet::new(),
@@ -1031,7 +1024,7 @@ impl Simulation {
             // that flipped a spring between open and in contact is taken even when it
             // raised Σ|R| (at most RELINEARISE_FLIPS times): the next Newton step is
             // then built on the side of the contact the step landed on.
-            let take_flip = self.relinearise
+            let take_flip = self.retry == Retry::Relinearise
                 && self.flipped_now
                 && alpha == 1.0
                 && relinearised < RELINEARISE_FLIPS
@@ -1285,7 +1278,7 @@ impl Simulation {
             }
             if entry.contact_flips >= CONTACT_FLIPS_TO_HOLD {
                 self.contact_cycled = true;
-                if self.hold_open && !released.contains(&s) {
+                if self.retry == Retry::HoldOpen && !released.contains(&s) {
                     self.state.held_friction.insert(s, Friction::Open);
                     continue;
                 }
@@ -1302,7 +1295,7 @@ impl Simulation {
                 entry.corner += 1;
                 if entry.corner >= CORNER_ITERATIONS_TO_HOLD {
                     self.corner_seen = true;
-                    if self.hold_corner {
+                    if self.retry == Retry::HoldCorner {
                         self.state.held_friction.insert(s, now);
                         continue;
                     }
@@ -1315,7 +1308,7 @@ impl Simulation {
             if friction.1 >= FLIPS_TO_HOLD && !released.contains(&s) {
                 if g > -contact_band(&self.model, &self.model.springs[s]) {
                     self.contact_cycled = true;
-                    if self.hold_open {
+                    if self.retry == Retry::HoldOpen {
                         self.state.held_friction.insert(s, Friction::Open);
                         continue;
                     }
@@ -1337,9 +1330,7 @@ impl Simulation {
     /// the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
-        self.hold_open = false;
-        self.hold_corner = false;
-        self.relinearise = false;
+        self.retry = Retry::None;
         self.flip_seen = false;
         self.start_sticking = (0..self.model.springs.len())
             .filter(|&s| self.state.springs[s].broken)
@@ -1385,34 +1376,28 @@ impl Simulation {
                 }
                 Err(e) => {
                     self.state = start_state.clone();
-                    if !self.hold_corner && !self.relinearise {
-                        if self.contact_cycled && !self.hold_open {
-                            // Once more at the same Δt, holding the cycling springs open.
-                            self.hold_open = true;
-                            report.open_retries += 1;
-                            continue;
+                    let next = match self.retry {
+                        // Once more at the same Δt, holding the cycling springs open.
+                        Retry::None if self.contact_cycled => Retry::HoldOpen,
+                        // Once more, holding sliding the springs in the friction corner.
+                        Retry::None | Retry::HoldOpen if self.corner_seen => Retry::HoldCorner,
+                        // Once more, taking the full steps that flip a spring between open
+                        // and in contact.
+                        Retry::None | Retry::HoldOpen | Retry::HoldCorner if self.flip_seen => {
+                            Retry::Relinearise
                         }
-                        if self.corner_seen {
-                            // Once more, holding sliding the springs in the friction
-                            // corner.
-                            self.hold_open = false;
-                            self.hold_corner = true;
-                            report.corner_retries += 1;
-                            continue;
-                        }
+                        _ => Retry::None,
+                    };
+                    self.retry = next;
+                    match next {
+                        Retry::HoldOpen => report.open_retries += 1,
+                        Retry::HoldCorner => report.corner_retries += 1,
+                        Retry::Relinearise => report.relinearise_retries += 1,
+                        Retry::None => {}
                     }
-                    if self.flip_seen && !self.relinearise {
-                        // Once more, taking the full steps that flip a spring between
-                        // open and in contact.
-                        self.hold_open = false;
-                        self.hold_corner = false;
-                        self.relinearise = true;
-                        report.relinearise_retries += 1;
+                    if next != Retry::None {
                         continue;
                     }
-                    self.hold_open = false;
-                    self.hold_corner = false;
-                    self.relinearise = false;
                     self.flip_seen = false;
                     report.cuts += 1;
                     report.cut_reasons.push((dt, e.to_string()));
@@ -1441,9 +1426,7 @@ impl Simulation {
                 },
                 self.kept_steps,
             );
-            self.hold_open = false;
-            self.hold_corner = false;
-            self.relinearise = false;
+            self.retry = Retry::None;
             let clock = Instant::now();
             self.accept(attempt, dt, &over, &mut report);
             self.times.failure += clock.elapsed().as_secs_f64();
@@ -1646,6 +1629,23 @@ fn newton_step(
     for (i, d) in leak_slope.1.iter().enumerate() {
         jac[(i, i)] += d;
     }
+    // Lag nodes held at the floor with fluid to spare (R < 0) whose own pressure closes
+    // their shut elements more than it drives fluid out: the compliance makes the row's
+    // diagonal non-positive, the free correction takes the node below the floor, it is
+    // held there with dp = 0 and the surplus is never passed on (measured: section 4.4's
+    // 0.85 simultaneous case, a junction of three shut elements, every step from 27.94 s
+    // stalled until the run's balance guard stopped it at 28.05 s). Their rows drop the
+    // storage terms, keeping conduction and leak-off, whose diagonal is positive. Only the
+    // direction changes: the step still converges on the full residual, so the solution
+    // is that of the same equations.
+    let lag_rows: Vec<usize> = (0..n)
+        .filter(|&i| !is_source[i] && p[i] <= floor && r[i] < 0.0 && jac[(i, i)] <= 0.0)
+        .collect();
+    for (i, row) in lag_rows.iter().zip(storage_rows(net, c, &lag_rows)) {
+        for (col, v) in row.into_iter().enumerate() {
+            jac[(*i, col)] -= v;
+        }
+    }
     // Full Newton, except in rows where opening a shut element toward a much higher
     // pressure draws in more than the node stores: there R_i falls as p_i rises (the
     // diagonal is negative) and the full row sends p_i down to the floor, where the
@@ -1684,6 +1684,49 @@ fn newton_step(
         }
     }
     dp
+}
+
+/// The storage terms 0.5 h_e C(s, ·) of the Newton rows `rows` (the Jacobian's
+/// dependence of each row's stored volume on the nodal pressures through the
+/// compliance `c`), summed in element order as in [`newton_step`].
+fn storage_rows(net: &FlowNetwork, c: &faer::Mat<f64>, rows: &[usize]) -> Vec<Vec<f64>> {
+    let n = net.node_count();
+    let mut out = vec![vec![0.0; n]; rows.len()];
+    if rows.is_empty() {
+        return out;
+    }
+    for (e, el) in net.elements.iter().enumerate() {
+        for end in 0..2 {
+            let Some(k) = rows.iter().position(|&i| i == el.nodes[end] as usize) else {
+                continue;
+            };
+            let s = 2 * e + end;
+            for (col, v) in out[k].iter_mut().enumerate() {
+                let cs = c[(s, col)];
+                if cs != 0.0 {
+                    *v += 0.5 * el.length * cs;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// How an attempt repeats a failed one at the same Δt before the step is cut
+/// ([`Simulation::advance`]), in this order, each at most once per Δt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Retry {
+    /// A first attempt, or one after a cut.
+    None,
+    /// Hold open the springs that cycle between open and in contact, or between stick
+    /// and slip within the contact band.
+    HoldOpen,
+    /// Hold sliding the springs that slide in the rounded corner of their friction law
+    /// within the contact band.
+    HoldCorner,
+    /// Take a full Newton step that flipped a spring between open and in contact and
+    /// raised Σ|R|, instead of backtracking from it (`RELINEARISE_FLIPS`).
+    Relinearise,
 }
 
 /// What [`Simulation::hold_cycling_friction`] saw of one broken spring over the coupled
@@ -2057,5 +2100,69 @@ mod tests {
         let is_source = [true, false, false];
         let dp = newton_step(&flow, &p, &w, &c, (&leaked, &[]), &r, floor, &is_source);
         assert!(dp[2] > 0.0, "tip correction {:e} Pa", dp[2]);
+    }
+
+    /// A junction node held at the lag floor with fluid to spare (R < 0), fed by a
+    /// neighbour 2.6 MPa above it, where raising its own pressure closes its shut
+    /// elements more than it drives fluid out: the compliance makes its row's diagonal
+    /// negative. With the full row the free correction goes below the floor, the node is
+    /// held and dp = 0, so the surplus is never absorbed (measured: section 4.4's 0.85
+    /// simultaneous case, node 135 at 27.94 s, every step stalled). The correction must
+    /// raise the node to pass the surplus on.
+    #[test]
+    fn a_surplus_at_a_lag_node_whose_diagonal_is_negative_raises_its_pressure() {
+        let floor = 28e6;
+        let mut net = FlowNetwork::default();
+        for i in 0..3u32 {
+            net.vertices.push(i);
+            net.node_of_vertex.insert(i, i);
+        }
+        for i in 0..2u32 {
+            net.elements.push(FlowElement {
+                interface: i,
+                nodes: [i, i + 1],
+                length: 0.78,
+            });
+        }
+        let w = vec![[3e-4, 3e-5], [2e-5, 2e-5]];
+        let w_old = w.clone();
+        let p = vec![floor + 2.6e6, floor, floor];
+        // The far ends open with their own node's pressure; both ends at the junction
+        // (node 1) close with it.
+        let mut c = faer::Mat::<f64>::zeros(4, 3);
+        c[(0, 0)] = 4e-12;
+        c[(1, 1)] = -1e-12;
+        c[(2, 1)] = -1e-12;
+        c[(3, 2)] = 4e-12;
+        let leaked = vec![0.0; 2];
+        let sources = [(0u32, 1e-3)];
+        let flow = LubricationStep {
+            network: &net,
+            viscosity: 0.003,
+            dt: 1e-3,
+            width: &w,
+            width_old: &w_old,
+            leaked: &leaked,
+            node_leaked: &[],
+            sources: &sources,
+        };
+        let r = flow.residual(&p);
+        assert!(
+            r[1] < 0.0,
+            "the junction must receive a surplus: r = {:e}",
+            r[1]
+        );
+        // The conduction out of node 1 is far below its negative storage term
+        // 0.5 h (c_11 + c_21) = -7.8e-13 m/Pa: the full row's diagonal is negative.
+        let conduction: f64 = w
+            .iter()
+            .map(|e| flow.dt * crate::flow::lubrication::element_cube(e[0], e[1]).0)
+            .sum::<f64>()
+            / (12.0 * flow.viscosity * 0.78);
+        assert!(conduction < 0.1 * 7.8e-13, "conduction {conduction:e}");
+        let is_source = [true, false, false];
+        let dp = newton_step(&flow, &p, &w, &c, (&leaked, &[]), &r, floor, &is_source);
+        assert!(dp[1] > 0.0, "junction correction {:e} Pa", dp[1]);
+        assert!(p[2] + dp[2] >= floor, "node 2 below the floor: {:e}", dp[2]);
     }
 }
