@@ -2053,14 +2053,8 @@ mod tests {
         );
     }
 
-    /// A shut tip element beside a pressurised one: opening it raises its conductance so
-    /// much that the tip node's residual falls as its pressure rises (negative diagonal of
-    /// the full Jacobian). The correction must still raise the tip node off the floor to
-    /// absorb the surplus it receives; with the full row it went down, was held at the
-    /// floor and the iteration stalled (the Table 3 case at 0.85 m, seed 42, at 18.51 s).
-    #[test]
-    fn a_surplus_at_a_shut_tip_raises_its_pressure() {
-        let floor = 28e6;
+    /// Three nodes in a row joined by two elements 0.78 m long.
+    fn chain_of_three() -> FlowNetwork {
         let mut net = FlowNetwork::default();
         for i in 0..3u32 {
             net.vertices.push(i);
@@ -2073,6 +2067,39 @@ mod tests {
                 length: 0.78,
             });
         }
+        net
+    }
+
+    /// A step of Δt `dt` of a 0.003 Pa·s fluid with no leak-off to the pore space.
+    fn shut_in_step<'a>(
+        net: &'a FlowNetwork,
+        w: &'a [[f64; 2]],
+        w_old: &'a [[f64; 2]],
+        leaked: &'a [f64],
+        sources: &'a [(u32, f64)],
+        dt: f64,
+    ) -> LubricationStep<'a> {
+        LubricationStep {
+            network: net,
+            viscosity: 0.003,
+            dt,
+            width: w,
+            width_old: w_old,
+            leaked,
+            node_leaked: &[],
+            sources,
+        }
+    }
+
+    /// A shut tip element beside a pressurised one: opening it raises its conductance so
+    /// much that the tip node's residual falls as its pressure rises (negative diagonal of
+    /// the full Jacobian). The correction must still raise the tip node off the floor to
+    /// absorb the surplus it receives; with the full row it went down, was held at the
+    /// floor and the iteration stalled (the Table 3 case at 0.85 m, seed 42, at 18.51 s).
+    #[test]
+    fn a_surplus_at_a_shut_tip_raises_its_pressure() {
+        let floor = 28e6;
+        let net = chain_of_three();
         let w = vec![[5e-4, 1e-4], [1e-4, 1.67e-5]];
         let w_old = vec![[5e-4, 1e-4], [1.63e-5, 1.637e-5]];
         let p = vec![45e6, 44.7e6, floor];
@@ -2085,16 +2112,7 @@ mod tests {
         }
         let leaked = vec![0.0; 2];
         let sources = [(0u32, 1e-3)];
-        let flow = LubricationStep {
-            network: &net,
-            viscosity: 0.003,
-            dt: 0.1625,
-            width: &w,
-            width_old: &w_old,
-            leaked: &leaked,
-            node_leaked: &[],
-            sources: &sources,
-        };
+        let flow = shut_in_step(&net, &w, &w_old, &leaked, &sources, 0.1625);
         let r = flow.residual(&p);
         assert!(r[2] < 0.0, "the tip must receive a surplus: r = {:e}", r[2]);
         let is_source = [true, false, false];
@@ -2112,18 +2130,7 @@ mod tests {
     #[test]
     fn a_surplus_at_a_lag_node_whose_diagonal_is_negative_raises_its_pressure() {
         let floor = 28e6;
-        let mut net = FlowNetwork::default();
-        for i in 0..3u32 {
-            net.vertices.push(i);
-            net.node_of_vertex.insert(i, i);
-        }
-        for i in 0..2u32 {
-            net.elements.push(FlowElement {
-                interface: i,
-                nodes: [i, i + 1],
-                length: 0.78,
-            });
-        }
+        let net = chain_of_three();
         let w = vec![[3e-4, 3e-5], [2e-5, 2e-5]];
         let w_old = w.clone();
         let p = vec![floor + 2.6e6, floor, floor];
@@ -2136,16 +2143,7 @@ mod tests {
         c[(3, 2)] = 4e-12;
         let leaked = vec![0.0; 2];
         let sources = [(0u32, 1e-3)];
-        let flow = LubricationStep {
-            network: &net,
-            viscosity: 0.003,
-            dt: 1e-3,
-            width: &w,
-            width_old: &w_old,
-            leaked: &leaked,
-            node_leaked: &[],
-            sources: &sources,
-        };
+        let flow = shut_in_step(&net, &w, &w_old, &leaked, &sources, 1e-3);
         let r = flow.residual(&p);
         assert!(
             r[1] < 0.0,
