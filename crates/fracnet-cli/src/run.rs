@@ -273,7 +273,7 @@ pub fn run(
         None => fracnet::scenario::DEFAULT_SCENARIO.to_string(),
         Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
     };
-    in_pool(|| execute(&s, &text, out, quiet, start, every, None))
+    in_pool(|| execute(&s, &text, out, Progress::console(quiet), start, every, None))
 }
 
 /// `fracnet resume DIR`: continues the run in DIR from its checkpoint.
@@ -328,22 +328,56 @@ pub fn resume(dir: &Path, quiet: bool, checkpoint_every: Option<&str>) -> ExitCo
         );
     }
     set_threads(s.threads);
-    in_pool(|| execute(&s, &text, dir, quiet, start, every, Some(c)))
+    in_pool(|| {
+        execute(
+            &s,
+            &text,
+            dir,
+            Progress::console(quiet),
+            start,
+            every,
+            Some(c),
+        )
+    })
+}
+
+/// How a run shows its progress.
+#[derive(Clone, Copy)]
+pub enum Progress<'a> {
+    /// A bar (or a line every 5 s when stderr is not a terminal), the steps' cuts.
+    Console,
+    /// Errors only.
+    Quiet,
+    /// Errors only; the simulated time reached is handed to the function after every
+    /// step (a study's report of its running cases).
+    Report(&'a (dyn Fn(f64) + Sync)),
+}
+
+impl Progress<'_> {
+    /// `Quiet` when `quiet`, else `Console`.
+    pub fn console(quiet: bool) -> Self {
+        if quiet {
+            Progress::Quiet
+        } else {
+            Progress::Console
+        }
+    }
 }
 
 /// Runs scenario `s` (its file's text `text`) into `out`, every output written as the run
 /// goes, a checkpoint every `checkpoint_every` of simulated time (0: none) and at the
-/// end; from `resume` when given. `quiet` prints only errors. The exit status: 0
-/// completed, 1 stopped on an error (outputs kept), 2 refused, 130 interrupted.
+/// end; from `resume` when given. The exit status: 0 completed, 1 stopped on an error
+/// (outputs kept), 2 refused, 130 interrupted.
 pub fn execute(
     s: &Scenario,
     text: &str,
     out: &Path,
-    quiet: bool,
+    progress: Progress<'_>,
     start: Instant,
     checkpoint_every: f64,
     resume: Option<fracnet::checkpoint::Checkpoint>,
 ) -> ExitCode {
+    let quiet = !matches!(progress, Progress::Console);
     let plain = quiet || !std::io::stderr().is_terminal();
     let say = |msg: &str| {
         if !quiet {
@@ -484,6 +518,9 @@ pub fn execute(
                     }
                 }
                 records.push(rec);
+                if let Progress::Report(f) = progress {
+                    f(r.sim.time);
+                }
                 // Frames at every output interval; the tables and summary with them, and
                 // also every TABLES_EVERY_S of wall time between frames (long steps), so a
                 // run that is killed leaves its record up to the last minute.

@@ -5,9 +5,27 @@ use crate::run;
 use fracnet::study::{CaseResult, Study};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
-use std::time::Instant;
+use std::time::{Duration, Instant};
+
+/// Wall time between two lines of a study's progress that give its running cases'
+/// simulated times, s.
+const RUNNING_EVERY_S: f64 = 60.0;
+
+/// The progress line of a study with `done` of its `n` cases finished and `running`
+/// (name, simulated time reached, end time in s) under way.
+fn running_line(done: usize, n: usize, running: &[(&str, f64, f64)]) -> String {
+    let cases: Vec<String> = running
+        .iter()
+        .map(|(name, t, end)| format!("{name} at {t:.2} of {end:.2} s"))
+        .collect();
+    format!(
+        "[{done}/{n} done, {} running] {}",
+        running.len(),
+        cases.join("; ")
+    )
+}
 
 /// A pool of `threads` for the cases one worker of a study runs, one after another.
 /// Measured with two cases at a time on the 2-core workplace machine, every time series
@@ -98,6 +116,9 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
     let running = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<CaseResult>>> = Mutex::new(vec![None; n]);
+    // The simulated time each running case has reached.
+    let reached: Mutex<Vec<Option<f64>>> = Mutex::new(vec![None; n]);
+    let all_done = AtomicBool::new(false);
     if report_only {
         let mut r = results.lock().expect("results lock");
         for (i, case) in st.cases.iter().enumerate() {
@@ -115,52 +136,90 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
     // (`case_pool`): in one shared pool a case's thread, waiting on its share of a sweep
     // or a solve, takes up the other case's pieces.
     std::thread::scope(|scope| {
-        for _ in 0..jobs {
-            scope.spawn(|| {
-                let pool = (jobs > 1).then(|| case_pool(cores)).flatten();
-                loop {
-                    if run::interrupted() {
-                        break;
-                    }
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(case) = st.cases.get(i) else {
-                        break;
-                    };
-                    let now = running.fetch_add(1, Ordering::SeqCst) + 1;
-                    eprintln!(
-                        "[{}/{n} done, {now} running] {}: started",
-                        done.load(Ordering::SeqCst),
-                        case.name
-                    );
-                    let dir = out.join(&case.slug);
-                    let t = Instant::now();
-                    let every = case.scenario.output_interval;
-                    let exec =
-                        || run::execute(&case.scenario, &case.text, &dir, true, t, every, None);
-                    // Several cases at a time: each in its worker's own pool; one at a
-                    // time: on a thread of the shared pool (`run::in_pool`).
-                    let code = match &pool {
-                        Some(pool) => pool.install(exec),
-                        None if pooled => run::in_pool(exec),
-                        None => exec(),
-                    };
-                    let wall = t.elapsed().as_secs_f64();
-                    let res = case_result(case, &dir, wall, Some(code));
-                    let left = running.fetch_sub(1, Ordering::SeqCst) - 1;
-                    let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
-                    eprintln!(
-                        "[{finished}/{n} done, {left} running] {}: {} in {wall:.1} s{}",
-                        case.name,
-                        res.status,
-                        res.reason
-                            .as_deref()
-                            .map(|r| format!(" ({r})"))
-                            .unwrap_or_default()
-                    );
-                    results.lock().expect("results lock")[i] = Some(res);
+        // Every RUNNING_EVERY_S, how far the running cases have got.
+        scope.spawn(|| {
+            let mut last = Instant::now();
+            while !all_done.load(Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(200));
+                if last.elapsed().as_secs_f64() < RUNNING_EVERY_S {
+                    continue;
                 }
-            });
+                last = Instant::now();
+                let times = reached.lock().expect("progress lock").clone();
+                let running: Vec<(&str, f64, f64)> = times
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, t)| {
+                        let case = &st.cases[i];
+                        t.map(|t| (case.name.as_str(), t, case.scenario.end_time))
+                    })
+                    .collect();
+                if !running.is_empty() {
+                    eprintln!("{}", running_line(done.load(Ordering::SeqCst), n, &running));
+                }
+            }
+        });
+        let workers: Vec<_> = (0..jobs)
+            .map(|_| {
+                scope.spawn(|| {
+                    let pool = (jobs > 1).then(|| case_pool(cores)).flatten();
+                    loop {
+                        if run::interrupted() {
+                            break;
+                        }
+                        let i = next.fetch_add(1, Ordering::SeqCst);
+                        let Some(case) = st.cases.get(i) else {
+                            break;
+                        };
+                        let now = running.fetch_add(1, Ordering::SeqCst) + 1;
+                        eprintln!(
+                            "[{}/{n} done, {now} running] {}: started",
+                            done.load(Ordering::SeqCst),
+                            case.name
+                        );
+                        let dir = out.join(&case.slug);
+                        let t = Instant::now();
+                        let every = case.scenario.output_interval;
+                        reached.lock().expect("progress lock")[i] = Some(0.0);
+                        let report =
+                            |time: f64| reached.lock().expect("progress lock")[i] = Some(time);
+                        let exec = || {
+                            let progress = run::Progress::Report(&report);
+                            run::execute(&case.scenario, &case.text, &dir, progress, t, every, None)
+                        };
+                        // Several cases at a time: each in its worker's own pool; one at a
+                        // time: on a thread of the shared pool (`run::in_pool`).
+                        let code = match &pool {
+                            Some(pool) => pool.install(exec),
+                            None if pooled => run::in_pool(exec),
+                            None => exec(),
+                        };
+                        let wall = t.elapsed().as_secs_f64();
+                        reached.lock().expect("progress lock")[i] = None;
+                        let res = case_result(case, &dir, wall, Some(code));
+                        let left = running.fetch_sub(1, Ordering::SeqCst) - 1;
+                        let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
+                        eprintln!(
+                            "[{finished}/{n} done, {left} running] {}: {} in {wall:.1} s{}",
+                            case.name,
+                            res.status,
+                            res.reason
+                                .as_deref()
+                                .map(|r| format!(" ({r})"))
+                                .unwrap_or_default()
+                        );
+                        results.lock().expect("results lock")[i] = Some(res);
+                    }
+                })
+            })
+            .collect();
+        for w in workers {
+            // A worker that panicked has left its case unrecorded ("not run" below).
+            if w.join().is_err() {
+                eprintln!("error: a case's run panicked; the cases it had left are not run");
+            }
         }
+        all_done.store(true, Ordering::SeqCst);
     });
     let results: Vec<CaseResult> = results
         .into_inner()
@@ -278,4 +337,26 @@ fn write_figures(st: &Study, results: &[CaseResult], out: &Path) -> Result<Vec<S
         images.push(name);
     }
     Ok(images)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_running_line_gives_each_cases_simulated_time() {
+        let line = running_line(
+            3,
+            9,
+            &[
+                ("0.85 sequential", 42.733, 60.0),
+                ("0.85 alternating", 47.07, 60.0),
+            ],
+        );
+        assert_eq!(
+            line,
+            "[3/9 done, 2 running] 0.85 sequential at 42.73 of 60.00 s; \
+             0.85 alternating at 47.07 of 60.00 s"
+        );
+    }
 }
