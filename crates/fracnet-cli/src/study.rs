@@ -113,11 +113,16 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
         out.display()
     );
     let next = AtomicUsize::new(0);
-    let running = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<CaseResult>>> = Mutex::new(vec![None; n]);
-    // The simulated time each running case has reached.
+    // The simulated time each running case has reached (`None`: not running).
     let reached: Mutex<Vec<Option<f64>>> = Mutex::new(vec![None; n]);
+    // Sets case i's entry; the number of cases running after it.
+    let set_reached = |i: usize, t: Option<f64>| {
+        let mut r = reached.lock().expect("progress lock");
+        r[i] = t;
+        r.iter().filter(|t| t.is_some()).count()
+    };
     let all_done = AtomicBool::new(false);
     if report_only {
         let mut r = results.lock().expect("results lock");
@@ -171,7 +176,7 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                         let Some(case) = st.cases.get(i) else {
                             break;
                         };
-                        let now = running.fetch_add(1, Ordering::SeqCst) + 1;
+                        let now = set_reached(i, Some(0.0));
                         eprintln!(
                             "[{}/{n} done, {now} running] {}: started",
                             done.load(Ordering::SeqCst),
@@ -180,9 +185,9 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                         let dir = out.join(&case.slug);
                         let t = Instant::now();
                         let every = case.scenario.output_interval;
-                        reached.lock().expect("progress lock")[i] = Some(0.0);
-                        let report =
-                            |time: f64| reached.lock().expect("progress lock")[i] = Some(time);
+                        let report = |time: f64| {
+                            set_reached(i, Some(time));
+                        };
                         let exec = || {
                             let progress = run::Progress::Report(&report);
                             run::execute(&case.scenario, &case.text, &dir, progress, t, every, None)
@@ -195,9 +200,8 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                             None => exec(),
                         };
                         let wall = t.elapsed().as_secs_f64();
-                        reached.lock().expect("progress lock")[i] = None;
+                        let left = set_reached(i, None);
                         let res = case_result(case, &dir, wall, Some(code));
-                        let left = running.fetch_sub(1, Ordering::SeqCst) - 1;
                         let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
                         eprintln!(
                             "[{finished}/{n} done, {left} running] {}: {} in {wall:.1} s{}",
