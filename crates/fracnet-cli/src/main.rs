@@ -153,6 +153,7 @@ enum Command {
     /// Examples:
     ///   fracnet study scenarios/studies/nf_stress_angle.toml --out results/nf52
     ///   fracnet study scenarios/studies/nf_stress_angle.toml --smoke --jobs 2
+    ///   fracnet study scenarios/studies/staging.toml --out results/staging --resume
     #[command(verbatim_doc_comment)]
     Study {
         /// Study file (TOML).
@@ -168,8 +169,15 @@ enum Command {
         jobs: usize,
         /// Run nothing: rebuild the report from the case folders already in DIR (after
         /// editing the claims or metrics, say).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "resume")]
         report_only: bool,
+        /// Go on with a study an earlier invocation left unfinished in DIR: cases that
+        /// were interrupted or killed continue from their checkpoints, cases never started
+        /// run, completed and stopped ones are kept; then the report of them all. Refused
+        /// (exit status 2, nothing run) when a case's folder holds another scenario than
+        /// the study now gives it.
+        #[arg(long)]
+        resume: bool,
     },
     /// Time whole solves of the Sneddon case with each solver (one run each), or with
     /// --coupled the coupled kgd_viscosity case (h = 0.5 m) and the Table 3 default.
@@ -224,7 +232,17 @@ fn main() -> ExitCode {
             smoke,
             jobs,
             report_only,
-        } => study::study(&study, &out, smoke, jobs, report_only),
+            resume,
+        } => {
+            let mode = if report_only {
+                study::Mode::ReportOnly
+            } else if resume {
+                study::Mode::Resume
+            } else {
+                study::Mode::Run
+            };
+            study::study(&study, &out, smoke, jobs, mode)
+        }
         Command::Bench {
             coupled: true,
             budget_seconds,

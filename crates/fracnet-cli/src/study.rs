@@ -1,5 +1,6 @@
-//! `fracnet study STUDY [--out DIR] [--smoke] [--jobs N]`: runs a study's variants in
-//! parallel, each into its own folder, and writes the comparison.
+//! `fracnet study STUDY [--out DIR] [--smoke] [--jobs N] [--resume | --report-only]`:
+//! runs a study's variants in parallel, each into its own folder, and writes the
+//! comparison.
 
 use crate::run;
 use fracnet::study::{CaseResult, Study};
@@ -81,9 +82,79 @@ fn case_result(
     }
 }
 
-/// `fracnet study`; with `report_only` the cases are not run: the report is rebuilt from
-/// the folders they left in `out`.
-pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: bool) -> ExitCode {
+/// What `fracnet study` does with the cases.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Runs every case from its start.
+    Run,
+    /// Continues the cases an earlier invocation left unfinished ([`plan`]).
+    Resume,
+    /// Runs nothing: the report is rebuilt from the case folders.
+    ReportOnly,
+}
+
+/// What `--resume` does with one case.
+enum Plan {
+    /// Runs it from its start: it has no folder, or its folder holds no checkpoint.
+    Fresh,
+    /// Continues it from its checkpoint: it was interrupted (Ctrl-C, SIGTERM) or killed.
+    Continue(Box<fracnet::checkpoint::Checkpoint>),
+    /// Leaves it as it is and reports it from its folder: it completed, or stopped on an
+    /// error (continued, it would stop again where it stopped; `fracnet resume` of its
+    /// folder tries).
+    Keep,
+}
+
+/// The plan of `--resume` for `case`, from the folder `dir` it left. An error when the
+/// folder was written for another scenario than the study now gives the case (the study
+/// file or its base was edited since), or its checkpoint cannot be used.
+fn plan(case: &fracnet::study::Case, dir: &Path) -> Result<Plan, String> {
+    let Some(summary) = read_summary(dir) else {
+        return Ok(Plan::Fresh);
+    };
+    let scenario = dir.join("scenario.toml");
+    if std::fs::read_to_string(&scenario).ok().as_deref() != Some(case.text.as_str()) {
+        return Err(format!(
+            "case \"{}\": {} is not the scenario the study now gives this case (the study \
+             file or its base changed since it ran); remove {} to run it afresh",
+            case.name,
+            scenario.display(),
+            dir.display()
+        ));
+    }
+    let status = summary["status"].as_str().unwrap_or("");
+    let reason = summary["stop_reason"].as_str().unwrap_or("");
+    let unfinished =
+        status == "running" || (status == "stopped" && reason.starts_with(INTERRUPTED));
+    if !unfinished {
+        return Ok(Plan::Keep);
+    }
+    let ckpt = fracnet::checkpoint::path_in(dir);
+    if !ckpt.exists() {
+        return Ok(Plan::Fresh);
+    }
+    fracnet::checkpoint::read(&ckpt, &case.text, &scenario.display().to_string())
+        .map(|c| Plan::Continue(Box::new(c)))
+        .map_err(|e| format!("case \"{}\": {e}", case.name))
+}
+
+/// How the stop reason of an interrupted run begins (`run::execute`).
+const INTERRUPTED: &str = "interrupted by the user";
+
+/// The wall time a case's summary gives (all of its run's parts), s.
+fn summary_wall(res: &CaseResult) -> Option<f64> {
+    res.summary.as_ref().and_then(|s| s["wall_time_s"].as_f64())
+}
+
+/// A case not run by this invocation, as its folder records it.
+fn recorded_result(case: &fracnet::study::Case, dir: &Path) -> CaseResult {
+    let mut res = case_result(case, dir, 0.0, None);
+    res.wall_time_s = summary_wall(&res).unwrap_or(0.0);
+    res
+}
+
+/// `fracnet study`, in `mode`.
+pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, mode: Mode) -> ExitCode {
     let start = Instant::now();
     run::handle_interrupts();
     let st = match Study::from_file(path, smoke) {
@@ -101,19 +172,69 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
         }
     };
     let n = st.cases.len();
+    // The cases to run, in order, and those continued from their checkpoints.
+    let mut plans: Vec<Plan> = Vec::new();
+    if mode == Mode::Resume {
+        let mut errors = Vec::new();
+        for case in &st.cases {
+            match plan(case, &out.join(&case.slug)) {
+                Ok(p) => plans.push(p),
+                Err(e) => errors.push(e),
+            }
+        }
+        if !errors.is_empty() {
+            for e in &errors {
+                eprintln!("error: {e}");
+            }
+            eprintln!(
+                "{} --resume refused: {} problem(s); no case was run",
+                path.display(),
+                errors.len()
+            );
+            return ExitCode::from(2);
+        }
+    }
+    let order: Vec<usize> = match mode {
+        Mode::Run => (0..n).collect(),
+        Mode::Resume => (0..n)
+            .filter(|&i| !matches!(plans[i], Plan::Keep))
+            .collect(),
+        Mode::ReportOnly => Vec::new(),
+    };
+    let continued = plans
+        .iter()
+        .filter(|p| matches!(p, Plan::Continue(_)))
+        .count();
+    // Case i's checkpoint to continue from, taken by the worker that runs it.
+    let mut checkpoints: Vec<Mutex<Option<fracnet::checkpoint::Checkpoint>>> =
+        (0..n).map(|_| Mutex::new(None)).collect();
+    for (i, p) in plans.into_iter().enumerate() {
+        if let Plan::Continue(c) = p {
+            checkpoints[i] = Mutex::new(Some(*c));
+        }
+    }
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
-    let jobs = if jobs == 0 { cores } else { jobs }.clamp(1, n);
+    let jobs = if jobs == 0 { cores } else { jobs }.clamp(1, order.len().max(1));
     // One case at a time runs in the shared pool of every core.
     run::set_threads(0);
     let pooled = jobs <= rayon::current_num_threads();
+    let resumed = if mode == Mode::Resume {
+        format!(
+            " ({} kept as they are, {continued} continued from their checkpoints, {} from their starts)",
+            n - order.len(),
+            order.len() - continued
+        )
+    } else {
+        String::new()
+    };
     eprintln!(
-        "study: {} — {n} cases{}, {jobs} at a time; outputs in {}",
+        "study: {} — {n} cases{}, {jobs} at a time{resumed}; outputs in {}",
         st.name,
         if smoke { " (smoke size)" } else { "" },
         out.display()
     );
     let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
+    let done = AtomicUsize::new(n - order.len());
     let results: Mutex<Vec<Option<CaseResult>>> = Mutex::new(vec![None; n]);
     // The simulated time each running case has reached (`None`: not running).
     let reached: Mutex<Vec<Option<f64>>> = Mutex::new(vec![None; n]);
@@ -124,18 +245,15 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
         r.iter().filter(|t| t.is_some()).count()
     };
     let all_done = AtomicBool::new(false);
-    if report_only {
+    // The cases not run are reported from their folders, with the wall times they took.
+    {
         let mut r = results.lock().expect("results lock");
         for (i, case) in st.cases.iter().enumerate() {
-            let mut res = case_result(case, &out.join(&case.slug), 0.0, None);
-            res.wall_time_s = res
-                .summary
-                .as_ref()
-                .and_then(|s| s["wall_time_s"].as_f64())
-                .unwrap_or(0.0);
-            r[i] = Some(res);
+            if order.contains(&i) {
+                continue;
+            }
+            r[i] = Some(recorded_result(case, &out.join(&case.slug)));
         }
-        next.store(n, Ordering::SeqCst);
     }
     // With several cases at a time each worker has a pool of its own, of every core
     // (`case_pool`): in one shared pool a case's thread, waiting on its share of a sweep
@@ -172,15 +290,21 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                         if run::interrupted() {
                             break;
                         }
-                        let i = next.fetch_add(1, Ordering::SeqCst);
-                        let Some(case) = st.cases.get(i) else {
+                        let Some(&i) = order.get(next.fetch_add(1, Ordering::SeqCst)) else {
                             break;
                         };
-                        let now = set_reached(i, Some(0.0));
+                        let case = &st.cases[i];
+                        let from = checkpoints[i].lock().expect("checkpoint lock").take();
+                        let t0 = from.as_ref().map(|c| c.run.sim.time);
+                        let now = set_reached(i, Some(t0.unwrap_or(0.0)));
                         eprintln!(
-                            "[{}/{n} done, {now} running] {}: started",
+                            "[{}/{n} done, {now} running] {}: {}",
                             done.load(Ordering::SeqCst),
-                            case.name
+                            case.name,
+                            match t0 {
+                                Some(t) => format!("continued from its checkpoint at {t:.2} s"),
+                                None => "started".into(),
+                            }
                         );
                         let dir = out.join(&case.slug);
                         let t = Instant::now();
@@ -190,7 +314,7 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                         };
                         let exec = || {
                             let progress = run::Progress::Report(&report);
-                            run::execute(&case.scenario, &case.text, &dir, progress, t, every, None)
+                            run::execute(&case.scenario, &case.text, &dir, progress, t, every, from)
                         };
                         // Several cases at a time: each in its worker's own pool; one at a
                         // time: on a thread of the shared pool (`run::in_pool`).
@@ -201,7 +325,11 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
                         };
                         let wall = t.elapsed().as_secs_f64();
                         let left = set_reached(i, None);
-                        let res = case_result(case, &dir, wall, Some(code));
+                        let mut res = case_result(case, &dir, wall, Some(code));
+                        if t0.is_some() {
+                            // Every part of the case's run, as its summary counts it.
+                            res.wall_time_s = summary_wall(&res).unwrap_or(wall);
+                        }
                         let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
                         eprintln!(
                             "[{finished}/{n} done, {left} running] {}: {} in {wall:.1} s{}",
@@ -249,13 +377,21 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, report_only: boo
             return ExitCode::from(1);
         }
     };
-    let md =
-        fracnet::study::report_markdown(&st, &results, &images, (!report_only).then_some(wall));
+    let timing = match mode {
+        Mode::Run => fracnet::study::Timing::Ran(wall),
+        Mode::Resume => fracnet::study::Timing::Resumed {
+            wall_s: wall,
+            continued,
+        },
+        Mode::ReportOnly => fracnet::study::Timing::Rebuilt,
+    };
+    let md = fracnet::study::report_markdown(&st, &results, &images, timing);
     let json = serde_json::json!({
         "study": st.name,
         "study_file": st.file,
         "smoke": smoke,
-        "wall_time_s": (!report_only).then_some(wall),
+        "wall_time_s": (mode != Mode::ReportOnly).then_some(wall),
+        "resumed": mode == Mode::Resume,
         "case_wall_time_sum_s": results.iter().map(|r| r.wall_time_s).sum::<f64>(),
         "cases": results.iter().map(|r| serde_json::json!({
             "name": r.name, "folder": r.slug, "status": r.status, "stop_reason": r.reason,

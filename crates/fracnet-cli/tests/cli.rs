@@ -694,6 +694,134 @@ increasing = ["thin", "thick"]
     assert!(!dir.join("bad").exists(), "nothing may run");
 }
 
+/// The smoke case pumped for 3 s on a finer mesh: about 5 s of wall time, 28 steps, a
+/// checkpoint every 0.25 s (its output interval).
+fn long_smoke() -> String {
+    let smoke = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/smoke.toml"),
+    )
+    .unwrap();
+    let text = smoke
+        .replace("duration = \"0.5 s\"", "duration = \"3 s\"")
+        .replace(
+            "radius = 10, element_size = 0.5",
+            "radius = 10, element_size = 0.25",
+        );
+    assert!(text.contains("\"3 s\"") && text.contains("element_size = 0.25"));
+    text
+}
+
+/// The time series of run folders `a` and `b` are the same, row for row (none missing,
+/// none twice), to 1e-12 relative: a resumed run repeats the operations of the run it
+/// continues, so only the last digits of the text may differ.
+fn assert_same_rows(a: &Path, b: &Path) {
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-300);
+    let rows = |d: &Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(d.join("timeseries.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+            .collect()
+    };
+    let (a, b) = (rows(a), rows(b));
+    assert!(a.len() > 10);
+    assert_eq!(a.len(), b.len(), "rows missing or repeated");
+    for (ra, rb) in a.iter().zip(&b) {
+        assert!(
+            ra.iter().zip(rb).all(|(x, y)| close(*x, *y)),
+            "{ra:?}\n{rb:?}"
+        );
+    }
+}
+
+/// `fracnet study --resume`: a study killed (SIGKILL) while its second case runs, after
+/// that case's first checkpoint, goes on. The completed case is kept (its summary the same
+/// to the byte), the killed one continues from its checkpoint to the time series of an
+/// uninterrupted run of its scenario, and the report gives both completed. Once the study
+/// file gives a case another scenario than its folder holds, `--resume` is refused with
+/// exit status 2 and runs nothing.
+#[test]
+fn a_killed_study_resumes_its_unfinished_case_and_keeps_the_finished_one() {
+    let dir = scratch("study-resume");
+    let text = long_smoke();
+    std::fs::write(dir.join("base.toml"), &text).unwrap();
+    let study = r#"
+[study]
+name = "resume"
+base = "base.toml"
+metrics = ["total_fracture_length_m"]
+
+[[variants]]
+name = "short"
+set = { "schedule.0.duration" = "0.5 s" }
+
+[[variants]]
+name = "long"
+"#;
+    std::fs::write(dir.join("study.toml"), study).unwrap();
+    let out = dir.join("out");
+    let study_cmd = |extra: &[&str]| {
+        let mut c = fracnet();
+        c.args(["study", "--jobs", "1"])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .arg(dir.join("study.toml"));
+        c
+    };
+    let mut child = study_cmd(&[])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let ckpt = out.join("long/checkpoint/state.cbor");
+    while !ckpt.exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the study ended before the long case's first checkpoint"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let summary = |case: &str| std::fs::read(out.join(case).join("summary.json")).unwrap();
+    let short = summary("short");
+    let status = |bytes: &[u8]| {
+        serde_json::from_slice::<serde_json::Value>(bytes).unwrap()["status"].clone()
+    };
+    assert_eq!(status(&short), "completed");
+    assert_ne!(status(&summary("long")), "completed", "killed too late");
+    let done = study_cmd(&["--resume"]).output().unwrap();
+    assert_ok(&done);
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert!(
+        err.contains("1 kept as they are, 1 continued from their checkpoints")
+            && err.contains("long: continued from its checkpoint at"),
+        "{err}"
+    );
+    assert_eq!(summary("short"), short, "the finished case was touched");
+    assert_eq!(status(&summary("long")), "completed");
+    let whole = dir.join("whole");
+    std::fs::write(dir.join("long.toml"), &text).unwrap();
+    assert_ok(&run_quiet(&whole, &dir.join("long.toml")));
+    assert_same_rows(&whole, &out.join("long"));
+    let md = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(
+        md.contains("| short | completed |") && md.contains("| long | completed |"),
+        "{md}"
+    );
+    // The study file edited: the short case's folder no longer holds its scenario.
+    std::fs::write(dir.join("study.toml"), study.replace("0.5 s", "0.75 s")).unwrap();
+    let refused = study_cmd(&["--resume"]).output().unwrap();
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("case \"short\"") && err.contains("no case was run"),
+        "{err}"
+    );
+    assert_eq!(summary("short"), short, "nothing may run");
+}
+
 /// Checkpoint and resume: a run killed with SIGKILL after its first checkpoint, then
 /// `fracnet resume`d, ends with the same time series (every row once) and the same summary
 /// as the run that was never interrupted, to 1e-12 relative (wall and stage times aside:
@@ -702,18 +830,7 @@ increasing = ["thin", "thick"]
 #[test]
 fn a_killed_run_resumes_to_the_uninterrupted_result() {
     let dir = scratch("resume");
-    let smoke = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/smoke.toml"),
-    )
-    .unwrap();
-    // 3 s of pumping on a finer mesh: about 5 s of wall time, 28 steps.
-    let text = smoke
-        .replace("duration = \"0.5 s\"", "duration = \"3 s\"")
-        .replace(
-            "radius = 10, element_size = 0.5",
-            "radius = 10, element_size = 0.25",
-        );
-    assert!(text.contains("\"3 s\"") && text.contains("element_size = 0.25"));
+    let text = long_smoke();
     let scenario = dir.join("long.toml");
     std::fs::write(&scenario, &text).unwrap();
     let whole = dir.join("whole");
@@ -752,24 +869,8 @@ fn a_killed_run_resumes_to_the_uninterrupted_result() {
         .output()
         .unwrap();
     assert_ok(&out);
+    assert_same_rows(&whole, &cut);
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-300);
-    let rows = |d: &Path| -> Vec<Vec<f64>> {
-        std::fs::read_to_string(d.join("timeseries.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
-            .collect()
-    };
-    let (a, b) = (rows(&whole), rows(&cut));
-    assert!(a.len() > 10);
-    assert_eq!(a.len(), b.len(), "rows missing or repeated");
-    for (ra, rb) in a.iter().zip(&b) {
-        assert!(
-            ra.iter().zip(rb).all(|(x, y)| close(*x, *y)),
-            "{ra:?}\n{rb:?}"
-        );
-    }
     let summary = |d: &Path| -> serde_json::Value {
         let mut s: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap())

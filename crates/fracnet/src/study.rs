@@ -712,14 +712,25 @@ fn fmt_value(v: f64) -> String {
     }
 }
 
+/// How the cases of a study's report came to be, for the line that times them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Timing {
+    /// Run by this invocation, in this wall time, s.
+    Ran(f64),
+    /// `--resume`: this invocation's wall time, s, and how many cases it continued from
+    /// their checkpoints (the cases' own wall times count every part of their runs).
+    Resumed { wall_s: f64, continued: usize },
+    /// Rebuilt from the case folders, nothing run.
+    Rebuilt,
+}
+
 /// The study's report in markdown: the cases with their status and metrics, the claims
 /// with their verdicts, the charts and maps side by side (file names in the study folder).
-/// `wall_time_s`: the study's wall time, `None` for a report rebuilt from case folders.
 pub fn report_markdown(
     study: &Study,
     results: &[CaseResult],
     images: &[String],
-    wall_time_s: Option<f64>,
+    timing: Timing,
 ) -> String {
     use std::fmt::Write;
     let mut md = String::new();
@@ -728,9 +739,16 @@ pub fn report_markdown(
         let _ = writeln!(md, "{d}\n");
     }
     let sum: f64 = results.iter().map(|r| r.wall_time_s).sum();
-    let timing = match wall_time_s {
-        Some(w) => format!("{w:.1} s of wall time ({sum:.1} s summed over the cases)"),
-        None => format!("{sum:.1} s summed over the cases (report rebuilt from their folders)"),
+    let timing = match timing {
+        Timing::Ran(w) => format!("{w:.1} s of wall time ({sum:.1} s summed over the cases)"),
+        Timing::Resumed { wall_s, continued } => format!(
+            "{sum:.1} s summed over the cases from their starts (the resumption that wrote \
+             this report took {wall_s:.1} s of wall time and continued {continued} case(s) \
+             from their checkpoints)"
+        ),
+        Timing::Rebuilt => {
+            format!("{sum:.1} s summed over the cases (report rebuilt from their folders)")
+        }
     };
     let _ = writeln!(
         md,
