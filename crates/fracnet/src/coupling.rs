@@ -99,6 +99,18 @@ fn where_worst(worst: &Option<([f64; 2], f64)>) -> String {
     }
 }
 
+/// The clause of a stop's message naming an interface whose friction regime the step
+/// could not settle.
+fn where_undecided(at: &Option<[f64; 2]>) -> String {
+    match at {
+        Some([x, y]) => format!(
+            "; the spring of a closed interface at ({x:.2}, {y:.2}) m converged held sticking \
+             and held sliding, and disagreed with its friction law both times"
+        ),
+        None => String::new(),
+    }
+}
+
 /// Why a coupled step failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CouplingError {
@@ -115,10 +127,17 @@ pub enum CouplingError {
         /// (x, y), m, and its pressure, Pa.
         worst: Option<([f64; 2], f64)>,
     },
-    #[error("the time step fell below {min_dt:.3e} s without converging: {last}")]
+    #[error(
+        "the time step fell below {min_dt:.3e} s without converging: {last}{}",
+        where_undecided(undecided)
+    )]
     StepTooSmall {
         min_dt: f64,
         last: Box<CouplingError>,
+        /// Where (x, y), m, the last spring of the step sits that converged held
+        /// sticking and held sliding and disagreed with its own friction law both times
+        /// (`undecided` of the coupled state), if any.
+        undecided: Option<[f64; 2]>,
     },
 }
 
@@ -366,6 +385,9 @@ pub struct Simulation {
     /// The last attempt saw a spring slide in the rounded corner of its friction law
     /// within the contact band (`hold_cycling_friction`).
     corner_seen: bool,
+    /// The last spring of this step that converged held in each friction regime and
+    /// disagreed with its own law both times (`iterate`): named in the stop's message.
+    undecided: Option<usize>,
     /// At the last Newton iterate a broken spring not held went open <-> in contact
     /// (set by `hold_cycling_friction`).
     flipped_now: bool,
@@ -409,6 +431,7 @@ impl Simulation {
             retry: Retry::None,
             contact_cycled: false,
             corner_seen: false,
+            undecided: None,
             flipped_now: false,
             flip_seen: false,
             start_sticking: std::collections::BTreeSet::new(),
@@ -1115,6 +1138,7 @@ impl Simulation {
                     } else {
                         self.state.held_friction.remove(&s);
                         released.insert(s);
+                        self.undecided = Some(s);
                     }
                 }
                 accepted = None;
@@ -1332,6 +1356,7 @@ impl Simulation {
         let start_state = self.state.clone();
         self.retry = Retry::None;
         self.flip_seen = false;
+        self.undecided = None;
         self.start_sticking = (0..self.model.springs.len())
             .filter(|&s| self.state.springs[s].broken)
             .filter(|&s| {
@@ -1405,6 +1430,7 @@ impl Simulation {
                         return Err(CouplingError::StepTooSmall {
                             min_dt: self.settings.min_dt,
                             last: Box::new(e),
+                            undecided: self.undecided.map(|s| self.model.spring_position(s)),
                         });
                     }
                     dt *= 0.5;

@@ -1397,6 +1397,25 @@ mod tests {
 
     /// A triangle with two failed sides keeps its third bond however overstressed it is;
     /// the same overstress on an interface of a triangle with fewer free sides breaks.
+    /// A spring sits at the vertex its two nodes share: interface k's springs 2k and
+    /// 2k + 1 at the edge's vertices P and Q, for every interface of a small mesh.
+    #[test]
+    fn a_spring_sits_at_its_interfaces_vertex() {
+        let model = test_model(6.0, 6.0, 3, 10e6, 10e6);
+        assert!(!model.mesh.interfaces.is_empty());
+        for (k, itf) in model.mesh.interfaces.iter().enumerate() {
+            for (end, &v) in itf.vertices.iter().enumerate() {
+                let s = 2 * k + end;
+                assert_eq!(model.springs[s].interface as usize, k);
+                assert_eq!(
+                    model.spring_position(s),
+                    model.mesh.vertices[v as usize],
+                    "spring {s}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn no_element_is_cut_loose() {
         let model = test_model(6.0, 6.0, 3, 10e6, 10e6);

@@ -153,6 +153,13 @@ pub struct Zone {
 pub const NO_SPRING: u32 = u32::MAX;
 
 impl MechModel {
+    /// Where spring `s` sits, m: the vertex at its end of its interface, which both of
+    /// its nodes (node 3t + i is corner i of triangle t) share.
+    pub fn spring_position(&self, s: usize) -> [f64; 2] {
+        let n = self.springs[s].nodes[0] as usize;
+        self.mesh.vertices[self.mesh.triangles[n / 3][n % 3] as usize]
+    }
+
     /// Builds the model of `mesh` with `rock`, an initial stress (tension positive) and
     /// the numerical settings.
     pub fn new(
