@@ -711,6 +711,22 @@ fn long_smoke() -> String {
     text
 }
 
+/// Kills `child` (SIGKILL) as soon as run folder `run` holds a checkpoint; fails if the
+/// process ends before.
+fn kill_at_checkpoint(mut child: std::process::Child, run: &Path) {
+    let ckpt = run.join("checkpoint/state.cbor");
+    while !ckpt.exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "{} ended before its first checkpoint",
+            run.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
 /// The time series of run folders `a` and `b` are the same, row for row (none missing,
 /// none twice), to 1e-12 relative: a resumed run repeats the operations of the run it
 /// continues, so only the last digits of the text may differ.
@@ -770,20 +786,11 @@ name = "long"
             .arg(dir.join("study.toml"));
         c
     };
-    let mut child = study_cmd(&[])
+    let child = study_cmd(&[])
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let ckpt = out.join("long/checkpoint/state.cbor");
-    while !ckpt.exists() {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the study ended before the long case's first checkpoint"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
+    kill_at_checkpoint(child, &out.join("long"));
     let summary = |case: &str| std::fs::read(out.join(case).join("summary.json")).unwrap();
     let short = summary("short");
     let status = |bytes: &[u8]| {
@@ -843,17 +850,7 @@ fn a_killed_run_resumes_to_the_uninterrupted_result() {
         c
     };
     assert_ok(&args(&whole).output().unwrap());
-    let mut child = args(&cut).spawn().unwrap();
-    let ckpt = cut.join("checkpoint/state.cbor");
-    while !ckpt.exists() {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the run ended before its first checkpoint"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
+    kill_at_checkpoint(args(&cut).spawn().unwrap(), &cut);
     let status = std::fs::read_to_string(cut.join("summary.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
