@@ -172,13 +172,18 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, mode: Mode) -> E
         }
     };
     let n = st.cases.len();
-    // The cases to run, in order, and those continued from their checkpoints.
-    let mut plans: Vec<Plan> = Vec::new();
+    // With `--resume`: the cases kept as their folders left them, and the checkpoint each
+    // continued case starts from (taken by the worker that runs it).
+    let mut kept = vec![false; n];
+    let mut checkpoints: Vec<Mutex<Option<fracnet::checkpoint::Checkpoint>>> =
+        (0..n).map(|_| Mutex::new(None)).collect();
     if mode == Mode::Resume {
         let mut errors = Vec::new();
-        for case in &st.cases {
+        for (i, case) in st.cases.iter().enumerate() {
             match plan(case, &out.join(&case.slug)) {
-                Ok(p) => plans.push(p),
+                Ok(Plan::Fresh) => {}
+                Ok(Plan::Continue(c)) => checkpoints[i] = Mutex::new(Some(*c)),
+                Ok(Plan::Keep) => kept[i] = true,
                 Err(e) => errors.push(e),
             }
         }
@@ -194,25 +199,15 @@ pub fn study(path: &Path, out: &Path, smoke: bool, jobs: usize, mode: Mode) -> E
             return ExitCode::from(2);
         }
     }
+    // The cases to run, in order.
     let order: Vec<usize> = match mode {
-        Mode::Run => (0..n).collect(),
-        Mode::Resume => (0..n)
-            .filter(|&i| !matches!(plans[i], Plan::Keep))
-            .collect(),
+        Mode::Run | Mode::Resume => (0..n).filter(|&i| !kept[i]).collect(),
         Mode::ReportOnly => Vec::new(),
     };
-    let continued = plans
+    let continued = checkpoints
         .iter()
-        .filter(|p| matches!(p, Plan::Continue(_)))
+        .filter(|c| c.lock().expect("checkpoint lock").is_some())
         .count();
-    // Case i's checkpoint to continue from, taken by the worker that runs it.
-    let mut checkpoints: Vec<Mutex<Option<fracnet::checkpoint::Checkpoint>>> =
-        (0..n).map(|_| Mutex::new(None)).collect();
-    for (i, p) in plans.into_iter().enumerate() {
-        if let Plan::Continue(c) = p {
-            checkpoints[i] = Mutex::new(Some(*c));
-        }
-    }
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     let jobs = if jobs == 0 { cores } else { jobs }.clamp(1, order.len().max(1));
     // One case at a time runs in the shared pool of every core.
