@@ -802,6 +802,7 @@ impl Outputs {
                 "open_retries": r.counters.open_retries,
                 "corner_retries": r.counters.corner_retries,
                 "relinearise_retries": r.counters.relinearise_retries,
+                "lagged_friction_limits": r.counters.lagged_limits,
                 "factorizations": r.sim.solver.factorizations(),
                 "linear_solves": r.sim.solver.implicit().map_or(0, |s| s.total_solves),
                 "stage_seconds": stage_seconds,

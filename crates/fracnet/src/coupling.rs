@@ -36,8 +36,8 @@ use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
 use crate::mechanics::{
     apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, in_friction_corner,
-    natural_friction, shear_offset, spring_kinematics, Friction, Loads, MechError, MechModel,
-    MechState, Overstress, SolveReport, Solver,
+    lag_friction_limit, live_friction_limit, natural_friction, shear_offset, spring_kinematics,
+    Friction, Loads, MechError, MechModel, MechState, Overstress, SolveReport, Solver,
 };
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -231,6 +231,9 @@ pub struct StepReport {
     /// Attempts repeated at the same Δt taking the full Newton steps that flipped a
     /// spring between open and in contact (`RELINEARISE_FLIPS`).
     pub relinearise_retries: usize,
+    /// Springs whose friction limit the step lagged, having found no regime of their law
+    /// in equilibrium (`mechanics::lag_friction_limit`).
+    pub lagged_limits: usize,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -388,6 +391,11 @@ pub struct Simulation {
     /// The last spring of this step that converged held in each friction regime and
     /// disagreed with its own law both times (`iterate`): named in the stop's message.
     undecided: Option<usize>,
+    /// Springs whose friction limit this step lagged (`iterate`), with the limits: kept
+    /// through the step's repeated attempts.
+    step_lags: BTreeMap<usize, f64>,
+    /// Nodal displacements at the start of the step, m (the lagged limits' state).
+    start_u: Vec<f64>,
     /// At the last Newton iterate a broken spring not held went open <-> in contact
     /// (set by `hold_cycling_friction`).
     flipped_now: bool,
@@ -432,6 +440,8 @@ impl Simulation {
             contact_cycled: false,
             corner_seen: false,
             undecided: None,
+            step_lags: BTreeMap::new(),
+            start_u: Vec::new(),
             flipped_now: false,
             flip_seen: false,
             start_sticking: std::collections::BTreeSet::new(),
@@ -1136,9 +1146,18 @@ impl Simulation {
                     if reheld.insert(s) {
                         self.state.held_friction.insert(s, natural);
                     } else {
+                        // No regime of its law is in equilibrium: let go with its limit
+                        // lagged at the start of the step (`lag_friction_limit`).
                         self.state.held_friction.remove(&s);
                         released.insert(s);
                         self.undecided = Some(s);
+                        if !self.state.lagged_limit.contains_key(&s) {
+                            let (g, _) =
+                                spring_kinematics(&self.model, &self.state, &self.start_u, s);
+                            let limit = live_friction_limit(&self.model, s, g);
+                            lag_friction_limit(&mut self.state, s, limit);
+                            self.step_lags.insert(s, limit);
+                        }
                     }
                 }
                 accepted = None;
@@ -1357,6 +1376,8 @@ impl Simulation {
         self.retry = Retry::None;
         self.flip_seen = false;
         self.undecided = None;
+        self.step_lags.clear();
+        self.start_u.clone_from(&self.state.u);
         self.start_sticking = (0..self.model.springs.len())
             .filter(|&s| self.state.springs[s].broken)
             .filter(|&s| {
@@ -1381,6 +1402,7 @@ impl Simulation {
                     }
                     again.failures.clone_from(&self.state.failures);
                     self.state = again;
+                    self.keep_step_lags();
                     continue;
                 }
                 Ok(a) => {
@@ -1401,6 +1423,7 @@ impl Simulation {
                 }
                 Err(e) => {
                     self.state = start_state.clone();
+                    self.keep_step_lags();
                     let next = match self.retry {
                         // Once more at the same Δt, holding the cycling springs open.
                         Retry::None if self.contact_cycled => Retry::HoldOpen,
@@ -1437,6 +1460,7 @@ impl Simulation {
                     continue;
                 }
             };
+            report.lagged_limits = self.step_lags.len();
             report.total_iterations += attempt.iterations;
             report.mechanics_iterations += attempt.mechanics_iterations;
             report.iterations = attempt.iterations;
@@ -1457,6 +1481,14 @@ impl Simulation {
             self.accept(attempt, dt, &over, &mut report);
             self.times.failure += clock.elapsed().as_secs_f64();
             return Ok(report);
+        }
+    }
+
+    /// Applies this step's lagged friction limits to a state taken back to the step's
+    /// start.
+    fn keep_step_lags(&mut self) {
+        for (&s, &limit) in &self.step_lags {
+            lag_friction_limit(&mut self.state, s, limit);
         }
     }
 

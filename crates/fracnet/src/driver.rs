@@ -540,6 +540,9 @@ pub struct Counters {
     /// between open and in contact (`StepReport::relinearise_retries`).
     #[serde(default)]
     pub relinearise_retries: usize,
+    /// Springs whose friction limit was lagged (`StepReport::lagged_limits`).
+    #[serde(default)]
+    pub lagged_limits: usize,
 }
 
 /// A scenario being run.
@@ -946,6 +949,7 @@ impl ScenarioRun {
         self.counters.open_retries += rep.open_retries;
         self.counters.corner_retries += rep.corner_retries;
         self.counters.relinearise_retries += rep.relinearise_retries;
+        self.counters.lagged_limits += rep.lagged_limits;
         self.check_guards()?;
         let rec = self.record(&rep);
         for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {

@@ -305,6 +305,10 @@ pub struct MechState {
     /// origin of the faces' shear offset (see [`shear_offset`]).
     #[serde(default)]
     pub break_shear: std::collections::BTreeMap<usize, f64>,
+    /// Closed broken springs whose friction limit is lagged, N/m: the limit μ|F_n| of the
+    /// last committed state, used in place of the current one (see [`lag_friction_limit`]).
+    #[serde(default)]
+    pub lagged_limit: std::collections::BTreeMap<usize, f64>,
 }
 
 impl MechState {
@@ -335,6 +339,7 @@ impl MechState {
             failures: vec![None; model.mesh.interfaces.len()],
             held_friction: std::collections::BTreeMap::new(),
             break_shear: std::collections::BTreeMap::new(),
+            lagged_limit: std::collections::BTreeMap::new(),
         }
     }
 
@@ -599,14 +604,47 @@ pub fn in_friction_corner(model: &MechModel, state: &MechState, s: usize, g: f64
 
 /// Contact force, trial shear force and friction limit of a closed broken spring at
 /// normal elongation g < 0 (the shear elongation taken from `state`'s slip), N/m.
+/// A lagged spring's limit is its `MechState::lagged_limit`.
 fn friction(model: &MechModel, state: &MechState, s: usize, g: f64, sh: f64) -> (f64, f64, f64) {
     let sp = &model.springs[s];
     let fnc = contact_force(sp.kn, g, contact_band(model, sp));
-    let mu = model.strengths[sp.interface as usize]
+    let limit = match state.lagged_limit.get(&s) {
+        Some(&lagged) => lagged,
+        None => friction_coefficient(model, s) * (-fnc),
+    };
+    (fnc, sp.ks * (sh - state.springs[s].slip), limit)
+}
+
+/// μ = tan φ_r of spring `s`'s interface.
+fn friction_coefficient(model: &MechModel, s: usize) -> f64 {
+    model.strengths[model.springs[s].interface as usize]
         .residual_friction_angle_deg
         .to_radians()
-        .tan();
-    (fnc, sp.ks * (sh - state.springs[s].slip), mu * (-fnc))
+        .tan()
+}
+
+/// The friction limit μ|F_n(g)| of closed broken spring `s` at normal elongation g < 0 by
+/// its contact force alone (not lagged), N/m; 0 where it is open.
+pub fn live_friction_limit(model: &MechModel, s: usize, g: f64) -> f64 {
+    if g >= 0.0 {
+        return 0.0;
+    }
+    let sp = &model.springs[s];
+    friction_coefficient(model, s) * (-contact_force(sp.kn, g, contact_band(model, sp)))
+}
+
+/// Lags the friction limit of closed broken spring `s` at `limit` (N/m): until the limit is
+/// refreshed at a commit, the spring slides at `limit` whatever its normal force, and its
+/// tangent has no ∂L/∂g. This is for a spring with no admissible regime at the current
+/// step: when the normal compression falls with slip faster than the rest of the model
+/// unloads the spring (dL/dF_s > 1, the frictional instability), no force in its stick
+/// cone or on its limit is in equilibrium, and the step cannot be solved with the limit
+/// implicit in g at any Δt. With the limit fixed the spring's law is plain
+/// elastic-plastic, which always has a solution; the overstress the fall of F_n leaves is
+/// shed over the following steps ([`commit`] refreshes the lag while the spring slides,
+/// and ends it once the spring sticks or opens).
+pub fn lag_friction_limit(state: &mut MechState, s: usize, limit: f64) {
+    state.lagged_limit.insert(s, limit.max(0.0));
 }
 
 /// Width δ of the band over which a closing broken spring's contact stiffness rises from
@@ -829,10 +867,12 @@ pub fn spring_tangent(
     }
     let band = contact_band(model, sp);
     let kc = contact_stiffness(sp.kn, g, band);
-    let mu = model.strengths[sp.interface as usize]
-        .residual_friction_angle_deg
-        .to_radians()
-        .tan();
+    // A lagged limit does not follow g.
+    let mu = if state.lagged_limit.contains_key(&s) {
+        0.0
+    } else {
+        friction_coefficient(model, s)
+    };
     match state.held_friction.get(&s).copied() {
         // F_s = −μ F_n(g) sign: ∂F_s/∂g = −μ k_c sign.
         Some(Friction::Slip(sign)) => [[kc, 0.0], [-mu * kc * sign, 0.0]],
@@ -1315,6 +1355,19 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
             _ => {}
         }
     }
+    // Lagged limits: refreshed to the committed normal force while the spring slides,
+    // ended once it sticks or opens.
+    let lagged: Vec<usize> = state.lagged_limit.keys().copied().collect();
+    for s in lagged {
+        let (g, sh) = spring_kinematics(model, state, &state.u, s);
+        if state.springs[s].broken && spring_law(model, state, s, g, sh).2 == Regime::Slip {
+            state
+                .lagged_limit
+                .insert(s, live_friction_limit(model, s, g));
+        } else {
+            state.lagged_limit.remove(&s);
+        }
+    }
     let mut broke = Vec::new();
     for k in 0..model.mesh.interfaces.len() {
         let done = |s: usize| {
@@ -1485,6 +1538,53 @@ mod tests {
         let ks = model.springs[0].ks;
         let (_, _, limit) = friction(&model, &state, 0, g, sh);
         (model, state, (g, sh), ks, limit)
+    }
+
+    /// A lagged friction limit replaces μ|F_n(g)| in the spring's law, its regime and its
+    /// tangent (no ∂F_s/∂g); a commit refreshes it to the committed μ|F_n| while the spring
+    /// slides and ends it once the spring sticks.
+    #[test]
+    fn a_lagged_friction_limit_ignores_the_normal_force_until_the_spring_sticks() {
+        let (model, mut state, (g, sh), ks, limit) = precut_in_contact();
+        let s = 0;
+        assert_eq!(live_friction_limit(&model, s, g), limit);
+        assert_eq!(live_friction_limit(&model, s, 1e-9), 0.0);
+        // Trial force 0.7 L: sticking by the live limit, sliding past a lag of 0.5 L.
+        state.springs[s].slip = sh - 0.7 * limit / ks;
+        assert_eq!(
+            natural_friction(&model, &state, s, g, sh),
+            Some(Friction::Stick)
+        );
+        let live_tangent = spring_tangent(&model, &state, s, g, sh);
+        lag_friction_limit(&mut state, s, 0.5 * limit);
+        assert_eq!(
+            natural_friction(&model, &state, s, g, sh),
+            Some(Friction::Slip(1.0))
+        );
+        let deeper = 1.5 * g;
+        assert!(live_friction_limit(&model, s, deeper) > 1.4 * limit);
+        for gi in [g, deeper] {
+            let (_, fs, regime) = spring_law(&model, &state, s, gi, sh);
+            assert_eq!(regime, Regime::Slip);
+            assert_eq!(fs, 0.5 * limit, "at g = {gi:e}");
+        }
+        let lagged_tangent = spring_tangent(&model, &state, s, g, sh);
+        assert_eq!(live_tangent[1], [0.0, ks]);
+        assert_eq!(lagged_tangent[1], [0.0, 0.0]);
+        assert_eq!(lagged_tangent[0], live_tangent[0]);
+        // Committed sliding: the lag follows the committed normal force (the state's g).
+        let (gu, shu) = spring_kinematics(&model, &state, &state.u, s);
+        state.springs[s].slip = shu - 3.0 * limit / ks;
+        lag_friction_limit(&mut state, s, 0.5 * limit);
+        commit(&model, &mut state, 1.0);
+        assert_eq!(
+            state.lagged_limit.get(&s),
+            Some(&live_friction_limit(&model, s, gu))
+        );
+        // Committed sticking: the lag ends.
+        state.springs[s].slip = shu - 0.2 * limit / ks;
+        commit(&model, &mut state, 2.0);
+        assert!(state.lagged_limit.is_empty());
     }
 
     /// Committing a sliding spring leaves its force where it was: held at the friction
