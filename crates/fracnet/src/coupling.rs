@@ -234,6 +234,8 @@ pub struct StepReport {
     /// Springs whose friction limit the step lagged, having found no regime of their law
     /// in equilibrium (`mechanics::lag_friction_limit`).
     pub lagged_limits: usize,
+    /// Attempts repeated at the same Δt with such springs' limits lagged.
+    pub lag_retries: usize,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -391,11 +393,12 @@ pub struct Simulation {
     /// The last spring of this step that converged held in each friction regime and
     /// disagreed with its own law both times (`iterate`): named in the stop's message.
     undecided: Option<usize>,
-    /// Springs whose friction limit this step lagged (`iterate`), with the limits: kept
+    /// Every spring of this step that converged held in each friction regime and
+    /// disagreed with its own law both times (`iterate`).
+    undecided_springs: std::collections::BTreeSet<usize>,
+    /// Springs whose friction limit this step lags (`advance`), with the limits: kept
     /// through the step's repeated attempts.
     step_lags: BTreeMap<usize, f64>,
-    /// Nodal displacements at the start of the step, m (the lagged limits' state).
-    start_u: Vec<f64>,
     /// At the last Newton iterate a broken spring not held went open <-> in contact
     /// (set by `hold_cycling_friction`).
     flipped_now: bool,
@@ -440,8 +443,8 @@ impl Simulation {
             contact_cycled: false,
             corner_seen: false,
             undecided: None,
+            undecided_springs: std::collections::BTreeSet::new(),
             step_lags: BTreeMap::new(),
-            start_u: Vec::new(),
             flipped_now: false,
             flip_seen: false,
             start_sticking: std::collections::BTreeSet::new(),
@@ -1146,18 +1149,13 @@ impl Simulation {
                     if reheld.insert(s) {
                         self.state.held_friction.insert(s, natural);
                     } else {
-                        // No regime of its law is in equilibrium: let go with its limit
-                        // lagged at the start of the step (`lag_friction_limit`).
+                        // Neither regime of its law is in equilibrium: let go (should the
+                        // attempt fail, it is repeated with this spring's limit lagged,
+                        // `advance`).
                         self.state.held_friction.remove(&s);
                         released.insert(s);
                         self.undecided = Some(s);
-                        if !self.state.lagged_limit.contains_key(&s) {
-                            let (g, _) =
-                                spring_kinematics(&self.model, &self.state, &self.start_u, s);
-                            let limit = live_friction_limit(&self.model, s, g);
-                            lag_friction_limit(&mut self.state, s, limit);
-                            self.step_lags.insert(s, limit);
-                        }
+                        self.undecided_springs.insert(s);
                     }
                 }
                 accepted = None;
@@ -1377,7 +1375,7 @@ impl Simulation {
         self.flip_seen = false;
         self.undecided = None;
         self.step_lags.clear();
-        self.start_u.clone_from(&self.state.u);
+        self.undecided_springs.clear();
         self.start_sticking = (0..self.model.springs.len())
             .filter(|&s| self.state.springs[s].broken)
             .filter(|&s| {
@@ -1423,7 +1421,26 @@ impl Simulation {
                 }
                 Err(e) => {
                     self.state = start_state.clone();
+                    // Springs that had no regime in equilibrium: the attempt is repeated
+                    // at the same Δt with their friction limits lagged at the start of the
+                    // step (`lag_friction_limit`).
+                    let unlagged: Vec<usize> = self
+                        .undecided_springs
+                        .iter()
+                        .copied()
+                        .filter(|s| !self.step_lags.contains_key(s))
+                        .collect();
+                    for s in &unlagged {
+                        // The state is back at the start of the step.
+                        let (g, _) = spring_kinematics(&self.model, &self.state, &self.state.u, *s);
+                        self.step_lags
+                            .insert(*s, live_friction_limit(&self.model, *s, g));
+                    }
                     self.keep_step_lags();
+                    if !unlagged.is_empty() {
+                        report.lag_retries += 1;
+                        continue;
+                    }
                     let next = match self.retry {
                         // Once more at the same Δt, holding the cycling springs open.
                         Retry::None if self.contact_cycled => Retry::HoldOpen,

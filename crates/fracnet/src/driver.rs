@@ -543,6 +543,9 @@ pub struct Counters {
     /// Springs whose friction limit was lagged (`StepReport::lagged_limits`).
     #[serde(default)]
     pub lagged_limits: usize,
+    /// Failed attempts repeated with such limits lagged (`StepReport::lag_retries`).
+    #[serde(default)]
+    pub lag_retries: usize,
 }
 
 /// A scenario being run.
@@ -950,6 +953,7 @@ impl ScenarioRun {
         self.counters.corner_retries += rep.corner_retries;
         self.counters.relinearise_retries += rep.relinearise_retries;
         self.counters.lagged_limits += rep.lagged_limits;
+        self.counters.lag_retries += rep.lag_retries;
         self.check_guards()?;
         let rec = self.record(&rep);
         for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {

@@ -305,8 +305,9 @@ pub struct MechState {
     /// origin of the faces' shear offset (see [`shear_offset`]).
     #[serde(default)]
     pub break_shear: std::collections::BTreeMap<usize, f64>,
-    /// Closed broken springs whose friction limit is lagged, N/m: the limit μ|F_n| of the
-    /// last committed state, used in place of the current one (see [`lag_friction_limit`]).
+    /// Closed broken springs whose friction limit is lagged in the current step, N/m: the
+    /// limit μ|F_n| at the start of the step, used in place of the current one (see
+    /// [`lag_friction_limit`]); empty between steps.
     #[serde(default)]
     pub lagged_limit: std::collections::BTreeMap<usize, f64>,
 }
@@ -633,16 +634,15 @@ pub fn live_friction_limit(model: &MechModel, s: usize, g: f64) -> f64 {
     friction_coefficient(model, s) * (-contact_force(sp.kn, g, contact_band(model, sp)))
 }
 
-/// Lags the friction limit of closed broken spring `s` at `limit` (N/m): until the limit is
-/// refreshed at a commit, the spring slides at `limit` whatever its normal force, and its
-/// tangent has no ∂L/∂g. This is for a spring with no admissible regime at the current
-/// step: when the normal compression falls with slip faster than the rest of the model
-/// unloads the spring (dL/dF_s > 1, the frictional instability), no force in its stick
-/// cone or on its limit is in equilibrium, and the step cannot be solved with the limit
-/// implicit in g at any Δt. With the limit fixed the spring's law is plain
-/// elastic-plastic, which always has a solution; the overstress the fall of F_n leaves is
-/// shed over the following steps ([`commit`] refreshes the lag while the spring slides,
-/// and ends it once the spring sticks or opens).
+/// Lags the friction limit of closed broken spring `s` at `limit` (N/m) until the next
+/// [`commit`]: the spring slides at `limit` whatever its normal force, and its tangent has
+/// no ∂L/∂g. This is for a spring with no admissible regime in the current step: when the
+/// normal compression falls with slip faster than the rest of the model unloads the spring
+/// (dL/dF_s > 1, the frictional instability), no force in its stick cone or on its limit
+/// is in equilibrium, and the step cannot be solved with the limit implicit in g at any
+/// Δt. With the limit fixed the spring's law is plain elastic-plastic, which has a
+/// solution; the commit keeps the spring's force, and the next step, with the limit of
+/// the committed normal force again, sheds the overstress the fall of F_n left.
 pub fn lag_friction_limit(state: &mut MechState, s: usize, limit: f64) {
     state.lagged_limit.insert(s, limit.max(0.0));
 }
@@ -1342,8 +1342,10 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
         match regime {
             // The slip that leaves the spring's own law at the same force: committing is
             // bookkeeping and must not move the equilibrium it records.
+            // A lagged spring's force is kept as far as the live law allows: at most the
+            // live limit, which sheds the overstress the lag left.
             Regime::Slip => {
-                let (_, _, limit) = friction(model, state, s, g, sh);
+                let limit = live_friction_limit(model, s, g);
                 let a = friction_trial_for(fs.abs(), limit, model.settings.friction_smoothing);
                 state.springs[s].slip = sh - a.copysign(fs) / model.springs[s].ks;
             }
@@ -1355,19 +1357,8 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
             _ => {}
         }
     }
-    // Lagged limits: refreshed to the committed normal force while the spring slides,
-    // ended once it sticks or opens.
-    let lagged: Vec<usize> = state.lagged_limit.keys().copied().collect();
-    for s in lagged {
-        let (g, sh) = spring_kinematics(model, state, &state.u, s);
-        if state.springs[s].broken && spring_law(model, state, s, g, sh).2 == Regime::Slip {
-            state
-                .lagged_limit
-                .insert(s, live_friction_limit(model, s, g));
-        } else {
-            state.lagged_limit.remove(&s);
-        }
-    }
+    // Lagged limits last one step (the slips above were set with them).
+    state.lagged_limit.clear();
     let mut broke = Vec::new();
     for k in 0..model.mesh.interfaces.len() {
         let done = |s: usize| {
@@ -1541,10 +1532,9 @@ mod tests {
     }
 
     /// A lagged friction limit replaces μ|F_n(g)| in the spring's law, its regime and its
-    /// tangent (no ∂F_s/∂g); a commit refreshes it to the committed μ|F_n| while the spring
-    /// slides and ends it once the spring sticks.
+    /// tangent (no ∂F_s/∂g); the commit keeps the spring's force and ends the lag.
     #[test]
-    fn a_lagged_friction_limit_ignores_the_normal_force_until_the_spring_sticks() {
+    fn a_lagged_friction_limit_ignores_the_normal_force_until_the_commit() {
         let (model, mut state, (g, sh), ks, limit) = precut_in_contact();
         let s = 0;
         assert_eq!(live_friction_limit(&model, s, g), limit);
@@ -1572,19 +1562,23 @@ mod tests {
         assert_eq!(live_tangent[1], [0.0, ks]);
         assert_eq!(lagged_tangent[1], [0.0, 0.0]);
         assert_eq!(lagged_tangent[0], live_tangent[0]);
-        // Committed sliding: the lag follows the committed normal force (the state's g).
+        // Committed sliding at a lag below the live limit: the lag ends and the force
+        // stays (sticking under the live law).
         let (gu, shu) = spring_kinematics(&model, &state, &state.u, s);
         state.springs[s].slip = shu - 3.0 * limit / ks;
-        lag_friction_limit(&mut state, s, 0.5 * limit);
         commit(&model, &mut state, 1.0);
-        assert_eq!(
-            state.lagged_limit.get(&s),
-            Some(&live_friction_limit(&model, s, gu))
-        );
-        // Committed sticking: the lag ends.
-        state.springs[s].slip = shu - 0.2 * limit / ks;
+        assert!(state.lagged_limit.is_empty());
+        let (_, fs, regime) = spring_law(&model, &state, s, gu, shu);
+        assert_eq!(regime, Regime::Stick);
+        assert!((fs - 0.5 * limit).abs() <= 1e-9 * limit, "{fs}");
+        // Above the live limit: the force falls to the live limit (the overstress shed).
+        state.springs[s].slip = shu - 3.0 * limit / ks;
+        lag_friction_limit(&mut state, s, 2.0 * limit);
         commit(&model, &mut state, 2.0);
         assert!(state.lagged_limit.is_empty());
+        let (_, fs, regime) = spring_law(&model, &state, s, gu, shu);
+        assert_eq!(regime, Regime::Slip);
+        assert!((fs - limit).abs() <= 1e-9 * limit, "{fs}");
     }
 
     /// Committing a sliding spring leaves its force where it was: held at the friction
