@@ -1428,7 +1428,10 @@ impl Simulation {
                         .undecided_springs
                         .iter()
                         .copied()
-                        .filter(|s| !self.step_lags.contains_key(s))
+                        .filter(|s| {
+                            !self.step_lags.contains_key(s)
+                                && !self.state.lagged_limit.contains_key(s)
+                        })
                         .collect();
                     for s in &unlagged {
                         // The state is back at the start of the step.

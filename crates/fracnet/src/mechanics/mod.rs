@@ -305,9 +305,8 @@ pub struct MechState {
     /// origin of the faces' shear offset (see [`shear_offset`]).
     #[serde(default)]
     pub break_shear: std::collections::BTreeMap<usize, f64>,
-    /// Closed broken springs whose friction limit is lagged in the current step, N/m: the
-    /// limit μ|F_n| at the start of the step, used in place of the current one (see
-    /// [`lag_friction_limit`]); empty between steps.
+    /// Closed broken springs whose friction limit is lagged, N/m: the limit μ|F_n| at the
+    /// start of the step, used in place of the current one (see [`lag_friction_limit`]).
     #[serde(default)]
     pub lagged_limit: std::collections::BTreeMap<usize, f64>,
 }
@@ -634,15 +633,15 @@ pub fn live_friction_limit(model: &MechModel, s: usize, g: f64) -> f64 {
     friction_coefficient(model, s) * (-contact_force(sp.kn, g, contact_band(model, sp)))
 }
 
-/// Lags the friction limit of closed broken spring `s` at `limit` (N/m) until the next
-/// [`commit`]: the spring slides at `limit` whatever its normal force, and its tangent has
-/// no ∂L/∂g. This is for a spring with no admissible regime in the current step: when the
+/// Lags the friction limit of closed broken spring `s` at `limit` (N/m): within a step the
+/// spring slides at `limit` whatever its normal force, and its tangent has no ∂L/∂g. This is for a spring with no admissible regime in the current step: when the
 /// normal compression falls with slip faster than the rest of the model unloads the spring
 /// (dL/dF_s > 1, the frictional instability), no force in its stick cone or on its limit
 /// is in equilibrium, and the step cannot be solved with the limit implicit in g at any
 /// Δt. With the limit fixed the spring's law is plain elastic-plastic, which has a
-/// solution; the commit keeps the spring's force, and the next step, with the limit of
-/// the committed normal force again, sheds the overstress the fall of F_n left.
+/// solution. The commit keeps the spring's force as far as the live limit allows, and
+/// while the spring slides lags its limit again at the committed μ|F_n|, so a slip event
+/// plays out over the steps that follow; the lag ends once the spring sticks or opens.
 pub fn lag_friction_limit(state: &mut MechState, s: usize, limit: f64) {
     state.lagged_limit.insert(s, limit.max(0.0));
 }
@@ -1336,6 +1335,7 @@ pub const FRAGMENT_LIMIT: usize = 16;
 /// springs and the largest opening of cohesive zones; interfaces whose two cohesive
 /// springs are fully softened break (tensile). Returns the interfaces that broke.
 pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize> {
+    let mut lags = std::collections::BTreeMap::new();
     for s in 0..model.springs.len() {
         let (g, sh) = spring_kinematics(model, state, &state.u, s);
         let (_, fs, regime) = spring_law(model, state, s, g, sh);
@@ -1348,6 +1348,9 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
                 let limit = live_friction_limit(model, s, g);
                 let a = friction_trial_for(fs.abs(), limit, model.settings.friction_smoothing);
                 state.springs[s].slip = sh - a.copysign(fs) / model.springs[s].ks;
+                if state.lagged_limit.contains_key(&s) {
+                    lags.insert(s, limit);
+                }
             }
             Regime::Softening => {
                 if let Some(cz) = state.springs[s].cohesive.as_mut() {
@@ -1357,8 +1360,9 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
             _ => {}
         }
     }
-    // Lagged limits last one step (the slips above were set with them).
-    state.lagged_limit.clear();
+    // A lagged limit follows the committed normal force while its spring slides, and ends
+    // once it sticks or opens.
+    state.lagged_limit = lags;
     let mut broke = Vec::new();
     for k in 0..model.mesh.interfaces.len() {
         let done = |s: usize| {
@@ -1532,9 +1536,10 @@ mod tests {
     }
 
     /// A lagged friction limit replaces μ|F_n(g)| in the spring's law, its regime and its
-    /// tangent (no ∂F_s/∂g); the commit keeps the spring's force and ends the lag.
+    /// tangent (no ∂F_s/∂g); the commit keeps the spring's force as far as the live limit
+    /// allows, lags the limit again while the spring slides and ends the lag once it sticks.
     #[test]
-    fn a_lagged_friction_limit_ignores_the_normal_force_until_the_commit() {
+    fn a_lagged_friction_limit_ignores_the_normal_force_while_the_spring_slides() {
         let (model, mut state, (g, sh), ks, limit) = precut_in_contact();
         let s = 0;
         assert_eq!(live_friction_limit(&model, s, g), limit);
@@ -1562,12 +1567,16 @@ mod tests {
         assert_eq!(live_tangent[1], [0.0, ks]);
         assert_eq!(lagged_tangent[1], [0.0, 0.0]);
         assert_eq!(lagged_tangent[0], live_tangent[0]);
-        // Committed sliding at a lag below the live limit: the lag ends and the force
-        // stays (sticking under the live law).
+        // Committed sliding at a lag below the live limit: the force stays (sticking under
+        // the live law) and the lag follows the committed normal force.
         let (gu, shu) = spring_kinematics(&model, &state, &state.u, s);
         state.springs[s].slip = shu - 3.0 * limit / ks;
         commit(&model, &mut state, 1.0);
-        assert!(state.lagged_limit.is_empty());
+        assert_eq!(
+            state.lagged_limit.get(&s),
+            Some(&live_friction_limit(&model, s, gu))
+        );
+        state.lagged_limit.clear();
         let (_, fs, regime) = spring_law(&model, &state, s, gu, shu);
         assert_eq!(regime, Regime::Stick);
         assert!((fs - 0.5 * limit).abs() <= 1e-9 * limit, "{fs}");
@@ -1575,10 +1584,14 @@ mod tests {
         state.springs[s].slip = shu - 3.0 * limit / ks;
         lag_friction_limit(&mut state, s, 2.0 * limit);
         commit(&model, &mut state, 2.0);
-        assert!(state.lagged_limit.is_empty());
+        assert_eq!(state.lagged_limit.get(&s), Some(&limit));
         let (_, fs, regime) = spring_law(&model, &state, s, gu, shu);
         assert_eq!(regime, Regime::Slip);
         assert!((fs - limit).abs() <= 1e-9 * limit, "{fs}");
+        // Committed sticking: the lag ends.
+        state.springs[s].slip = shu - 0.2 * limit / ks;
+        commit(&model, &mut state, 3.0);
+        assert!(state.lagged_limit.is_empty());
     }
 
     /// Committing a sliding spring leaves its force where it was: held at the friction
