@@ -234,7 +234,8 @@ pub struct StepReport {
     /// Springs whose friction limit the step lagged, having found no regime of their law
     /// in equilibrium (`mechanics::lag_friction_limit`).
     pub lagged_limits: usize,
-    /// Attempts repeated at the same Δt with such springs' limits lagged.
+    /// Times the step, failed down to the smallest Δt, was tried again from its first Δt
+    /// with such springs' limits lagged.
     pub lag_retries: usize,
 }
 
@@ -1150,8 +1151,8 @@ impl Simulation {
                         self.state.held_friction.insert(s, natural);
                     } else {
                         // Neither regime of its law is in equilibrium: let go (should the
-                        // attempt fail, it is repeated with this spring's limit lagged,
-                        // `advance`).
+                        // step fail at every Δt, it is tried again with this spring's
+                        // limit lagged, `advance`).
                         self.state.held_friction.remove(&s);
                         released.insert(s);
                         self.undecided = Some(s);
@@ -1384,6 +1385,7 @@ impl Simulation {
             })
             .collect();
         let mut dt = dt.min(self.settings.max_dt);
+        let first_dt = dt;
         let mut report = StepReport::default();
         loop {
             let result = self.attempt(dt);
@@ -1421,29 +1423,7 @@ impl Simulation {
                 }
                 Err(e) => {
                     self.state = start_state.clone();
-                    // Springs that had no regime in equilibrium: the attempt is repeated
-                    // at the same Δt with their friction limits lagged at the start of the
-                    // step (`lag_friction_limit`).
-                    let unlagged: Vec<usize> = self
-                        .undecided_springs
-                        .iter()
-                        .copied()
-                        .filter(|s| {
-                            !self.step_lags.contains_key(s)
-                                && !self.state.lagged_limit.contains_key(s)
-                        })
-                        .collect();
-                    for s in &unlagged {
-                        // The state is back at the start of the step.
-                        let (g, _) = spring_kinematics(&self.model, &self.state, &self.state.u, *s);
-                        self.step_lags
-                            .insert(*s, live_friction_limit(&self.model, *s, g));
-                    }
                     self.keep_step_lags();
-                    if !unlagged.is_empty() {
-                        report.lag_retries += 1;
-                        continue;
-                    }
                     let next = match self.retry {
                         // Once more at the same Δt, holding the cycling springs open.
                         Retry::None if self.contact_cycled => Retry::HoldOpen,
@@ -1470,6 +1450,16 @@ impl Simulation {
                     report.cuts += 1;
                     report.cut_reasons.push((dt, e.to_string()));
                     if dt * 0.5 < self.settings.min_dt {
+                        // The last resort, where the run would stop: springs that had no
+                        // regime in equilibrium get their friction limits lagged at the
+                        // start of the step (`lag_friction_limit`), and the step is tried
+                        // again from its first Δt. Before this a run is what it was.
+                        if self.lag_undecided() {
+                            report.lag_retries += 1;
+                            self.retry = Retry::None;
+                            dt = first_dt;
+                            continue;
+                        }
                         return Err(CouplingError::StepTooSmall {
                             min_dt: self.settings.min_dt,
                             last: Box::new(e),
@@ -1502,6 +1492,25 @@ impl Simulation {
             self.times.failure += clock.elapsed().as_secs_f64();
             return Ok(report);
         }
+    }
+
+    /// Lags the friction limits of this step's undecided springs not lagged yet, at their
+    /// limits in the current state (the start of the step), and says whether there were
+    /// any.
+    fn lag_undecided(&mut self) -> bool {
+        let unlagged: Vec<usize> = self
+            .undecided_springs
+            .iter()
+            .copied()
+            .filter(|s| !self.step_lags.contains_key(s) && !self.state.lagged_limit.contains_key(s))
+            .collect();
+        for &s in &unlagged {
+            let (g, _) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
+            self.step_lags
+                .insert(s, live_friction_limit(&self.model, s, g));
+        }
+        self.keep_step_lags();
+        !unlagged.is_empty()
     }
 
     /// Applies this step's lagged friction limits to a state taken back to the step's
