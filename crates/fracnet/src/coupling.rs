@@ -1368,8 +1368,10 @@ impl Simulation {
     /// band (and its open-hold repetition, if any) is repeated holding such springs
     /// sliding. Last, before the cut, when an attempt at this Δt saw a spring flip between
     /// open and in contact, the attempt is repeated with no spring held, taking the full
-    /// Newton steps that flip one (`RELINEARISE_FLIPS`). On error the state is left at
-    /// the start of the step.
+    /// Newton steps that flip one (`RELINEARISE_FLIPS`). A step that failed so down to
+    /// `min_dt` after a spring had no regime of its friction law in equilibrium is tried
+    /// again from its first Δt with such springs' limits lagged (`lag_undecided`). On
+    /// error the state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let start_state = self.state.clone();
         self.retry = Retry::None;
