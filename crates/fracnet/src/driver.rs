@@ -543,7 +543,8 @@ pub struct Counters {
     /// Springs whose friction limit was lagged (`StepReport::lagged_limits`).
     #[serde(default)]
     pub lagged_limits: usize,
-    /// Failed attempts repeated with such limits lagged (`StepReport::lag_retries`).
+    /// Steps tried again from their first Δt with such limits lagged
+    /// (`StepReport::lag_retries`).
     #[serde(default)]
     pub lag_retries: usize,
 }

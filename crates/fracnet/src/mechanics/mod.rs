@@ -634,8 +634,9 @@ pub fn live_friction_limit(model: &MechModel, s: usize, g: f64) -> f64 {
 }
 
 /// Lags the friction limit of closed broken spring `s` at `limit` (N/m): within a step the
-/// spring slides at `limit` whatever its normal force, and its tangent has no ∂L/∂g. This is for a spring with no admissible regime in the current step: when the
-/// normal compression falls with slip faster than the rest of the model unloads the spring
+/// spring slides at `limit` whatever its normal force, and its tangent has no ∂L/∂g.
+/// This is for a spring with no admissible regime in the current step: when the normal
+/// compression falls with slip faster than the rest of the model unloads the spring
 /// (dL/dF_s > 1, the frictional instability), no force in its stick cone or on its limit
 /// is in equilibrium, and the step cannot be solved with the limit implicit in g at any
 /// Δt. With the limit fixed the spring's law is plain elastic-plastic, which has a
@@ -1341,9 +1342,9 @@ pub fn commit(model: &MechModel, state: &mut MechState, time: f64) -> Vec<usize>
         let (_, fs, regime) = spring_law(model, state, s, g, sh);
         match regime {
             // The slip that leaves the spring's own law at the same force: committing is
-            // bookkeeping and must not move the equilibrium it records.
-            // A lagged spring's force is kept as far as the live law allows: at most the
-            // live limit, which sheds the overstress the lag left.
+            // bookkeeping and must not move the equilibrium it records. A lagged spring's
+            // force is kept as far as the live law allows: at most the live limit, which
+            // sheds the overstress the lag left.
             Regime::Slip => {
                 let limit = live_friction_limit(model, s, g);
                 let a = friction_trial_for(fs.abs(), limit, model.settings.friction_smoothing);
