@@ -397,9 +397,6 @@ pub struct Simulation {
     /// Every spring of this step that converged held in each friction regime and
     /// disagreed with its own law both times (`iterate`).
     undecided_springs: std::collections::BTreeSet<usize>,
-    /// Springs whose friction limit this step lags (`advance`), with the limits: kept
-    /// through the step's repeated attempts.
-    step_lags: BTreeMap<usize, f64>,
     /// At the last Newton iterate a broken spring not held went open <-> in contact
     /// (set by `hold_cycling_friction`).
     flipped_now: bool,
@@ -445,7 +442,6 @@ impl Simulation {
             corner_seen: false,
             undecided: None,
             undecided_springs: std::collections::BTreeSet::new(),
-            step_lags: BTreeMap::new(),
             flipped_now: false,
             flip_seen: false,
             start_sticking: std::collections::BTreeSet::new(),
@@ -1373,11 +1369,10 @@ impl Simulation {
     /// again from its first Δt with such springs' limits lagged (`lag_undecided`). On
     /// error the state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
-        let start_state = self.state.clone();
+        let mut start_state = self.state.clone();
         self.retry = Retry::None;
         self.flip_seen = false;
         self.undecided = None;
-        self.step_lags.clear();
         self.undecided_springs.clear();
         self.start_sticking = (0..self.model.springs.len())
             .filter(|&s| self.state.springs[s].broken)
@@ -1404,7 +1399,6 @@ impl Simulation {
                     }
                     again.failures.clone_from(&self.state.failures);
                     self.state = again;
-                    self.keep_step_lags();
                     continue;
                 }
                 Ok(a) => {
@@ -1425,7 +1419,6 @@ impl Simulation {
                 }
                 Err(e) => {
                     self.state = start_state.clone();
-                    self.keep_step_lags();
                     let next = match self.retry {
                         // Once more at the same Δt, holding the cycling springs open.
                         Retry::None if self.contact_cycled => Retry::HoldOpen,
@@ -1456,7 +1449,10 @@ impl Simulation {
                         // regime in equilibrium get their friction limits lagged at the
                         // start of the step (`lag_friction_limit`), and the step is tried
                         // again from its first Δt. Before this a run is what it was.
-                        if self.lag_undecided() {
+                        let lagged = self.lag_undecided(&mut start_state);
+                        if lagged > 0 {
+                            self.state = start_state.clone();
+                            report.lagged_limits += lagged;
                             report.lag_retries += 1;
                             self.retry = Retry::None;
                             dt = first_dt;
@@ -1472,7 +1468,6 @@ impl Simulation {
                     continue;
                 }
             };
-            report.lagged_limits = self.step_lags.len();
             report.total_iterations += attempt.iterations;
             report.mechanics_iterations += attempt.mechanics_iterations;
             report.iterations = attempt.iterations;
@@ -1496,31 +1491,21 @@ impl Simulation {
         }
     }
 
-    /// Lags the friction limits of this step's undecided springs not lagged yet, at their
-    /// limits in the current state (the start of the step), and says whether there were
-    /// any.
-    fn lag_undecided(&mut self) -> bool {
+    /// Lags, in the step's start state `start`, the friction limits of this step's
+    /// undecided springs not lagged there yet, at their limits in that state; the count.
+    /// The step's repeated attempts start from `start`, so they keep the lags.
+    fn lag_undecided(&self, start: &mut MechState) -> usize {
         let unlagged: Vec<usize> = self
             .undecided_springs
             .iter()
             .copied()
-            .filter(|s| !self.step_lags.contains_key(s) && !self.state.lagged_limit.contains_key(s))
+            .filter(|s| !start.lagged_limit.contains_key(s))
             .collect();
         for &s in &unlagged {
-            let (g, _) = spring_kinematics(&self.model, &self.state, &self.state.u, s);
-            self.step_lags
-                .insert(s, live_friction_limit(&self.model, s, g));
+            let (g, _) = spring_kinematics(&self.model, start, &start.u, s);
+            lag_friction_limit(start, s, live_friction_limit(&self.model, s, g));
         }
-        self.keep_step_lags();
-        !unlagged.is_empty()
-    }
-
-    /// Applies this step's lagged friction limits to a state taken back to the step's
-    /// start.
-    fn keep_step_lags(&mut self) {
-        for (&s, &limit) in &self.step_lags {
-            lag_friction_limit(&mut self.state, s, limit);
-        }
+        unlagged.len()
     }
 
     /// Raises the committed damage (largest opening g_max) of every cohesive spring of
