@@ -76,5 +76,11 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+// No plots: criterion draws them with system fonts, which a bare machine lacks (the
+// bench panicked after its first measurement with `FontUnavailable`).
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench
+}
 criterion_main!(benches);

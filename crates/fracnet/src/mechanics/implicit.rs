@@ -55,6 +55,7 @@ use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{Pair, SparseColMat, SymbolicSparseColMat};
 use faer::Mat;
+use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// The factor of the bonded stiffness K₀ over the free degrees of freedom.
@@ -176,10 +177,14 @@ const FACTOR_TASKS: usize = 2;
 /// A X = B by dense LU with partial pivoting, on one thread: the dense solves (the
 /// condensed Newton, the compliance, the coupled Jacobian) run hundreds of times a time
 /// step on blocks of a few hundred rows, where splitting them over the pool cost more in
-/// waking its threads than it saved, and their result is the same bit for bit either way
-/// (measured on the built-in Table 3 case: the same time series to the byte). The thread
-/// count is passed to faer here, not through its process-wide setting, which the cases of
-/// a study running at the same time would otherwise change under each other's solves.
+/// waking its threads than it saved (on the built-in Table 3 case, the same time series
+/// to the byte either way). On the blocks of thousands of rows of a full-size two-well
+/// case the split is faster but not the same: split over two tasks from 512 rows, design
+/// 1 resumed at 71.90 s took 0.74 of the time per coupled iteration and its first step's
+/// stored volume moved by 2e-12 of itself (the round-off of every later step moves with
+/// it, which can turn a run that sits at the edge of a stop). The thread count is passed
+/// to faer here, not through its process-wide setting, which the cases of a study running
+/// at the same time would otherwise change under each other's solves.
 pub(crate) fn dense_lu_solve(mut a: Mat<f64>, b: faer::MatRef<'_, f64>) -> Mat<f64> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::lu::partial_pivoting::{factor, solve};
@@ -521,16 +526,29 @@ impl ImplicitSolver {
         if active.is_empty() {
             return x;
         }
-        // Row r of Φ' G at column c, from G's columns (G is exactly symmetric).
+        // Φ' G's entry (r, c) is d₀ G(c, 2i) + d₁ G(c, 2i + 1) for the slot i = r / 2 of
+        // row r. Each block below is filled by columns over the pool, every entry by the
+        // same products as one at a time (the same block bit for bit), and reads G down
+        // its columns: for the active block G's entries (c, 2i), (c, 2i + 1) are read as
+        // the equal (2i, c), (2i + 1, c) (G is symmetric to the bit, `add_slots`). Read
+        // across G's columns, as this block once was, every entry was a cache miss: G is
+        // 2m × 2m over all slots, 260 MB at two-well design 1's 71.9 s (full size), where
+        // the block cost more than its factorisation.
         let g = &self.slots.green;
-        let entry = |r: usize, c: usize| {
-            let d = tangents[r / 2][r % 2];
-            let i = r / 2;
-            d[0] * g[(c, 2 * i)] + d[1] * g[(c, 2 * i + 1)]
-        };
-        let a = Mat::<f64>::from_fn(active.len(), active.len(), |ra, ca| {
-            entry(active[ra], active[ca]) + f64::from(u8::from(ra == ca))
-        });
+        let n = active.len();
+        let mut a = Mat::<f64>::zeros(n, n);
+        a.as_mut()
+            .par_col_iter_mut()
+            .enumerate()
+            .for_each(|(ca, mut out)| {
+                let column = g.col(active[ca]);
+                for (ra, &r) in active.iter().enumerate() {
+                    let (d, i) = (tangents[r / 2][r % 2], r / 2);
+                    out[ra] = d[0] * column[2 * i]
+                        + d[1] * column[2 * i + 1]
+                        + f64::from(u8::from(ra == ca));
+                }
+            });
         // The rows' coupling to the identity rows, once for all columns of B (column ra:
         // row active[ra] of Φ' G at the identity rows), and B at those rows. Identity
         // rows where B is zero in every column add exact zeros: they are left out, which
@@ -540,19 +558,37 @@ impl ImplicitSolver {
             .into_iter()
             .filter(|&r| (0..b.ncols()).any(|j| b[(r, j)] != 0.0))
             .collect();
-        let coupling = Mat::<f64>::from_fn(fixed.len(), active.len(), |fc, ra| {
-            entry(active[ra], fixed[fc])
-        });
+        let mut coupling = Mat::<f64>::zeros(fixed.len(), n);
+        coupling
+            .as_mut()
+            .par_col_iter_mut()
+            .enumerate()
+            .for_each(|(ra, mut out)| {
+                let r = active[ra];
+                let (d, i) = (tangents[r / 2][r % 2], r / 2);
+                let (g0, g1) = (g.col(2 * i), g.col(2 * i + 1));
+                for (fc, &c) in fixed.iter().enumerate() {
+                    out[fc] = d[0] * g0[c] + d[1] * g1[c];
+                }
+            });
         let b_fixed = Mat::<f64>::from_fn(fixed.len(), b.ncols(), |fc, j| b[(fixed[fc], j)]);
-        let rhs = Mat::<f64>::from_fn(active.len(), b.ncols(), |ra, j| {
-            let known: f64 = coupling
-                .col(ra)
-                .iter()
-                .zip(b_fixed.col(j).iter())
-                .map(|(e, x)| e * x)
-                .sum();
-            b[(active[ra], j)] - known
-        });
+        let mut rhs = Mat::<f64>::zeros(n, b.ncols());
+        for j in 0..b.ncols() {
+            let known: Vec<f64> = (0..n)
+                .into_par_iter()
+                .map(|ra| {
+                    coupling
+                        .col(ra)
+                        .iter()
+                        .zip(b_fixed.col(j).iter())
+                        .map(|(e, x)| e * x)
+                        .sum()
+                })
+                .collect();
+            for (ra, k) in known.iter().enumerate() {
+                rhs[(ra, j)] = b[(active[ra], j)] - k;
+            }
+        }
         let xa = dense_lu_solve(a, rhs.as_ref());
         for (ra, &r) in active.iter().enumerate() {
             for j in 0..b.ncols() {
@@ -949,12 +985,23 @@ impl ImplicitSolver {
             .map(|c| (0..m2).filter(|&r| x[(r, c)] != 0.0).collect())
             .collect();
         let g = &self.slots.green;
-        Ok(Mat::<f64>::from_fn(probes.len(), loads.len(), |p, c| {
-            let (s, component) = probes[p];
-            let g_row = g.col(2 * self.slots.index[&s] + component.min(1));
-            let x_col = x.col(c);
-            support[c].iter().map(|&r| g_row[r] * x_col[r]).sum()
-        }))
+        let rows: Vec<usize> = probes
+            .iter()
+            .map(|&(s, component)| 2 * self.slots.index[&s] + component.min(1))
+            .collect();
+        let mut c_out = Mat::<f64>::zeros(probes.len(), loads.len());
+        c_out
+            .as_mut()
+            .par_col_iter_mut()
+            .enumerate()
+            .for_each(|(c, mut out)| {
+                let x_col = x.col(c);
+                for (p, &row) in rows.iter().enumerate() {
+                    let g_row = g.col(row);
+                    out[p] = support[c].iter().map(|&r| g_row[r] * x_col[r]).sum();
+                }
+            });
+        Ok(c_out)
     }
 }
 
@@ -1336,6 +1383,13 @@ mod tests {
         // The reduced solve against the whole I + Φ' G, for loads on every row.
         let m2 = rows.len();
         let g = &solver.slots.green;
+        // The reduced solve reads G's entry (c, r) as its (r, c) (`newton_solve`), which
+        // gives the same block only while G is symmetric to the bit.
+        for i in 0..m2 {
+            for j in 0..i {
+                assert_eq!(g[(i, j)].to_bits(), g[(j, i)].to_bits(), "G at ({i}, {j})");
+            }
+        }
         let full = Mat::<f64>::from_fn(m2, m2, |r, c| {
             let d = t[r / 2][r % 2];
             let i = r / 2;
