@@ -386,7 +386,8 @@ pub fn execute(
     };
     let t_setup = Instant::now();
     let resumed = resume.is_some();
-    let (built, mut records, mut frame_times, mut next_frame, mut next_checkpoint, wall_before) =
+    // Wall, setup and time-step seconds of the invocations before this one.
+    let (built, mut records, mut frame_times, mut next_frame, mut next_checkpoint, before) =
         match resume {
             Some(c) => (
                 ScenarioRun::restore(s, c.run),
@@ -394,7 +395,7 @@ pub fn execute(
                 c.frame_times,
                 c.next_frame,
                 c.next_checkpoint,
-                c.wall_s,
+                [c.wall_s, c.setup_s, c.steps_s],
             ),
             None => (
                 ScenarioRun::new(s),
@@ -402,9 +403,10 @@ pub fn execute(
                 Vec::new(),
                 s.output_interval,
                 checkpoint_every,
-                0.0,
+                [0.0; 3],
             ),
         };
+    let [wall_before, setup_before, steps_before] = before;
     let mut r = match built {
         Ok(r) => r,
         Err(e) => {
@@ -415,8 +417,12 @@ pub fn execute(
     if next_checkpoint <= 0.0 || checkpoint_every <= 0.0 {
         next_checkpoint = f64::INFINITY;
     }
-    // Wall time of the whole run, the part before a resume included.
+    // Wall time of the whole run, the part before a resume included; of it, the setup and
+    // the time steps (this invocation's steps start once its setup is done).
     let wall_now = || wall_before + start.elapsed().as_secs_f64();
+    let setup_time = std::cell::Cell::new(setup_before);
+    let steps_start: std::cell::Cell<Option<Instant>> = std::cell::Cell::new(None);
+    let steps_now = || steps_before + steps_start.get().map_or(0.0, |t| t.elapsed().as_secs_f64());
     let checkpoint =
         |r: &ScenarioRun, records: &[Record], frames: &[f64], next_frame: f64, next: f64| {
             if checkpoint_every <= 0.0 {
@@ -433,11 +439,13 @@ pub fn execute(
                 next_frame,
                 next_checkpoint: next,
                 wall_s: wall_now(),
+                setup_s: setup_time.get(),
+                steps_s: steps_now(),
             };
             fracnet::checkpoint::write(&fracnet::checkpoint::path_in(out), &c)
                 .map_err(|e| e.to_string())
         };
-    let setup_s = t_setup.elapsed().as_secs_f64();
+    setup_time.set(setup_before + t_setup.elapsed().as_secs_f64());
     let stats = r.sim.model.mesh.stats.clone();
     say(&format!(
         "mesh: {} triangles, {} interfaces, min angle {:.1}°; pumping {:.1} s, {} phase(s)",
@@ -470,7 +478,7 @@ pub fn execute(
     };
     let mut last_line = Instant::now();
     let mut last_write = Instant::now();
-    let t_steps = Instant::now();
+    steps_start.set(Some(Instant::now()));
     let mut stop: Option<String> = None;
     while !r.finished() {
         if INTERRUPTED.load(Ordering::SeqCst) {
@@ -561,7 +569,8 @@ pub fn execute(
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    let steps_s = t_steps.elapsed().as_secs_f64();
+    let steps_s = steps_now();
+    let setup_s = setup_time.get();
     let wall = wall_now();
     let status = if stop.is_some() {
         "stopped"

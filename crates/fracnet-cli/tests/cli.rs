@@ -832,7 +832,7 @@ name = "long"
 /// Checkpoint and resume: a run killed with SIGKILL after its first checkpoint, then
 /// `fracnet resume`d, ends with the same time series (every row once) and the same summary
 /// as the run that was never interrupted, to 1e-12 relative (wall and stage times aside:
-/// they measure this machine). A run folder whose scenario.toml was edited afterwards is
+/// they measure this machine), and its stage times add up both invocations. A run folder whose scenario.toml was edited afterwards is
 /// refused (exit status 2).
 #[test]
 fn a_killed_run_resumes_to_the_uninterrupted_result() {
@@ -844,7 +844,7 @@ fn a_killed_run_resumes_to_the_uninterrupted_result() {
     let cut = dir.join("cut");
     let args = |out: &Path| {
         let mut c = fracnet();
-        c.args(["run", "--quiet", "--checkpoint-every", "0.5 s", "--out"])
+        c.args(["run", "--quiet", "--checkpoint-every", "2.5 s", "--out"])
             .arg(out)
             .arg(&scenario);
         c
@@ -899,6 +899,23 @@ fn a_killed_run_resumes_to_the_uninterrupted_result() {
             _ => a == b,
         }
     }
+    // The resumed run's stage seconds add up both invocations, as its wall time does:
+    // setup and time steps within the wall time, the solver stages within the steps.
+    // Killed at 2.5 s of 3 s, the second invocation's steps alone are shorter than the
+    // solver stages of both (which the checkpoint carries): with only its own time
+    // steps counted, as before, the second assertion failed.
+    let raw: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut.join("summary.json")).unwrap()).unwrap();
+    let stage = |k: &str| raw["counters"]["stage_seconds"][k].as_f64().unwrap();
+    let solver: f64 = ["mechanics", "compliance", "flow", "failure"]
+        .iter()
+        .map(|k| stage(k))
+        .sum();
+    assert!(
+        stage("setup") + stage("time_steps") <= raw["wall_time_s"].as_f64().unwrap(),
+        "{raw:#}"
+    );
+    assert!(solver <= stage("time_steps"), "{raw:#}");
     let (sa, sb) = (summary(&whole), summary(&cut));
     assert_eq!(sa["status"], "completed");
     assert!(same(&sa, &sb, &close), "{sa:#}\n{sb:#}");

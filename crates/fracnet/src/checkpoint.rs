@@ -14,7 +14,9 @@
 //! - `records`: every time-series row so far (timeseries.csv is written again from them,
 //!   so a resumed run has neither duplicate nor missing rows);
 //! - `frame_times`, `next_frame`, `next_checkpoint`: the output schedule;
-//! - `wall_s`: wall time spent so far.
+//! - `wall_s`: wall time spent so far, and of it `setup_s` and `steps_s` in building the
+//!   run and in its time steps (summary.json's `stage_seconds`, which add up the
+//!   invocations of a resumed run as its other stages do).
 //!
 //! Floating-point numbers are stored as IEEE doubles, so a resumed run continues from the
 //! very state it saved.
@@ -44,6 +46,10 @@ pub struct Checkpoint {
     pub next_frame: f64,
     pub next_checkpoint: f64,
     pub wall_s: f64,
+    #[serde(default)]
+    pub setup_s: f64,
+    #[serde(default)]
+    pub steps_s: f64,
 }
 
 /// The two fields read first, to refuse a foreign checkpoint before decoding the rest.
@@ -160,6 +166,8 @@ mod tests {
             next_frame: 0.25,
             next_checkpoint: 1.0,
             wall_s: 0.0,
+            setup_s: 0.0,
+            steps_s: 0.0,
         };
         write(&path, &c).unwrap();
         let back = read(&path, SMOKE, "smoke.toml").unwrap();
