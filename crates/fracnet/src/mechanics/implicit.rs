@@ -532,8 +532,8 @@ impl ImplicitSolver {
         // its columns: for the active block G's entries (c, 2i), (c, 2i + 1) are read as
         // the equal (2i, c), (2i + 1, c) (G is symmetric to the bit, `add_slots`). Read
         // across G's columns, as this block once was, every entry was a cache miss: G is
-        // 2m × 2m over all slots, 260 MB at two-well design 1's 71.9 s (full size), where
-        // the block cost more than its factorisation.
+        // 2m × 2m over all m slots, at least 30 MB at two-well design 1's 71.9 s (full
+        // size: 964 broken springs), where the fills cost more than the factorisation.
         let g = &self.slots.green;
         let n = active.len();
         let mut a = Mat::<f64>::zeros(n, n);
