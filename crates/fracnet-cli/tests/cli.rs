@@ -832,8 +832,8 @@ name = "long"
 /// Checkpoint and resume: a run killed with SIGKILL after its first checkpoint, then
 /// `fracnet resume`d, ends with the same time series (every row once) and the same summary
 /// as the run that was never interrupted, to 1e-12 relative (wall and stage times aside:
-/// they measure this machine), and its stage times add up both invocations. A run folder whose scenario.toml was edited afterwards is
-/// refused (exit status 2).
+/// they measure this machine), and its stage times add up both invocations. A run folder
+/// whose scenario.toml was edited afterwards is refused (exit status 2).
 #[test]
 fn a_killed_run_resumes_to_the_uninterrupted_result() {
     let dir = scratch("resume");
