@@ -417,10 +417,10 @@ pub fn execute(
     if next_checkpoint <= 0.0 || checkpoint_every <= 0.0 {
         next_checkpoint = f64::INFINITY;
     }
-    // Wall time of the whole run, the part before a resume included; of it, the setup and
-    // the time steps (this invocation's steps start once its setup is done).
+    // Wall time of the whole run, the part before a resume included; of it, the setup
+    // (done here) and the time steps (this invocation's start with its loop, below).
     let wall_now = || wall_before + start.elapsed().as_secs_f64();
-    let setup_time = std::cell::Cell::new(setup_before);
+    let setup_s = setup_before + t_setup.elapsed().as_secs_f64();
     let steps_start: std::cell::Cell<Option<Instant>> = std::cell::Cell::new(None);
     let steps_now = || steps_before + steps_start.get().map_or(0.0, |t| t.elapsed().as_secs_f64());
     let checkpoint =
@@ -439,13 +439,12 @@ pub fn execute(
                 next_frame,
                 next_checkpoint: next,
                 wall_s: wall_now(),
-                setup_s: setup_time.get(),
+                setup_s,
                 steps_s: steps_now(),
             };
             fracnet::checkpoint::write(&fracnet::checkpoint::path_in(out), &c)
                 .map_err(|e| e.to_string())
         };
-    setup_time.set(setup_before + t_setup.elapsed().as_secs_f64());
     let stats = r.sim.model.mesh.stats.clone();
     say(&format!(
         "mesh: {} triangles, {} interfaces, min angle {:.1}°; pumping {:.1} s, {} phase(s)",
@@ -570,7 +569,6 @@ pub fn execute(
         b.finish_and_clear();
     }
     let steps_s = steps_now();
-    let setup_s = setup_time.get();
     let wall = wall_now();
     let status = if stop.is_some() {
         "stopped"
