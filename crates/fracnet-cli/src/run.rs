@@ -811,6 +811,7 @@ impl Outputs {
                 "relinearise_retries": r.counters.relinearise_retries,
                 "lagged_friction_limits": r.counters.lagged_limits,
                 "lag_retries": r.counters.lag_retries,
+                "drain_retries": r.counters.drain_retries,
                 "factorizations": r.sim.solver.factorizations(),
                 "linear_solves": r.sim.solver.implicit().map_or(0, |s| s.total_solves),
                 "stage_seconds": stage_seconds,

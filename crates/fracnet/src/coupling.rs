@@ -237,6 +237,10 @@ pub struct StepReport {
     /// Times the step, failed down to the smallest Δt, was tried again from its first Δt
     /// with such springs' limits lagged.
     pub lag_retries: usize,
+    /// Times the step, failed down to the smallest Δt after a Newton correction met a
+    /// pocket, was tried again from its first Δt taking pockets toward the floor
+    /// (`newton_step`).
+    pub drain_retries: usize,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -402,6 +406,10 @@ pub struct Simulation {
     flipped_now: bool,
     /// An attempt at this Δt (damage rounds included) saw such a flip.
     flip_seen: bool,
+    /// A Newton correction of this step met a pocket (`newton_step`).
+    pocket_seen: bool,
+    /// This step's attempts take pockets toward the floor (`advance`'s last resort).
+    drain_pockets: bool,
     /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
     start_sticking: std::collections::BTreeSet<usize>,
     /// Steps in a row that kept their Δt (`next_step_length`).
@@ -444,6 +452,8 @@ impl Simulation {
             undecided_springs: std::collections::BTreeSet::new(),
             flipped_now: false,
             flip_seen: false,
+            pocket_seen: false,
+            drain_pockets: false,
             start_sticking: std::collections::BTreeSet::new(),
             kept_steps: 0,
         };
@@ -1165,7 +1175,7 @@ impl Simulation {
                 unreachable!("Newton runs with the implicit solver only")
             };
             let clock = Instant::now();
-            let mut dp = newton_step(
+            let (mut dp, pocket) = newton_step(
                 &flow,
                 &p,
                 &w,
@@ -1174,7 +1184,9 @@ impl Simulation {
                 &r,
                 floor,
                 &is_source,
+                self.drain_pockets,
             );
+            self.pocket_seen |= pocket;
             self.times.flow += clock.elapsed().as_secs_f64();
             // Trust region: a shut network has almost no storage, and its first Newton
             // corrections overshoot by orders of magnitude (measured: 1e11 Pa from a
@@ -1372,6 +1384,8 @@ impl Simulation {
         let mut start_state = self.state.clone();
         self.retry = Retry::None;
         self.flip_seen = false;
+        self.pocket_seen = false;
+        self.drain_pockets = false;
         self.undecided = None;
         self.undecided_springs.clear();
         self.start_sticking = (0..self.model.springs.len())
@@ -1458,6 +1472,17 @@ impl Simulation {
                             dt = first_dt;
                             continue;
                         }
+                        // Then, when a correction met a pocket, once more from the first
+                        // Δt with pockets taken toward the floor (`newton_step`).
+                        if self.pocket_seen && !self.drain_pockets {
+                            self.drain_pockets = true;
+                            self.state = start_state.clone();
+                            report.drain_retries += 1;
+                            self.retry = Retry::None;
+                            dt = first_dt;
+                            continue;
+                        }
+                        self.drain_pockets = false;
                         return Err(CouplingError::StepTooSmall {
                             min_dt: self.settings.min_dt,
                             last: Box::new(e),
@@ -1484,6 +1509,7 @@ impl Simulation {
                 self.kept_steps,
             );
             self.retry = Retry::None;
+            self.drain_pockets = false;
             let clock = Instant::now();
             self.accept(attempt, dt, &over, &mut report);
             self.times.failure += clock.elapsed().as_secs_f64();
@@ -1651,6 +1677,9 @@ fn relative_change(p: &[f64], q: &[f64]) -> f64 {
 /// the conductance c_e = w̄³/(12 μ h_e) (`element_cube`), times Δt (p_P − p_Q) on both
 /// nodes. Rows are scaled to unit largest entry before the dense
 /// LU: nodes of closed elements have rows many orders smaller than open ones.
+///
+/// Returns the correction and whether a node was a pocket (see the lag rows below);
+/// `drain` takes pockets toward the floor.
 fn newton_step(
     flow: &LubricationStep<'_>,
     p: &[f64],
@@ -1660,7 +1689,8 @@ fn newton_step(
     r: &[f64],
     floor: f64,
     is_source: &[bool],
-) -> Vec<f64> {
+    drain: bool,
+) -> (Vec<f64>, bool) {
     let net = flow.network;
     let n = net.node_count();
     let mu = flow.viscosity;
@@ -1712,8 +1742,25 @@ fn newton_step(
     // storage terms, keeping conduction and leak-off, whose diagonal is positive. Only the
     // direction changes: the step still converges on the full residual, so the solution
     // is that of the same equations.
+    //
+    // A pocket: a node above the floor short of fluid (R > 0) whose storage falls as its
+    // pressure rises (non-positive diagonal: at a kink of the fracture, pressure on a
+    // sliding contact end closes the open end beside it). Newton raises its pressure,
+    // which only lowers the shortfall until the contact end opens; with both of its
+    // elements pinched the flow cannot make it up, so at a small Δt no pressure above
+    // the floor balances it (measured: full-size two-well design 6, node (24.20,
+    // 103.88) m at 6.43 s, Σ|R| stalled at 4e-8 m² at every Δt down to 1.3e-6 s). The
+    // one balance left is at the floor, where the drained lag draws in pore fluid. With
+    // `drain` such rows drop their storage terms as the lag rows do, and the correction
+    // lowers the node toward the floor; the second value tells whether a pocket was seen
+    // (`Simulation::advance` tries `drain` only as its last resort).
+    let pocket = |i: usize| !is_source[i] && p[i] > floor && r[i] > 0.0 && jac[(i, i)] <= 0.0;
+    let pockets = (0..n).any(pocket);
     let lag_rows: Vec<usize> = (0..n)
-        .filter(|&i| !is_source[i] && p[i] <= floor && r[i] < 0.0 && jac[(i, i)] <= 0.0)
+        .filter(|&i| {
+            (!is_source[i] && p[i] <= floor && r[i] < 0.0 && jac[(i, i)] <= 0.0)
+                || (drain && pocket(i))
+        })
         .collect();
     for (i, row) in lag_rows.iter().zip(storage_rows(net, c, &lag_rows)) {
         for (col, v) in row.into_iter().enumerate() {
@@ -1757,7 +1804,7 @@ fn newton_step(
             held[i] = true;
         }
     }
-    dp
+    (dp, pockets)
 }
 
 /// The storage terms 0.5 h_e C(s, ·) of the Newton rows `rows` (the Jacobian's
@@ -2108,7 +2155,17 @@ mod tests {
             };
             let r = flow.residual(&p);
             let is_source: Vec<bool> = (0..n).map(|i| i == 0).collect();
-            let dp = newton_step(&flow, &p, &w, &c, (&leaked, &[]), &r, floor, &is_source);
+            let (dp, _) = newton_step(
+                &flow,
+                &p,
+                &w,
+                &c,
+                (&leaked, &[]),
+                &r,
+                floor,
+                &is_source,
+                false,
+            );
             for i in 1..n {
                 assert!(
                     p[i] + dp[i] >= floor - 1e-6,
@@ -2190,8 +2247,83 @@ mod tests {
         let r = flow.residual(&p);
         assert!(r[2] < 0.0, "the tip must receive a surplus: r = {:e}", r[2]);
         let is_source = [true, false, false];
-        let dp = newton_step(&flow, &p, &w, &c, (&leaked, &[]), &r, floor, &is_source);
+        let (dp, _) = newton_step(
+            &flow,
+            &p,
+            &w,
+            &c,
+            (&leaked, &[]),
+            &r,
+            floor,
+            &is_source,
+            false,
+        );
         assert!(dp[2] > 0.0, "tip correction {:e} Pa", dp[2]);
+    }
+
+    /// A pocket, as at (24.20, 103.88) m of full-size two-well design 6 at 6.43 s (the
+    /// figures below are that node's): node 1 sits at a kink between a sliding contact
+    /// end (element 0's end at it, shut at the flow floor) and an open end (element 1's)
+    /// that its own pressure closes, c = −4.4e-12 m/Pa; the open end widened since the
+    /// last step, so the node is short of fluid (R > 0), and at Δt = 1.3e-6 s the flow
+    /// through the shut ends cannot make it up. Newton raises the node (its diagonal is
+    /// negative) toward the pressure where the contact end opens; with `drain` the
+    /// correction takes it down to the floor instead, where pore fluid fills the lag.
+    #[test]
+    fn a_pocket_short_of_fluid_is_taken_to_the_floor_only_when_drained() {
+        let floor = 25e6;
+        let net = chain_of_three();
+        let w = vec![[1.2814e-4, 1.6910e-5], [8.0676e-5, 1.6532e-5]];
+        let mut w_old = vec![[1.2831e-4, 1.6936e-5], [8.0589e-5, 1.6532e-5]];
+        let p = vec![36.98e6, 35.82e6, 32.60e6];
+        let mut c = faer::Mat::<f64>::zeros(4, 3);
+        for (row, col, v) in [
+            (0, 0, 6.2e-11),
+            (0, 1, 1.5e-11),
+            (1, 0, 8.7e-13),
+            (1, 1, 1.1e-12),
+            (2, 1, -4.4e-12),
+            (2, 2, 4.7e-13),
+            (3, 2, 2.2e-14),
+        ] {
+            c[(row, col)] = v;
+        }
+        let leaked = vec![0.0; 2];
+        let is_source = [false; 3];
+        // Node 1's residual and the correction without and with `drain`.
+        let corrections = |w_old: &[[f64; 2]]| {
+            let flow = shut_in_step(&net, &w, w_old, &leaked, &[], 1.256e-6);
+            let r = flow.residual(&p);
+            let step = |drain| {
+                newton_step(
+                    &flow,
+                    &p,
+                    &w,
+                    &c,
+                    (&leaked, &[]),
+                    &r,
+                    floor,
+                    &is_source,
+                    drain,
+                )
+            };
+            (r[1], step(false), step(true))
+        };
+        let (r, newton, drained) = corrections(&w_old);
+        assert!(r > 0.0, "node 1 must be short of fluid: r = {r:e}");
+        assert!(newton.1 && drained.1, "node 1 is a pocket");
+        assert!(
+            newton.0[1] > 0.0,
+            "Newton's correction {:e} Pa",
+            newton.0[1]
+        );
+        assert_eq!(p[1] + drained.0[1], floor, "drained: {:e} Pa", drained.0[1]);
+        // With fluid to spare at node 1 it is no pocket: the same correction either way.
+        w_old[1][0] = 8.07e-5;
+        let (r, newton, drained) = corrections(&w_old);
+        assert!(r < 0.0, "node 1 must have fluid to spare: r = {r:e}");
+        assert!(!newton.1 && !drained.1);
+        assert_eq!(newton.0, drained.0);
     }
 
     /// A junction node held at the lag floor with fluid to spare (R < 0), fed by a
@@ -2233,7 +2365,17 @@ mod tests {
             / (12.0 * flow.viscosity * 0.78);
         assert!(conduction < 0.1 * 7.8e-13, "conduction {conduction:e}");
         let is_source = [true, false, false];
-        let dp = newton_step(&flow, &p, &w, &c, (&leaked, &[]), &r, floor, &is_source);
+        let (dp, _) = newton_step(
+            &flow,
+            &p,
+            &w,
+            &c,
+            (&leaked, &[]),
+            &r,
+            floor,
+            &is_source,
+            false,
+        );
         assert!(dp[1] > 0.0, "junction correction {:e} Pa", dp[1]);
         assert!(p[2] + dp[2] >= floor, "node 2 below the floor: {:e}", dp[2]);
     }

@@ -547,6 +547,10 @@ pub struct Counters {
     /// (`StepReport::lag_retries`).
     #[serde(default)]
     pub lag_retries: usize,
+    /// Steps tried again from their first Δt taking pockets toward the floor
+    /// (`StepReport::drain_retries`).
+    #[serde(default)]
+    pub drain_retries: usize,
 }
 
 /// A scenario being run.
@@ -955,6 +959,7 @@ impl ScenarioRun {
         self.counters.relinearise_retries += rep.relinearise_retries;
         self.counters.lagged_limits += rep.lagged_limits;
         self.counters.lag_retries += rep.lag_retries;
+        self.counters.drain_retries += rep.drain_retries;
         self.check_guards()?;
         let rec = self.record(&rep);
         for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {
