@@ -2155,17 +2155,7 @@ mod tests {
             };
             let r = flow.residual(&p);
             let is_source: Vec<bool> = (0..n).map(|i| i == 0).collect();
-            let (dp, _) = newton_step(
-                &flow,
-                &p,
-                &w,
-                &c,
-                (&leaked, &[]),
-                &r,
-                floor,
-                &is_source,
-                false,
-            );
+            let dp = plain_step(&flow, &p, &w, &c, &r, floor, &is_source);
             for i in 1..n {
                 assert!(
                     p[i] + dp[i] >= floor - 1e-6,
@@ -2182,6 +2172,31 @@ mod tests {
             at_floor > 0,
             "no case reached the floor: the test checks nothing"
         );
+    }
+
+    /// The Newton correction with no pocket drained, the leak-off slopes those of
+    /// `flow`'s leaked volumes (none of the tests leaks).
+    fn plain_step(
+        flow: &LubricationStep<'_>,
+        p: &[f64],
+        w: &[[f64; 2]],
+        c: &faer::Mat<f64>,
+        r: &[f64],
+        floor: f64,
+        is_source: &[bool],
+    ) -> Vec<f64> {
+        newton_step(
+            flow,
+            p,
+            w,
+            c,
+            (flow.leaked, &[]),
+            r,
+            floor,
+            is_source,
+            false,
+        )
+        .0
     }
 
     /// Three nodes in a row joined by two elements 0.78 m long.
@@ -2247,17 +2262,7 @@ mod tests {
         let r = flow.residual(&p);
         assert!(r[2] < 0.0, "the tip must receive a surplus: r = {:e}", r[2]);
         let is_source = [true, false, false];
-        let (dp, _) = newton_step(
-            &flow,
-            &p,
-            &w,
-            &c,
-            (&leaked, &[]),
-            &r,
-            floor,
-            &is_source,
-            false,
-        );
+        let dp = plain_step(&flow, &p, &w, &c, &r, floor, &is_source);
         assert!(dp[2] > 0.0, "tip correction {:e} Pa", dp[2]);
     }
 
@@ -2365,17 +2370,7 @@ mod tests {
             / (12.0 * flow.viscosity * 0.78);
         assert!(conduction < 0.1 * 7.8e-13, "conduction {conduction:e}");
         let is_source = [true, false, false];
-        let (dp, _) = newton_step(
-            &flow,
-            &p,
-            &w,
-            &c,
-            (&leaked, &[]),
-            &r,
-            floor,
-            &is_source,
-            false,
-        );
+        let dp = plain_step(&flow, &p, &w, &c, &r, floor, &is_source);
         assert!(dp[1] > 0.0, "junction correction {:e} Pa", dp[1]);
         assert!(p[2] + dp[2] >= floor, "node 2 below the floor: {:e}", dp[2]);
     }
