@@ -490,11 +490,27 @@ pub fn execute(
         match r.step() {
             Ok((rep, rec)) => {
                 if !quiet {
-                    for (dt, why) in &rep.cut_reasons {
-                        let msg = format!(
-                            "step from t = {:.4} s cut (Δt {dt:.3e} s): {why}",
-                            rec.time_s - rep.dt
-                        );
+                    let start = rec.time_s - rep.dt;
+                    let mut msgs: Vec<String> = rep
+                        .cut_reasons
+                        .iter()
+                        .map(|(dt, why)| {
+                            format!("step from t = {start:.4} s cut (Δt {dt:.3e} s): {why}")
+                        })
+                        .collect();
+                    // The last resorts of a step that failed down to the smallest Δt.
+                    if rep.lag_retries > 0 {
+                        msgs.push(format!(
+                            "step from t = {start:.4} s passed with {} friction limit(s) lagged, tried again from its first Δt",
+                            rep.lagged_limits
+                        ));
+                    }
+                    if rep.drain_retries > 0 {
+                        msgs.push(format!(
+                            "step from t = {start:.4} s passed with pockets short of fluid taken to the lag floor, tried again from its first Δt"
+                        ));
+                    }
+                    for msg in msgs {
                         match &bar {
                             Some(b) => b.println(msg),
                             None => eprintln!("{msg}"),
