@@ -510,6 +510,11 @@ pub fn execute(
                             "step from t = {start:.4} s passed with pockets short of fluid taken to the lag floor, tried again from its first Δt"
                         ));
                     }
+                    if rep.relax_retries > 0 {
+                        msgs.push(format!(
+                            "step from t = {start:.4} s passed with the mechanics' stalled Newton corrections relaxed (initial-stiffness iterations), tried again from its first Δt"
+                        ));
+                    }
                     for msg in msgs {
                         match &bar {
                             Some(b) => b.println(msg),
@@ -828,6 +833,7 @@ impl Outputs {
                 "lagged_friction_limits": r.counters.lagged_limits,
                 "lag_retries": r.counters.lag_retries,
                 "drain_retries": r.counters.drain_retries,
+                "relax_retries": r.counters.relax_retries,
                 "factorizations": r.sim.solver.factorizations(),
                 "linear_solves": r.sim.solver.implicit().map_or(0, |s| s.total_solves),
                 "stage_seconds": stage_seconds,

@@ -241,6 +241,10 @@ pub struct StepReport {
     /// pocket, was tried again from its first Δt taking pockets toward the floor
     /// (`newton_step`).
     pub drain_retries: usize,
+    /// Times the step, failed down to the smallest Δt after the mechanics itself failed
+    /// to converge, was tried again from its first Δt with the mechanics relaxed
+    /// (`ImplicitSolver::set_relaxation`).
+    pub relax_retries: usize,
 }
 
 /// Wall time spent in each stage of the coupled steps so far, s.
@@ -410,6 +414,11 @@ pub struct Simulation {
     pocket_seen: bool,
     /// This step's attempts take pockets toward the floor (`advance`'s last resort).
     drain_pockets: bool,
+    /// An attempt of this step failed in the mechanics solve.
+    mechanics_failed: bool,
+    /// This step's mechanics solves relax stalled Newton corrections (`advance`'s last
+    /// resort).
+    relax_mechanics: bool,
     /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
     start_sticking: std::collections::BTreeSet<usize>,
     /// Steps in a row that kept their Δt (`next_step_length`).
@@ -454,6 +463,8 @@ impl Simulation {
             flip_seen: false,
             pocket_seen: false,
             drain_pockets: false,
+            mechanics_failed: false,
+            relax_mechanics: false,
             start_sticking: std::collections::BTreeSet::new(),
             kept_steps: 0,
         };
@@ -1386,6 +1397,8 @@ impl Simulation {
         self.flip_seen = false;
         self.pocket_seen = false;
         self.drain_pockets = false;
+        self.mechanics_failed = false;
+        self.set_relax_mechanics(false);
         self.undecided = None;
         self.undecided_springs.clear();
         self.start_sticking = (0..self.model.springs.len())
@@ -1433,6 +1446,7 @@ impl Simulation {
                 }
                 Err(e) => {
                     self.state = start_state.clone();
+                    self.mechanics_failed |= matches!(e, CouplingError::Mechanics(_));
                     let next = match self.retry {
                         // Once more at the same Δt, holding the cycling springs open.
                         Retry::None if self.contact_cycled => Retry::HoldOpen,
@@ -1482,7 +1496,18 @@ impl Simulation {
                             dt = first_dt;
                             continue;
                         }
+                        // Then, when the mechanics itself failed, once more from the first
+                        // Δt with its stalled Newton corrections relaxed.
+                        if self.mechanics_failed && !self.relax_mechanics {
+                            self.set_relax_mechanics(true);
+                            self.state = start_state.clone();
+                            report.relax_retries += 1;
+                            self.retry = Retry::None;
+                            dt = first_dt;
+                            continue;
+                        }
                         self.drain_pockets = false;
+                        self.set_relax_mechanics(false);
                         return Err(CouplingError::StepTooSmall {
                             min_dt: self.settings.min_dt,
                             last: Box::new(e),
@@ -1510,10 +1535,20 @@ impl Simulation {
             );
             self.retry = Retry::None;
             self.drain_pockets = false;
+            self.set_relax_mechanics(false);
             let clock = Instant::now();
             self.accept(attempt, dt, &over, &mut report);
             self.times.failure += clock.elapsed().as_secs_f64();
             return Ok(report);
+        }
+    }
+
+    /// Sets whether this step's mechanics solves relax stalled Newton corrections (the
+    /// implicit solver; the explicit one has no Newton corrections).
+    fn set_relax_mechanics(&mut self, on: bool) {
+        self.relax_mechanics = on;
+        if let Some(i) = self.solver.implicit_mut() {
+            i.set_relaxation(on);
         }
     }
 

@@ -551,6 +551,10 @@ pub struct Counters {
     /// (`StepReport::drain_retries`).
     #[serde(default)]
     pub drain_retries: usize,
+    /// Steps tried again from their first Δt with the mechanics relaxed
+    /// (`StepReport::relax_retries`).
+    #[serde(default)]
+    pub relax_retries: usize,
 }
 
 /// A scenario being run.
@@ -960,6 +964,7 @@ impl ScenarioRun {
         self.counters.lagged_limits += rep.lagged_limits;
         self.counters.lag_retries += rep.lag_retries;
         self.counters.drain_retries += rep.drain_retries;
+        self.counters.relax_retries += rep.relax_retries;
         self.check_guards()?;
         let rec = self.record(&rep);
         for (m, &p) in self.max_pressure.iter_mut().zip(&rec.well_pressures_pa) {

@@ -60,3 +60,42 @@ fn small_angles_open_natural_fractures_large_angles_cross_them() {
     assert_eq!(small, (2, 0), "30°, 3 MPa: (opened, crossed)");
     assert!(large.1 >= 1, "60°, 20 MPa: (opened, crossed) = {large:?}");
 }
+
+/// Section 5.3's three clusters at 0.9 Pa s (`scenarios/nf_multicluster.toml`, the
+/// study's "viscosity 0.9 Pa s" case) pumped for 40 s: at t = 21.475 s the mechanics
+/// solve of the step after an interface broke stalls at every Δt down to the smallest
+/// (by C2, a triangle between two sliding faces: Newton corrections nearly free in shear
+/// that find no decrease), and before the step's relaxed retry
+/// (`ImplicitSolver::set_relaxation`) the run stopped there. (Over the study's 60 s the
+/// steps fall otherwise and the stall comes at 24.775 s.) With it the run completes,
+/// with the volume balanced as in every other step. About 14 s of wall time on 2 cores.
+#[test]
+fn the_viscous_three_cluster_case_passes_its_stalled_mechanics_step() {
+    let text = include_str!("../../../scenarios/nf_multicluster.toml")
+        .replace("viscosity = \"0.009 Pa s\"", "viscosity = \"0.9 Pa s\"")
+        .replace("duration = \"60 s\"", "duration = \"40 s\"");
+    assert_eq!(
+        text.matches("0.9 Pa s").count(),
+        1,
+        "the scenario's viscosity moved"
+    );
+    assert_eq!(
+        text.matches("\"40 s\"").count(),
+        1,
+        "the scenario's schedule moved"
+    );
+    let s = Scenario::from_str(&text, "nf_multicluster.toml").unwrap();
+    let mut r = ScenarioRun::new(&s).unwrap();
+    while !r.finished() {
+        r.step().unwrap();
+    }
+    assert!(
+        r.counters.relax_retries >= 1,
+        "the case no longer reaches a stalled mechanics step: the test has lost its subject"
+    );
+    assert!(
+        r.sim.balance_error() <= 1e-9,
+        "balance {:e}",
+        r.sim.balance_error()
+    );
+}

@@ -137,7 +137,23 @@ pub struct ImplicitSolver {
     /// depends on how its columns were added, so a restored run replays them
     /// (`replay_slots`) to continue bit for bit.
     slot_batches: Vec<Vec<usize>>,
+    /// When set, a Newton correction whose line search finds no decrease is followed by
+    /// initial-stiffness iterations (`relax`); the coupling sets it for one step's last
+    /// retry ([`Self::set_relaxation`]).
+    relaxation: bool,
+    /// Initial-stiffness iterations taken over all solves.
+    pub total_relaxation_iterations: usize,
 }
+
+/// Initial-stiffness iterations one stalled Newton correction may be followed by, and
+/// their total in one condensed Newton solve. Each costs one product with the Green's
+/// matrix and one sweep of the slots' laws, no factorisation. Measured on section 5.3's
+/// 0.9 Pa s case (scenarios/studies/nf_multicluster.toml) with the iteration on every
+/// stall of the whole run: 48 to 1 284 iterations halved the residual (12 stalls), the
+/// contraction of a sliding spring's mode, whose tangent is near zero against the bonded
+/// k_s, being close to 1.
+const RELAX_ITERATIONS: usize = 2000;
+const RELAX_BUDGET: usize = 10_000;
 
 /// Rounds of (condensed Newton, reconstruction, true residual) a solve may take.
 const ROUNDS: usize = 4;
@@ -619,8 +635,11 @@ impl ImplicitSolver {
     /// iteration J Δu = r restricted to the slots, Δu = −K₀⁻¹ V Δψ — with a backtracking
     /// line search on the force residual. Returns ψ, the iterations and ‖r‖ at the end
     /// (≤ `target`, or the last iterate when `max_iterations` run out).
+    ///
+    /// With [`Self::set_relaxation`], a correction whose line search finds no decrease
+    /// is followed by initial-stiffness iterations from the point before it (`relax`).
     fn condensed_newton(
-        &self,
+        &mut self,
         model: &MechModel,
         state: &MechState,
         mut psi: Vec<f64>,
@@ -629,6 +648,7 @@ impl ImplicitSolver {
         max_iterations: usize,
     ) -> (Vec<f64>, usize, f64) {
         let (mut rn, mut f, mut q) = self.condensed_residual(model, state, &psi, q_lin);
+        let mut budget = RELAX_BUDGET;
         for it in 0..max_iterations {
             if rn <= target || psi.is_empty() {
                 return (psi, it, rn);
@@ -651,14 +671,78 @@ impl ImplicitSolver {
             for attempt in 0..7 {
                 psi = base.iter().zip(&dpsi).map(|(b, d)| b + alpha * d).collect();
                 let trial = self.condensed_residual(model, state, &psi, q_lin);
-                if trial.0 < (1.0 - 1e-4 * alpha) * rn || trial.0 <= target || attempt == 6 {
+                if trial.0 < (1.0 - 1e-4 * alpha) * rn || trial.0 <= target {
                     (rn, f, q) = trial;
+                    break;
+                }
+                if attempt == 6 {
+                    if self.relaxation && trial.0 >= rn && budget > 0 {
+                        let limit = RELAX_ITERATIONS.min(budget);
+                        let (relaxed, taken) =
+                            self.relax(model, state, (base, rn, f), q_lin, target, limit);
+                        budget -= taken;
+                        self.total_relaxation_iterations += taken;
+                        (psi, (rn, f, q)) = relaxed;
+                    } else {
+                        (rn, f, q) = trial;
+                    }
                     break;
                 }
                 alpha *= 0.5;
             }
         }
         (psi, max_iterations, rn)
+    }
+
+    /// Initial-stiffness iterations ψ ← φ(q_lin − G ψ) (ψ − F(ψ)) from `psi`, whose
+    /// residual is `rn` and equation `f`: the mesh re-solved with the bonded stiffness
+    /// under the departures of the last iterate, which is u ← u_lin − K₀⁻¹ V φ(Vᵀ u). The
+    /// slots' laws are softer than the bonded one (contact and friction at most k_n, k_s
+    /// in each direction, open ends 1e-6 of them), so the iteration contracts without a
+    /// line search, however the regimes change, where a Newton correction through a
+    /// friction cone can find no decrease; its rate is that of the softest mode. Stops
+    /// once the residual is half `rn`, or at `target`, or after `limit` iterations; the
+    /// best iterate with its residual, equation and elongations, and the iterations taken.
+    #[allow(clippy::type_complexity)]
+    fn relax(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        (psi, rn, f): (Vec<f64>, f64, Vec<f64>),
+        q_lin: &[f64],
+        target: f64,
+        limit: usize,
+    ) -> ((Vec<f64>, (f64, Vec<f64>, Vec<f64>)), usize) {
+        let mut current = (psi, f);
+        let mut best: Option<(Vec<f64>, (f64, Vec<f64>, Vec<f64>))> = None;
+        let mut best_rn = f64::INFINITY;
+        let mut taken = 0;
+        while taken < limit {
+            let next: Vec<f64> = current
+                .0
+                .iter()
+                .zip(&current.1)
+                .map(|(p, e)| p - e)
+                .collect();
+            let trial = self.condensed_residual(model, state, &next, q_lin);
+            taken += 1;
+            let done = trial.0 <= 0.5 * rn || trial.0 <= target;
+            current = (next.clone(), trial.1.clone());
+            if trial.0 < best_rn {
+                best_rn = trial.0;
+                best = Some((next, trial));
+            }
+            if done {
+                break;
+            }
+        }
+        (best.expect("at least one iteration"), taken)
+    }
+
+    /// Lets the condensed Newton follow a stalled correction by initial-stiffness
+    /// iterations (see `relax`), or stops it.
+    pub fn set_relaxation(&mut self, on: bool) {
+        self.relaxation = on;
     }
 
     /// Longest fraction of the correction `dq` that takes no sliding slot past the centre
@@ -692,6 +776,25 @@ impl ImplicitSolver {
             }
         }
         alpha
+    }
+
+    /// The bonded mesh's response to the residual `r` of `state.u` with the slots'
+    /// departures held at their current values: u_lin = u + K₀⁻¹ (r + V φ₀), the slots'
+    /// elongations there, and φ₀.
+    fn linearise(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+        r: &[f64],
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let q0 = self.coordinates(model, state, &state.u);
+        let phi0 = self.departure(model, state, &q0);
+        let spread0 = self.spread(model, &phi0);
+        let rhs: Vec<f64> = r.iter().zip(&spread0).map(|(a, b)| a + b).collect();
+        let du = self.base_solve_vec(&rhs);
+        let u_lin: Vec<f64> = state.u.iter().zip(&du).map(|(a, b)| a + b).collect();
+        let q_lin = self.coordinates(model, state, &u_lin);
+        (u_lin, q_lin, phi0)
     }
 
     /// Solves for equilibrium; see the module documentation.
@@ -733,20 +836,12 @@ impl ImplicitSolver {
             if iterations >= model.settings.implicit_max_iterations {
                 break;
             }
-            // The bonded mesh's response to the residual with the slots' departures
-            // held at their current values.
-            let q0 = self.coordinates(model, state, &state.u);
-            let phi0 = self.departure(model, state, &q0);
-            let spread0 = self.spread(model, &phi0);
-            let rhs: Vec<f64> = r.iter().zip(&spread0).map(|(a, b)| a + b).collect();
-            let du = self.base_solve_vec(&rhs);
-            let u_lin: Vec<f64> = state.u.iter().zip(&du).map(|(a, b)| a + b).collect();
+            let (u_lin, q_lin, phi0) = self.linearise(model, state, &r);
             self.anchor = Some(std::sync::Arc::new(Anchor {
                 u_lin: u_lin.clone(),
                 beta: face_weights(model, loads),
                 boundary_stress: loads.boundary_stress,
             }));
-            let q_lin = self.coordinates(model, state, &u_lin);
             let (psi, its, _) = self.condensed_newton(
                 model,
                 state,
@@ -1164,6 +1259,87 @@ mod tests {
         // Moving further into the slide is not cut.
         dq.iter_mut().for_each(|d| *d = -*d);
         assert_eq!(solver.slip_reversal_step(&model, &state, &q, &dq), 1.0);
+    }
+
+    /// Initial-stiffness iterations (`relax`) from a solve's first linearisation reach the
+    /// equilibrium the condensed Newton finds, on a flaw that slides: a 2 m flaw at 45°
+    /// across a 6 m square under 20 and 2 MPa carries 9 MPa of shear against a friction
+    /// limit of tan 30° × 11 MPa = 6.4 MPa (8 of its springs slide). Both stop at 1e-10 of
+    /// the reference load, so their displacements agree to 1e-8 of the largest (measured
+    /// 1.2e-10, after 22 559 iterations: the sliding mode, nearly free in shear, contracts
+    /// slowly). The iterations start 1e9 above that residual, so the test is not vacuous.
+    #[test]
+    fn relaxation_reaches_the_newton_equilibrium_of_a_sliding_flaw() {
+        let mut spec = crate::mesh::MeshSpec::rectangle(6.0, 6.0, 0.5, 3);
+        spec.constraints.push(crate::mesh::ConstraintSegment {
+            from: [2.3, 2.3],
+            to: [3.7, 3.7],
+            tag: crate::mesh::InterfaceTag::Matrix,
+        });
+        let base = crate::mechanics::test_model(2.0, 2.0, 1, 20e6, 2e6);
+        let model = MechModel::new(
+            crate::mesh::Mesh::build(&spec).unwrap(),
+            base.rock.clone(),
+            base.initial_stress,
+            base.settings,
+        );
+        let mut state = MechState::initial(&model);
+        let on_flaw = |v: u32| {
+            let [x, y] = model.mesh.vertices[v as usize];
+            (x - y).abs() < 1e-9 && (2.3 - 1e-9..=3.7 + 1e-9).contains(&x)
+        };
+        let cut = state.precut_where(&model, |k| {
+            model.mesh.interfaces[k]
+                .vertices
+                .iter()
+                .all(|&v| on_flaw(v))
+        });
+        assert!(cut.len() >= 3, "{} flaw interfaces", cut.len());
+        let loads = Loads::default();
+        let tol = 1e-10;
+        let mut newton = state.clone();
+        let mut settings = model.settings;
+        settings.implicit_tolerance = tol;
+        let model = MechModel { settings, ..model };
+        ImplicitSolver::default()
+            .solve(&model, &mut newton, &loads)
+            .unwrap();
+        let sliding = cut
+            .iter()
+            .flat_map(|&k| [2 * k, 2 * k + 1])
+            .filter(|&s| {
+                let (g, sh) = spring_kinematics(&model, &newton, &newton.u, s);
+                spring_law(&model, &newton, s, g, sh).2 == Regime::Slip
+            })
+            .count();
+        assert!(sliding > 0, "the flaw must slide");
+
+        let mut solver = ImplicitSolver::default();
+        solver.ensure_slots(&model, &state, &[]).unwrap();
+        let start = SolveStart::new(&model, &state, &loads, tol);
+        let mut r = vec![0.0; model.dof_count()];
+        residual(&model, &state, &state.u, &start.f_ext, &mut r);
+        let (u_lin, q_lin, phi0) = solver.linearise(&model, &state, &r);
+        let (rn0, f0, _) = solver.condensed_residual(&model, &state, &phi0, &q_lin);
+        let target = start.target;
+        assert!(rn0 > 1e3 * target, "the start is in equilibrium already");
+        // rn = 0: never "half of it"; only the target stops the iterations.
+        let ((psi, (rn, _, _)), taken) =
+            solver.relax(&model, &state, (phi0, 0.0, f0), &q_lin, target, 1_000_000);
+        assert!(
+            rn <= target,
+            "residual {rn:e} above {target:e} after {taken}"
+        );
+        assert!(taken > 1, "{taken} iterations");
+        let back = solver.base_solve_vec(&solver.spread(&model, &psi));
+        let mag = newton.u.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let err = (0..model.dof_count())
+            .map(|i| (u_lin[i] - back[i] - newton.u[i]).abs())
+            .fold(0.0f64, f64::max);
+        assert!(
+            err <= 1e-8 * mag,
+            "relaxed {err:e} of {mag:e} ({taken} iterations)"
+        );
     }
 
     /// A closed broken spring held in a friction regime follows that regime's law whatever
