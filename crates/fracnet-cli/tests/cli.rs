@@ -1,7 +1,7 @@
 //! The `fracnet` command line end to end: verify's JSON, bad scenarios refused with
 //! file, line and key and exit status 2, and `run` writing its summary.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 fn fracnet() -> Command {
@@ -32,10 +32,36 @@ fn run_ok(dir: &Path, scenario: &Path) {
     assert_ok(&run_quiet(dir, scenario));
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("fracnet-cli-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A test's scratch folder, removed with everything in it when the test ends (passed or
+/// failed); it derefs to its path.
+struct Scratch(tempfile::TempDir);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.path().as_os_str()
+    }
+}
+
+fn scratch(name: &str) -> Scratch {
+    Scratch(
+        tempfile::Builder::new()
+            .prefix(&format!("fracnet-cli-{name}-"))
+            .tempdir()
+            .unwrap(),
+    )
 }
 
 const DEFAULT: &str = include_str!("../../../scenarios/default.toml");

@@ -153,8 +153,9 @@ mod tests {
         for _ in 0..4 {
             rows_a.push(a.step().unwrap().1);
         }
-        let dir = std::env::temp_dir().join(format!("fracnet-ckpt-{}", std::process::id()));
-        let path = path_in(&dir);
+        let tmp = crate::scratch("fracnet-ckpt-");
+        let dir = tmp.path();
+        let path = path_in(dir);
         let c = Checkpoint {
             format: FORMAT,
             fracnet_version: this_version(),
@@ -197,6 +198,5 @@ mod tests {
         write(&path, &old).unwrap();
         let e = read(&path, SMOKE, "smoke.toml").unwrap_err();
         assert!(e.to_string().contains("0.0.1"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

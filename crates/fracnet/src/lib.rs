@@ -17,3 +17,10 @@ pub mod reference;
 pub mod scenario;
 pub mod study;
 pub mod verify;
+
+/// A unit test's scratch folder, named `<prefix>…` in the system's temporary folder and
+/// removed with everything in it when dropped, whether the test passed or failed.
+#[cfg(test)]
+pub(crate) fn scratch(prefix: &str) -> tempfile::TempDir {
+    tempfile::Builder::new().prefix(prefix).tempdir().unwrap()
+}

@@ -863,16 +863,14 @@ mod tests {
     }
 
     fn study(body: &str) -> Result<Study, Vec<ScenarioError>> {
-        // A folder per call: the tests run in parallel and each writes its base.
-        static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-        let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-        let dir = std::env::temp_dir().join(format!("fracnet-study-{}-{call}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("base.toml"), BASE).unwrap();
+        // A folder per call (the tests run in parallel and each writes its base), removed
+        // on return: the base is read while parsing.
+        let dir = crate::scratch("fracnet-study-");
+        std::fs::write(dir.path().join("base.toml"), BASE).unwrap();
         let text = format!(
             "[study]\nname = \"t\"\nbase = \"base.toml\"\nmetrics = [\"total_fracture_length_m\"]\n{body}"
         );
-        Study::from_str(&text, "t.toml", &dir, false)
+        Study::from_str(&text, "t.toml", dir.path(), false)
     }
 
     #[test]

@@ -532,10 +532,11 @@ mod tests {
 
     #[test]
     fn every_map_is_written_as_png_without_temporaries() {
-        let dir = std::env::temp_dir().join(format!("fracnet-maps-{}", std::process::id()));
+        let tmp = crate::scratch("fracnet-maps-");
+        let dir = tmp.path();
         let names: Vec<String> = MAPS.iter().map(|m| m.0.to_string()).collect();
-        write_maps(&dir, &names, &sample()).unwrap();
-        let mut files: Vec<String> = std::fs::read_dir(&dir)
+        write_maps(dir, &names, &sample()).unwrap();
+        let mut files: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
@@ -547,7 +548,6 @@ mod tests {
             let bytes = std::fs::read(dir.join(f)).unwrap();
             assert_eq!(&bytes[1..4], b"PNG", "{f}");
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

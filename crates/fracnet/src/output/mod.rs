@@ -28,17 +28,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 mod tests {
     #[test]
     fn atomic_write_replaces_whole_file() {
-        let dir = std::env::temp_dir().join(format!("fracnet-out-{}", std::process::id()));
+        let tmp = crate::scratch("fracnet-out-");
+        let dir = tmp.path();
         let p = dir.join("a.json");
         super::write_atomic(&p, b"first").unwrap();
         super::write_atomic(&p, b"second").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"second");
         assert_eq!(
-            std::fs::read_dir(&dir).unwrap().count(),
+            std::fs::read_dir(dir).unwrap().count(),
             1,
             "no temporary left behind"
         );
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
 

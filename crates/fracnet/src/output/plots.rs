@@ -714,7 +714,8 @@ mod tests {
 
     #[test]
     fn a_chart_is_written_as_png_atomically() {
-        let dir = std::env::temp_dir().join(format!("fracnet-plot-{}", std::process::id()));
+        let tmp = crate::scratch("fracnet-plot-");
+        let dir = tmp.path();
         let path = dir.join("h.png");
         let chart = Chart {
             title: "test".into(),
@@ -739,11 +740,10 @@ mod tests {
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
         assert_eq!(
-            std::fs::read_dir(&dir).unwrap().count(),
+            std::fs::read_dir(dir).unwrap().count(),
             1,
             "no temporary left"
         );
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// The three stages of a laminated run's pressure history: the network meets a

@@ -226,9 +226,10 @@ mod tests {
     fn frames_read_back_with_their_cells() {
         let model = crate::mechanics::test_model(5.0, 4.0, 2, 5e6, 6e6);
         let state = MechState::initial(&model);
-        let dir = std::env::temp_dir().join(format!("fracnet-vtk-{}", std::process::id()));
+        let tmp = crate::scratch("fracnet-vtk-");
+        let dir = tmp.path();
         let pressure = vec![1e6; model.mesh.interfaces.len()];
-        write_frame(&dir, 0, &[0.0], &model, &state, &pressure).unwrap();
+        write_frame(dir, 0, &[0.0], &model, &state, &pressure).unwrap();
         let back = Vtk::import(dir.join("mesh_0000.vtu")).unwrap();
         match back.data {
             DataSet::UnstructuredGrid { pieces, .. } => match &pieces[0] {
@@ -256,6 +257,5 @@ mod tests {
         assert!(std::fs::read_to_string(dir.join("fracnet.pvd"))
             .unwrap()
             .contains("interfaces_0000.vtu"));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
