@@ -1261,6 +1261,48 @@ mod tests {
         assert_eq!(solver.slip_reversal_step(&model, &state, &q, &dq), 1.0);
     }
 
+    /// A 6 m square of 0.5 m elements (the test rock, compressed by `sx`, `sy`) with a
+    /// matrix flaw from `from` to `to`, cut: the model, its initial state and the cut
+    /// interfaces (at least three).
+    fn flawed_square(
+        from: [f64; 2],
+        to: [f64; 2],
+        sx: f64,
+        sy: f64,
+    ) -> (MechModel, MechState, Vec<usize>) {
+        let mut spec = crate::mesh::MeshSpec::rectangle(6.0, 6.0, 0.5, 3);
+        spec.constraints.push(crate::mesh::ConstraintSegment {
+            from,
+            to,
+            tag: crate::mesh::InterfaceTag::Matrix,
+        });
+        let base = crate::mechanics::test_model(2.0, 2.0, 1, sx, sy);
+        let model = MechModel::new(
+            crate::mesh::Mesh::build(&spec).unwrap(),
+            base.rock.clone(),
+            base.initial_stress,
+            base.settings,
+        );
+        let mut state = MechState::initial(&model);
+        // On the segment: on its line, and between its ends.
+        let d = [to[0] - from[0], to[1] - from[1]];
+        let len2 = d[0] * d[0] + d[1] * d[1];
+        let on_flaw = |v: u32| {
+            let [x, y] = model.mesh.vertices[v as usize];
+            let (rx, ry) = (x - from[0], y - from[1]);
+            let along = (rx * d[0] + ry * d[1]) / len2;
+            (rx * d[1] - ry * d[0]).abs() < 1e-9 && (-1e-9..=1.0 + 1e-9).contains(&along)
+        };
+        let cut = state.precut_where(&model, |k| {
+            model.mesh.interfaces[k]
+                .vertices
+                .iter()
+                .all(|&v| on_flaw(v))
+        });
+        assert!(cut.len() >= 3, "{} flaw interfaces", cut.len());
+        (model, state, cut)
+    }
+
     /// Initial-stiffness iterations (`relax`) from a solve's first linearisation reach the
     /// equilibrium the condensed Newton finds, on a flaw that slides: a 2 m flaw at 45°
     /// across a 6 m square under 20 and 2 MPa carries 9 MPa of shear against a friction
@@ -1270,31 +1312,7 @@ mod tests {
     /// slowly). The iterations start 1e9 above that residual, so the test is not vacuous.
     #[test]
     fn relaxation_reaches_the_newton_equilibrium_of_a_sliding_flaw() {
-        let mut spec = crate::mesh::MeshSpec::rectangle(6.0, 6.0, 0.5, 3);
-        spec.constraints.push(crate::mesh::ConstraintSegment {
-            from: [2.3, 2.3],
-            to: [3.7, 3.7],
-            tag: crate::mesh::InterfaceTag::Matrix,
-        });
-        let base = crate::mechanics::test_model(2.0, 2.0, 1, 20e6, 2e6);
-        let model = MechModel::new(
-            crate::mesh::Mesh::build(&spec).unwrap(),
-            base.rock.clone(),
-            base.initial_stress,
-            base.settings,
-        );
-        let mut state = MechState::initial(&model);
-        let on_flaw = |v: u32| {
-            let [x, y] = model.mesh.vertices[v as usize];
-            (x - y).abs() < 1e-9 && (2.3 - 1e-9..=3.7 + 1e-9).contains(&x)
-        };
-        let cut = state.precut_where(&model, |k| {
-            model.mesh.interfaces[k]
-                .vertices
-                .iter()
-                .all(|&v| on_flaw(v))
-        });
-        assert!(cut.len() >= 3, "{} flaw interfaces", cut.len());
+        let (model, state, cut) = flawed_square([2.3, 2.3], [3.7, 3.7], 20e6, 2e6);
         let loads = Loads::default();
         let tol = 1e-10;
         let mut newton = state.clone();
@@ -1412,27 +1430,7 @@ mod tests {
     fn anchored_solve_matches_a_full_solve_with_one_back_substitution() {
         // A 1.5 m flaw across the middle of a 6 m square, opened by 12–13 MPa against a
         // 10 MPa closure stress.
-        let mut spec = crate::mesh::MeshSpec::rectangle(6.0, 6.0, 0.5, 3);
-        spec.constraints.push(crate::mesh::ConstraintSegment {
-            from: [3.0, 2.25],
-            to: [3.0, 3.75],
-            tag: crate::mesh::InterfaceTag::Matrix,
-        });
-        let base = crate::mechanics::test_model(2.0, 2.0, 1, 10e6, 5e6);
-        let model = MechModel::new(
-            crate::mesh::Mesh::build(&spec).unwrap(),
-            base.rock.clone(),
-            base.initial_stress,
-            base.settings,
-        );
-        let mut state = MechState::initial(&model);
-        let cut = state.precut_where(&model, |k| {
-            model.mesh.interfaces[k]
-                .vertices
-                .iter()
-                .all(|&v| (model.mesh.vertices[v as usize][0] - 3.0).abs() < 1e-9)
-        });
-        assert!(cut.len() >= 3, "{} flaw interfaces", cut.len());
+        let (model, mut state, cut) = flawed_square([3.0, 2.25], [3.0, 3.75], 10e6, 5e6);
         let loads = |p: f64| Loads {
             face_pressure: cut
                 .iter()
