@@ -1496,9 +1496,12 @@ impl Simulation {
                             dt = first_dt;
                             continue;
                         }
-                        // Then, when the mechanics itself failed, once more from the first
-                        // Δt with its stalled Newton corrections relaxed.
-                        if self.mechanics_failed && !self.relax_mechanics {
+                        // Then, when the (implicit) mechanics itself failed, once more from
+                        // the first Δt with its stalled Newton corrections relaxed.
+                        if self.mechanics_failed
+                            && !self.relax_mechanics
+                            && self.solver.implicit().is_some()
+                        {
                             self.set_relax_mechanics(true);
                             self.state = start_state.clone();
                             report.relax_retries += 1;
