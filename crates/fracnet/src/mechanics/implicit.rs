@@ -141,8 +141,6 @@ pub struct ImplicitSolver {
     /// initial-stiffness iterations (`relax`); the coupling sets it for one step's last
     /// retry ([`Self::set_relaxation`]).
     relaxation: bool,
-    /// Initial-stiffness iterations taken over all solves.
-    pub total_relaxation_iterations: usize,
 }
 
 /// Initial-stiffness iterations one stalled Newton correction may be followed by, and
@@ -681,7 +679,6 @@ impl ImplicitSolver {
                         let (relaxed, taken) =
                             self.relax(model, state, (base, rn, f), q_lin, target, limit);
                         budget -= taken;
-                        self.total_relaxation_iterations += taken;
                         (psi, (rn, f, q)) = relaxed;
                     } else {
                         (rn, f, q) = trial;
@@ -697,10 +694,12 @@ impl ImplicitSolver {
     /// Initial-stiffness iterations ψ ← φ(q_lin − G ψ) (ψ − F(ψ)) from `psi`, whose
     /// residual is `rn` and equation `f`: the mesh re-solved with the bonded stiffness
     /// under the departures of the last iterate, which is u ← u_lin − K₀⁻¹ V φ(Vᵀ u). The
-    /// slots' laws are softer than the bonded one (contact and friction at most k_n, k_s
-    /// in each direction, open ends 1e-6 of them), so the iteration contracts without a
-    /// line search, however the regimes change, where a Newton correction through a
-    /// friction cone can find no decrease; its rate is that of the softest mode. Stops
+    /// slots' laws are no stiffer than the bonded one along their own directions (contact
+    /// rises to k_n, sticking keeps k_s, sliding and open ends far less), so, where a
+    /// Newton correction through a friction cone overshoots and finds no decrease, the
+    /// iteration creeps to the equilibrium with no line search, whatever the regimes do
+    /// (not proven: the friction force's pull from the normal gap is not symmetric); its
+    /// rate is that of the softest mode. Stops
     /// once the residual is half `rn`, or at `target`, or after `limit` iterations; the
     /// best iterate with its residual, equation and elongations, and the iterations taken.
     #[allow(clippy::type_complexity)]
@@ -727,11 +726,11 @@ impl ImplicitSolver {
             let trial = self.condensed_residual(model, state, &next, q_lin);
             taken += 1;
             let done = trial.0 <= 0.5 * rn || trial.0 <= target;
-            current = (next.clone(), trial.1.clone());
             if trial.0 < best_rn {
                 best_rn = trial.0;
-                best = Some((next, trial));
+                best = Some((next.clone(), trial.clone()));
             }
+            current = (next, trial.1);
             if done {
                 break;
             }
