@@ -416,9 +416,6 @@ pub struct Simulation {
     drain_pockets: bool,
     /// An attempt of this step failed in the mechanics solve.
     mechanics_failed: bool,
-    /// This step's mechanics solves relax stalled Newton corrections (`advance`'s last
-    /// resort).
-    relax_mechanics: bool,
     /// The broken springs sticking at the start of the step (`hold_cycling_friction`).
     start_sticking: std::collections::BTreeSet<usize>,
     /// Steps in a row that kept their Δt (`next_step_length`).
@@ -464,7 +461,6 @@ impl Simulation {
             pocket_seen: false,
             drain_pockets: false,
             mechanics_failed: false,
-            relax_mechanics: false,
             start_sticking: std::collections::BTreeSet::new(),
             kept_steps: 0,
         };
@@ -1499,8 +1495,7 @@ impl Simulation {
                         // Then, when the (implicit) mechanics itself failed, once more from
                         // the first Δt with its stalled Newton corrections relaxed.
                         if self.mechanics_failed
-                            && !self.relax_mechanics
-                            && self.solver.implicit().is_some()
+                            && self.solver.implicit().is_some_and(|i| !i.relaxation())
                         {
                             self.set_relax_mechanics(true);
                             self.state = start_state.clone();
@@ -1546,10 +1541,10 @@ impl Simulation {
         }
     }
 
-    /// Sets whether this step's mechanics solves relax stalled Newton corrections (the
-    /// implicit solver; the explicit one has no Newton corrections).
+    /// Sets whether this step's mechanics solves relax stalled Newton corrections
+    /// (`advance`'s last resort; the implicit solver only, the explicit one has no Newton
+    /// corrections). Reset when the step ends, so that no solve outside it relaxes.
     fn set_relax_mechanics(&mut self, on: bool) {
-        self.relax_mechanics = on;
         if let Some(i) = self.solver.implicit_mut() {
             i.set_relaxation(on);
         }

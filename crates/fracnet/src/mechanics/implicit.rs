@@ -744,6 +744,11 @@ impl ImplicitSolver {
         self.relaxation = on;
     }
 
+    /// Whether stalled corrections are relaxed ([`Self::set_relaxation`]).
+    pub fn relaxation(&self) -> bool {
+        self.relaxation
+    }
+
     /// Longest fraction of the correction `dq` that takes no sliding slot past the centre
     /// of its stick cone. A sliding spring's tangent has (almost) no shear stiffness, so
     /// the correction can carry it through the cone (width 2 μ|F_n|/k_s, 1e-7 m for a
