@@ -43,12 +43,6 @@ impl std::ops::Deref for Scratch {
     }
 }
 
-impl AsRef<Path> for Scratch {
-    fn as_ref(&self) -> &Path {
-        self.0.path()
-    }
-}
-
 impl AsRef<std::ffi::OsStr> for Scratch {
     fn as_ref(&self) -> &std::ffi::OsStr {
         self.0.path().as_os_str()
@@ -480,7 +474,6 @@ fn clusters_pumped_together_report_one_wellbore_pressure() {
         )
         .replace(r#"clusters = ["C1"]"#, r#"clusters = ["C1", "C2"]"#);
     assert_ne!(two, smoke);
-    std::fs::create_dir_all(&dir).unwrap();
     let scenario = dir.join("two.toml");
     std::fs::write(&scenario, two).unwrap();
     run_ok(&dir, &scenario);
