@@ -699,9 +699,9 @@ impl ImplicitSolver {
     /// Newton correction through a friction cone overshoots and finds no decrease, the
     /// iteration creeps to the equilibrium with no line search, whatever the regimes do
     /// (not proven: the friction force's pull from the normal gap is not symmetric); its
-    /// rate is that of the softest mode. Stops
-    /// once the residual is half `rn`, or at `target`, or after `limit` iterations; the
-    /// best iterate with its residual, equation and elongations, and the iterations taken.
+    /// rate is that of the softest mode. Stops once the residual is half `rn`, or at
+    /// `target`, or after `limit` iterations; the best iterate with its residual, equation
+    /// and elongations, and the iterations taken.
     #[allow(clippy::type_complexity)]
     fn relax(
         &self,
