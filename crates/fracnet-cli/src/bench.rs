@@ -195,3 +195,231 @@ pub fn coupled(budget_s: f64) -> ExitCode {
     );
     ExitCode::SUCCESS
 }
+
+/// One row of `fracnet bench --scaling`.
+type ScalingRow = fracnet::scaling::Measure;
+
+/// The process's peak resident set (VmHWM), bytes; 0 where /proc does not tell.
+fn peak_memory_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}
+
+fn parse_strategy(name: &str) -> Option<fracnet::mechanics::TangentStrategy> {
+    use fracnet::mechanics::TangentStrategy as T;
+    match name {
+        "condensed" => Some(T::Condensed),
+        "sparse" => Some(T::Sparse),
+        _ => None,
+    }
+}
+
+/// `fracnet bench --scaling-row`: builds and measures one case in this process and prints
+/// its row as one JSON line (the parent reads it, with this process's peak memory).
+pub fn scaling_row(triangles: usize, broken: usize, solver: &str) -> ExitCode {
+    let Some(tangent) = parse_strategy(solver) else {
+        eprintln!("fracnet bench: unknown solver {solver:?} (condensed or sparse)");
+        return ExitCode::from(2);
+    };
+    let case = match fracnet::scaling::case(triangles, broken, tangent) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("fracnet bench: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    match fracnet::scaling::measure(&case) {
+        Ok(measure) => {
+            let row = ScalingRow {
+                peak_memory_bytes: peak_memory_bytes(),
+                ..measure
+            };
+            println!("{}", serde_json::to_string(&row).expect("row serialises"));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("fracnet bench: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Least-squares slope of log y against log x over the points with both positive.
+fn log_slope(points: &[(f64, f64)]) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// `fracnet bench --scaling`: every (triangles, broken springs) pair with each solver,
+/// each row in a process of its own (so that its peak memory is its own), killed after
+/// `budget_s`; a solver whose row ran out of budget or failed is not tried on larger
+/// rows of the same mesh. Prints the table and the log–log slopes; `json` gets the rows.
+pub fn scaling(
+    triangles: &[usize],
+    broken: &[usize],
+    solvers: &[String],
+    budget_s: f64,
+    json: Option<&std::path::Path>,
+) -> ExitCode {
+    if let Some(bad) = solvers.iter().find(|s| parse_strategy(s).is_none()) {
+        eprintln!("fracnet bench: unknown solver {bad:?} (condensed or sparse)");
+        return ExitCode::from(2);
+    }
+    let exe = match std::env::current_exe() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("fracnet bench: cannot find this program: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    print_machine();
+    println!("each row: one coupled iteration's mechanics (equilibrium at +1 % pressure, then the compliance) after a first solve; budget {budget_s:.0} s per row");
+    println!(
+        "{:>9} {:>9} {:>7} {:>10} {:>9} {:>9} {:>11} {:>10} {:>7} {:>9}",
+        "triangles",
+        "broken",
+        "columns",
+        "solver",
+        "setup s",
+        "solve s",
+        "compliance s",
+        "s/iter",
+        "factors",
+        "peak GB"
+    );
+    // Each row with the triangles and broken springs asked for (the cases' own counts
+    // differ a little: the fractures' vertices are added to the mesh).
+    let mut rows: Vec<(usize, usize, ScalingRow)> = Vec::new();
+    for &n in triangles {
+        for solver in solvers {
+            for &m in broken {
+                let mut child = match std::process::Command::new(&exe)
+                    .args(["bench", "--scaling-row", "--triangles"])
+                    .arg(n.to_string())
+                    .arg("--broken")
+                    .arg(m.to_string())
+                    .arg("--solver")
+                    .arg(solver)
+                    .stdout(std::process::Stdio::piped())
+                    .stderr(std::process::Stdio::piped())
+                    .spawn()
+                {
+                    Ok(c) => c,
+                    Err(e) => {
+                        eprintln!("fracnet bench: cannot start a row: {e}");
+                        return ExitCode::from(1);
+                    }
+                };
+                let clock = Instant::now();
+                let status = loop {
+                    match child.try_wait() {
+                        Ok(Some(s)) => break Some(s),
+                        Ok(None) if clock.elapsed().as_secs_f64() > budget_s => {
+                            let _ = child.kill();
+                            let _ = child.wait();
+                            break None;
+                        }
+                        Ok(None) => std::thread::sleep(std::time::Duration::from_millis(200)),
+                        Err(_) => break None,
+                    }
+                };
+                let output = child.wait_with_output().ok();
+                let text = |b: &Option<std::process::Output>, err: bool| {
+                    b.as_ref()
+                        .map(|o| {
+                            String::from_utf8_lossy(if err { &o.stderr } else { &o.stdout })
+                                .into_owned()
+                        })
+                        .unwrap_or_default()
+                };
+                let parsed = status.filter(|s| s.success()).and_then(|_| {
+                    serde_json::from_str::<ScalingRow>(text(&output, false).trim()).ok()
+                });
+                match parsed {
+                    Some(row) => {
+                        let r = &row;
+                        println!(
+                            "{:>9} {:>9} {:>7} {:>10} {:>9.2} {:>9.3} {:>11.3} {:>10.3} {:>7} {:>9.2}",
+                            r.triangles,
+                            r.broken_springs,
+                            r.compliance_columns,
+                            r.solver,
+                            r.setup_seconds,
+                            r.solve_seconds,
+                            r.compliance_seconds,
+                            r.seconds_per_iteration,
+                            r.factorizations,
+                            row.peak_memory_bytes as f64 / 1e9
+                        );
+                        rows.push((n, m, row));
+                    }
+                    None => {
+                        let why = if status.is_none() {
+                            format!("over the {budget_s:.0} s budget")
+                        } else {
+                            text(&output, true).trim().to_string()
+                        };
+                        println!("{n:>9} {m:>9} {:>7} {solver:>10} not measured: {why}", "");
+                        if status.is_none() {
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    for solver in solvers {
+        let mine: Vec<&(usize, usize, ScalingRow)> =
+            rows.iter().filter(|r| &r.2.solver == solver).collect();
+        for &n in triangles {
+            let pts: Vec<(f64, f64)> = mine
+                .iter()
+                .filter(|r| r.0 == n)
+                .map(|r| (r.2.broken_springs as f64, r.2.seconds_per_iteration))
+                .collect();
+            if let Some(s) = log_slope(&pts) {
+                println!("{solver}: slope of s/iter against broken springs at about {n} triangles: {s:.2}");
+            }
+        }
+        for &m in broken {
+            let pts: Vec<(f64, f64)> = mine
+                .iter()
+                .filter(|r| r.1 == m)
+                .map(|r| (r.2.triangles as f64, r.2.seconds_per_iteration))
+                .collect();
+            if let Some(s) = log_slope(&pts) {
+                println!("{solver}: slope of s/iter against triangles at about {m} broken springs: {s:.2}");
+            }
+        }
+    }
+    if let Some(path) = json {
+        let list: Vec<&ScalingRow> = rows.iter().map(|r| &r.2).collect();
+        let text = serde_json::to_string_pretty(&list).expect("rows serialise");
+        if let Err(e) = fracnet::output::write_atomic(path, text.as_bytes()) {
+            eprintln!("fracnet bench: cannot write {}: {e}", path.display());
+            return ExitCode::from(1);
+        }
+    }
+    ExitCode::SUCCESS
+}

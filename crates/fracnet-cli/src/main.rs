@@ -180,18 +180,44 @@ enum Command {
         resume: bool,
     },
     /// Time whole solves of the Sneddon case with each solver (one run each), or with
-    /// --coupled the coupled kgd_viscosity case (h = 0.5 m) and the Table 3 default.
+    /// --coupled the coupled kgd_viscosity case (h = 0.5 m) and the Table 3 default, or
+    /// with --scaling one coupled iteration's mechanics on precut fracture networks of
+    /// given sizes with the condensed and the sparse tangent.
     ///
     /// Examples:
     ///   fracnet bench --elements-per-half-length 16 32
     ///   fracnet bench --coupled --budget-seconds 300
+    ///   fracnet bench --scaling --triangles 10000 50000 --broken 1000 5000 --json rows.json
     #[command(verbatim_doc_comment)]
     Bench {
         /// Time the coupled cases instead of the Sneddon solves.
         #[arg(long)]
         coupled: bool,
+        /// Scaling rows: --triangles × --broken × --solvers, each in its own process.
+        #[arg(long)]
+        scaling: bool,
+        /// One scaling row in this process (used by --scaling).
+        #[arg(long, hide = true)]
+        scaling_row: bool,
+        /// Triangles of the scaling cases (about).
+        #[arg(long, num_args = 1.., default_values_t = [10_000usize, 50_000, 100_000])]
+        triangles: Vec<usize>,
+        /// Broken springs of the scaling cases (about).
+        #[arg(long, num_args = 1.., default_values_t = [1_000usize, 5_000, 20_000])]
+        broken: Vec<usize>,
+        /// Tangent strategies of the scaling rows: condensed, sparse.
+        #[arg(long, num_args = 1.., default_values = ["condensed", "sparse"])]
+        solvers: Vec<String>,
+        /// The strategy of --scaling-row.
+        #[arg(long, hide = true, default_value = "sparse")]
+        solver: String,
+        /// Scaling rows to this JSON file (a list of objects with at least triangles,
+        /// broken_springs, solver, seconds_per_iteration, peak_memory_bytes).
+        #[arg(long)]
+        json: Option<PathBuf>,
         /// Wall-time budget of the Table 3 run in --coupled, s (it stops there and the
-        /// whole pumping time is extrapolated from the rate reached).
+        /// whole pumping time is extrapolated from the rate reached); with --scaling, of
+        /// each row (killed there, and larger rows of that solver and mesh skipped).
         #[arg(long, default_value_t = 300.0)]
         budget_seconds: f64,
         /// Element counts along the crack half-length (sets the mesh size).
@@ -243,6 +269,28 @@ fn main() -> ExitCode {
             };
             study::study(&study, &out, smoke, jobs, mode)
         }
+        Command::Bench {
+            scaling_row: true,
+            triangles,
+            broken,
+            solver,
+            ..
+        } => run::in_pool(|| bench::scaling_row(triangles[0], broken[0], &solver)),
+        Command::Bench {
+            scaling: true,
+            triangles,
+            broken,
+            solvers,
+            budget_seconds,
+            json,
+            ..
+        } => bench::scaling(
+            &triangles,
+            &broken,
+            &solvers,
+            budget_seconds,
+            json.as_deref(),
+        ),
         Command::Bench {
             coupled: true,
             budget_seconds,

@@ -949,3 +949,59 @@ fn a_killed_run_resumes_to_the_uninterrupted_result() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("another scenario"), "{err}");
 }
+
+/// `fracnet bench --scaling` on a small grid writes a JSON row per (mesh, broken springs,
+/// solver) with the fields the issue names, the two tangents' iterations and peak memory
+/// measured; an unknown solver is refused with exit status 2 before any row runs.
+#[test]
+fn the_scaling_bench_writes_its_rows() {
+    let dir = scratch("scaling");
+    let json = dir.join("rows.json");
+    let out = fracnet()
+        .args([
+            "bench",
+            "--scaling",
+            "--triangles",
+            "2000",
+            "--broken",
+            "100",
+            "200",
+        ])
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("slope of s/iter against broken springs"),
+        "{stdout}"
+    );
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    for row in &rows {
+        for key in [
+            "triangles",
+            "broken_springs",
+            "solver",
+            "seconds_per_iteration",
+            "peak_memory_bytes",
+        ] {
+            assert!(row.get(key).is_some(), "{key} missing in {row}");
+        }
+        assert!(row["seconds_per_iteration"].as_f64().unwrap() > 0.0);
+        assert!(row["peak_memory_bytes"].as_u64().unwrap() > 0);
+        let broken = row["broken_springs"].as_u64().unwrap();
+        assert!((80..=280).contains(&broken), "{row}");
+    }
+    let solvers: Vec<&str> = rows.iter().map(|r| r["solver"].as_str().unwrap()).collect();
+    assert_eq!(solvers, ["condensed", "condensed", "sparse", "sparse"]);
+
+    let bad = fracnet()
+        .args(["bench", "--scaling", "--solvers", "dense"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown solver"));
+}

@@ -1389,6 +1389,9 @@ impl Simulation {
     /// error the state is left at the start of the step.
     pub fn advance(&mut self, dt: f64) -> Result<StepReport, CouplingError> {
         let mut start_state = self.state.clone();
+        if let Some(i) = self.solver.implicit_mut() {
+            i.begin_step();
+        }
         self.retry = Retry::None;
         self.flip_seen = false;
         self.pocket_seen = false;

@@ -14,6 +14,7 @@ pub mod mechanics;
 pub mod mesh;
 pub mod output;
 pub mod reference;
+pub mod scaling;
 pub mod scenario;
 pub mod study;
 pub mod verify;

@@ -245,3 +245,58 @@ fn a_spring_let_go_of_an_open_hold_keeps_sticking() {
         "no relinearising retry before 43.3 s: the test no longer covers it"
     );
 }
+
+/// A coupled run with the sparse tangent (`solver.tangent = "sparse"`) follows the
+/// condensed one: the smoke case with 1 m elements by its cluster (to keep the test
+/// short), pumped 0.5 s. The two solve the same equations to the same tolerances, so
+/// they take the same steps and break the same interfaces; the wellbore pressure at each
+/// output agrees within 1e-6 of itself (measured 1e-12 on the 0.5 m smoke mesh) and both
+/// keep the volume balance within the contract's 1e-6.
+#[test]
+fn a_coupled_run_with_the_sparse_tangent_follows_the_condensed_one() {
+    let smoke = include_str!("../../../scenarios/smoke.toml").replace(
+        "radius = 10, element_size = 0.5",
+        "radius = 10, element_size = 1.0",
+    );
+    assert!(smoke.contains("element_size = 1.0"));
+    let run = |tangent: &str| {
+        let text = smoke.replace(
+            "[solver]\n",
+            &format!("[solver]\ntangent = \"{tangent}\"\n"),
+        );
+        let s = fracnet::scenario::Scenario::from_str(&text, "smoke.toml").unwrap();
+        assert_eq!(s.mechanics.tangent.to_string(), tangent);
+        let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+        let mut rows = Vec::new();
+        while !r.finished() {
+            rows.push(r.step().unwrap().1);
+        }
+        let broken: Vec<bool> = r.sim.state.springs.iter().map(|s| s.broken).collect();
+        (
+            rows,
+            broken,
+            r.sim.balance_error(),
+            r.sim.solver.implicit().unwrap().tangent_in_use(),
+        )
+    };
+    let condensed = run("condensed");
+    let sparse = run("sparse");
+    assert_eq!(sparse.3, TangentStrategy::Sparse);
+    assert_eq!(condensed.1, sparse.1, "the same interfaces broke");
+    assert_eq!(condensed.0.len(), sparse.0.len(), "the same steps");
+    for (a, b) in condensed.0.iter().zip(&sparse.0) {
+        assert_eq!(a.time_s, b.time_s);
+        let (pa, pb) = (a.wellbore_pressure_pa, b.wellbore_pressure_pa);
+        assert!(
+            (pa - pb).abs() <= 1e-6 * pa.abs(),
+            "t = {}: {pa} vs {pb}",
+            a.time_s
+        );
+    }
+    assert!(
+        condensed.2.abs() <= 1e-6 && sparse.2.abs() <= 1e-6,
+        "{} {}",
+        condensed.2,
+        sparse.2
+    );
+}

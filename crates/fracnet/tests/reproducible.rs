@@ -12,6 +12,14 @@ fn on_threads<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
         .install(f)
 }
 
+/// Values of `a` and `b` that differ in any bit.
+fn differing_bits(a: &[f64], b: &[f64]) -> usize {
+    a.iter()
+        .zip(b)
+        .filter(|(x, y)| x.to_bits() != y.to_bits())
+        .count()
+}
+
 #[test]
 fn forces_and_implicit_solution_are_bit_identical_on_one_and_two_threads() {
     // a/h = 48 gives more than 16 384 triangles, so the force sweep runs in parallel.
@@ -48,11 +56,7 @@ fn forces_and_implicit_solution_are_bit_identical_on_one_and_two_threads() {
         })
     };
     let (a, b) = (solve(1), solve(2));
-    let differing = a
-        .iter()
-        .zip(&b)
-        .filter(|(x, y)| x.to_bits() != y.to_bits())
-        .count();
+    let differing = differing_bits(&a, &b);
     assert_eq!(
         differing,
         0,
@@ -106,4 +110,31 @@ region = { min = [10.0, 10.0], max = [30.0, 30.0] }
     assert_eq!(one.3, two.3, "final state, 1 vs 2 threads");
     assert_eq!(two.2, again.2, "time series, run to run");
     assert_eq!(two.3, again.3);
+}
+
+/// The sparse tangent (`solver.tangent = "sparse"`): its factorisations, back-substitutions
+/// and preconditioned corrections split their work the same way on any thread count, so
+/// the Sneddon solve is the same to the bit on one thread and on two.
+#[test]
+fn the_sparse_tangent_solution_is_bit_identical_on_one_and_two_threads() {
+    let (mut model, state, loads, _) = sneddon_model(48, SolverKind::Implicit).unwrap();
+    model.settings.tangent = fracnet::mechanics::TangentStrategy::Sparse;
+    let solve = |threads| {
+        on_threads(threads, || {
+            let mut st = state.clone();
+            let mut solver = Solver::new(SolverKind::Implicit);
+            solver.solve(&model, &mut st, &loads).unwrap();
+            let factors = solver.factorizations();
+            assert!(factors >= 1, "{factors} factorisations");
+            st.u
+        })
+    };
+    let (a, b) = (solve(1), solve(2));
+    let differing = differing_bits(&a, &b);
+    assert_eq!(
+        differing,
+        0,
+        "sparse solution differs in {differing} of {} values",
+        a.len()
+    );
 }

@@ -47,9 +47,10 @@
 //! a sliding spring keeps 1e-3 k_s in shear, so that blocks bounded by sliding faces keep
 //! a stiffness.
 
+use super::sparse_tangent::{directions, SparseTangent, Work};
 use super::{
     residual, spring_kinematics, spring_law, spring_tangent, Loads, MechError, MechModel,
-    MechState, Regime, SolveReport, SolveStart, SolverKind,
+    MechState, Regime, SolveReport, SolveStart, SolverKind, TangentStrategy,
 };
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
@@ -133,6 +134,8 @@ pub struct ImplicitSolver {
     pub total_factorizations: usize,
     /// Sparse back-substitutions (columns) over all solves.
     pub total_solves: usize,
+    /// GMRES iterations of the sparse tangent's preconditioned corrections.
+    pub total_krylov_iterations: usize,
     /// The springs made slots, batch by batch, in order: the Green's matrix's round-off
     /// depends on how its columns were added, so a restored run replays them
     /// (`replay_slots`) to continue bit for bit.
@@ -141,6 +144,9 @@ pub struct ImplicitSolver {
     /// initial-stiffness iterations (`relax`); the coupling sets it for one step's last
     /// retry ([`Self::set_relaxation`]).
     relaxation: bool,
+    /// The sparse tangent's pattern, once the sparse strategy is in use
+    /// (`MechanicsSettings::tangent`); the condensed slots are then dropped.
+    sparse: Option<SparseTangent>,
 }
 
 /// Initial-stiffness iterations one stalled Newton correction may be followed by, and
@@ -162,7 +168,7 @@ const ROUNDS: usize = 4;
 /// t = 7.05 s: 0.03 Pa on a 28 m crack, 1e-11 of the reference load); a solve that left
 /// them unanswered froze the widths and the balance stalled at 2e-5 of the step's volume
 /// down to the smallest Δt.
-const AIM: f64 = 1e-3;
+pub(crate) const AIM: f64 = 1e-3;
 
 /// Slots whose directions are back-substituted together.
 const SLOT_BLOCK: usize = 64;
@@ -226,18 +232,6 @@ pub(crate) fn dense_lu_solve(mut a: Mat<f64>, b: faer::MatRef<'_, f64>) -> Mat<f
     x
 }
 
-/// Degrees of freedom [2a, 2a+1, 2b, 2b+1] of spring `s` and the coefficients of its
-/// normal and shear directions on them (elongation = direction · u).
-fn directions(model: &MechModel, s: usize) -> ([usize; 4], [[f64; 4]; 2]) {
-    let sp = &model.springs[s];
-    let [a, b] = sp.nodes.map(|x| x as usize);
-    let (n, t) = (sp.normal, sp.tangent());
-    (
-        [2 * a, 2 * a + 1, 2 * b, 2 * b + 1],
-        [[-n[0], -n[1], n[0], n[1]], [-t[0], -t[1], t[0], t[1]]],
-    )
-}
-
 /// The face pressures of `loads` as weights on their springs' normal directions: spring
 /// 2k (at P) and 2k + 1 (at Q) take the consistent loads [`super::face_shares`], N/m.
 fn face_weights(model: &MechModel, loads: &Loads) -> HashMap<usize, f64> {
@@ -253,7 +247,7 @@ fn face_weights(model: &MechModel, loads: &Loads) -> HashMap<usize, f64> {
 }
 
 /// Whether spring `s` follows a law other than the bonded one (broken or cohesive).
-fn departs(state: &MechState, s: usize) -> bool {
+pub(crate) fn departs(state: &MechState, s: usize) -> bool {
     state.springs[s].broken || state.springs[s].cohesive.is_some()
 }
 
@@ -282,7 +276,103 @@ pub fn newton_tangent(
     m
 }
 
+/// Springs departing from the bonded law at which `TangentStrategy::Auto` leaves the
+/// condensed path for the sparse one, for a model of `dofs` degrees of freedom:
+/// 590 (dofs / 61 500)^0.55, where one coupled iteration's mechanics costs the same on
+/// both paths in `fracnet bench --scaling` (docs/benchmarks.md; 2-core workplace
+/// machine): about 590 broken springs at 10 k triangles (61 500 DOF), 1 250 at 50 k and
+/// 2 300 at 100 k (the last extrapolated), which the power law meets within 15 %. Below
+/// it the condensed path's dense algebra in the springs is cheaper than the sparse
+/// path's back-substitution per compliance column; above it the condensed cost grows as
+/// m^2.5–3.2 and its Green's matrix as m².
+pub fn crossover_springs(dofs: usize) -> usize {
+    (590.0 * (dofs as f64 / 61_500.0).powf(0.55)).round() as usize
+}
+
 impl ImplicitSolver {
+    /// Whether the solves go through the sparse tangent, switching to it first when
+    /// `TangentStrategy::Auto` finds the departing springs at the crossover (only here
+    /// and in `replay_slots`, where no condensed solution is pending).
+    fn switch_if_due(&mut self, model: &MechModel, state: &MechState) -> Result<bool, MechError> {
+        let due = match model.settings.tangent {
+            TangentStrategy::Condensed => false,
+            TangentStrategy::Sparse => true,
+            TangentStrategy::Auto => {
+                self.sparse_ready(model)?
+                    || (0..model.springs.len())
+                        .filter(|&s| departs(state, s))
+                        .count()
+                        >= crossover_springs(model.dof_count())
+            }
+        };
+        if due {
+            self.ensure_sparse(model)?;
+        }
+        Ok(due)
+    }
+
+    /// Whether the sparse tangent is in use (`TangentStrategy::Sparse`, or `Auto` once
+    /// switched), its pattern built.
+    fn sparse_ready(&mut self, model: &MechModel) -> Result<bool, MechError> {
+        let key = (model.dof_count(), model.springs.len());
+        match model.settings.tangent {
+            TangentStrategy::Condensed => Ok(false),
+            TangentStrategy::Sparse => {
+                self.ensure_sparse(model)?;
+                Ok(true)
+            }
+            TangentStrategy::Auto => Ok(self.sparse.as_ref().is_some_and(|t| t.key == key)),
+        }
+    }
+
+    /// Builds the sparse tangent's pattern and drops the condensed path's factor, slots
+    /// and anchor (nothing is pending: see `switch_if_due`).
+    fn ensure_sparse(&mut self, model: &MechModel) -> Result<(), MechError> {
+        let key = (model.dof_count(), model.springs.len());
+        if self.sparse.as_ref().is_none_or(|t| t.key != key) {
+            self.sparse = Some(SparseTangent::new(model)?);
+            self.base = None;
+            self.slots = Slots::default();
+            self.slot_batches.clear();
+            self.anchor = None;
+            self.pending = None;
+        }
+        Ok(())
+    }
+
+    /// The path the solves take now: `Condensed` or `Sparse` (`Auto` resolved).
+    pub fn tangent_in_use(&self) -> TangentStrategy {
+        if self.sparse.is_some() {
+            TangentStrategy::Sparse
+        } else {
+            TangentStrategy::Condensed
+        }
+    }
+
+    /// Marks the start of a time step: the sparse tangent's last factor is no longer
+    /// used as a preconditioner (a step's solves then depend on its start state alone).
+    pub fn begin_step(&mut self) {
+        if let Some(t) = &mut self.sparse {
+            t.begin_step();
+        }
+    }
+
+    /// Runs `f` on the sparse tangent and adds its work to the totals.
+    fn with_sparse<T>(
+        &mut self,
+        f: impl FnOnce(&mut SparseTangent, &mut Work) -> Result<T, MechError>,
+    ) -> Result<T, MechError> {
+        let mut work = Work::default();
+        let result = f(
+            self.sparse.as_mut().expect("sparse tangent built"),
+            &mut work,
+        );
+        self.total_factorizations += work.factorizations;
+        self.total_solves += work.solves;
+        self.total_krylov_iterations += work.krylov_iterations;
+        result
+    }
+
     fn ensure_base(&mut self, model: &MechModel) -> Result<(), MechError> {
         let key = (model.dof_count(), model.springs.len());
         if self.base.as_ref().is_none_or(|b| b.key != key) {
@@ -358,6 +448,9 @@ impl ImplicitSolver {
         state: &MechState,
         batches: &[Vec<usize>],
     ) -> Result<(), MechError> {
+        if self.switch_if_due(model, state)? {
+            return Ok(());
+        }
         self.ensure_base(model)?;
         for b in batches {
             let new: Vec<usize> = b
@@ -763,23 +856,15 @@ impl ImplicitSolver {
         q: &[f64],
         dq: &[f64],
     ) -> f64 {
-        let mut alpha = 1.0f64;
-        for (i, &s) in self.slots.springs.iter().enumerate() {
-            let (g, sh) = (q[2 * i], q[2 * i + 1]);
-            // A held slip has no reversal (its force keeps its sign).
-            if spring_law(model, state, s, g, sh).2 != Regime::Slip
-                || state.held_friction.contains_key(&s)
-            {
-                continue;
-            }
-            let slip = state.springs[s].slip;
-            let t0 = sh - slip;
-            let t1 = sh + dq[2 * i + 1] - slip;
-            if t0 * t1 < 0.0 {
-                alpha = alpha.min(t0 / (t0 - t1));
-            }
-        }
-        alpha
+        slip_reversal_limit(
+            model,
+            state,
+            self.slots
+                .springs
+                .iter()
+                .enumerate()
+                .map(|(i, &s)| (s, (q[2 * i], q[2 * i + 1]), dq[2 * i + 1])),
+        )
     }
 
     /// The bonded mesh's response to the residual `r` of `state.u` with the slots'
@@ -809,6 +894,9 @@ impl ImplicitSolver {
         loads: &Loads,
     ) -> Result<SolveReport, MechError> {
         self.materialise(model, state);
+        if self.switch_if_due(model, state)? {
+            return self.with_sparse(|t, w| t.solve(model, state, loads, w));
+        }
         let n = model.dof_count();
         let start = SolveStart::new(model, state, loads, model.settings.implicit_tolerance);
         let (f_ext, target, reference) = (&start.f_ext, start.target, start.reference);
@@ -825,14 +913,9 @@ impl ImplicitSolver {
             let rn = residual(model, state, &state.u, f_ext, &mut r);
             rel = rn / reference;
             if !rn.is_finite() {
-                let dof = r.iter().position(|x| !x.is_finite()).unwrap_or(0);
-                return Err(MechError::NonFinite {
-                    dof,
-                    node: dof / 2,
-                    iterations,
-                });
+                return Err(non_finite(&r, iterations));
             }
-            if rn <= aim || (rn <= target && rn > 0.5 * last) {
+            if converged(rn, aim, target, last) {
                 let factorizations = self.total_factorizations - factorizations_before;
                 return Ok(start.report(iterations, rn, factorizations));
             }
@@ -947,6 +1030,9 @@ impl ImplicitSolver {
         state: &mut MechState,
         loads: &Loads,
     ) -> Result<SolveReport, MechError> {
+        if self.sparse_ready(model)? {
+            return self.solve(model, state, loads);
+        }
         let usable = self.anchor.as_ref().is_some_and(|a| {
             a.boundary_stress == loads.boundary_stress
                 && loads.face_pressure.iter().all(|&(k, _)| {
@@ -1018,6 +1104,9 @@ impl ImplicitSolver {
         state: &MechState,
         b: faer::MatRef<'_, f64>,
     ) -> Result<Mat<f64>, MechError> {
+        if self.sparse_ready(model)? {
+            return self.with_sparse(|t, w| t.solve_tangent(model, state, b, w));
+        }
         self.ensure_slots(model, state, &[])?;
         let y = self.base_solve(b);
         let m2 = 2 * self.slots.springs.len();
@@ -1064,6 +1153,10 @@ impl ImplicitSolver {
         loads: &[Vec<(usize, f64)>],
         probes: &[(usize, usize)],
     ) -> Result<Mat<f64>, MechError> {
+        if self.sparse_ready(model)? {
+            return self
+                .with_sparse(|t, w| t.elongation_compliance(model, state, loads, probes, w));
+        }
         let mut extra: Vec<usize> = loads.iter().flatten().map(|&(s, _)| s).collect();
         extra.extend(probes.iter().map(|&(s, _)| s));
         self.ensure_slots(model, state, &extra)?;
@@ -1102,6 +1195,49 @@ impl ImplicitSolver {
             });
         Ok(c_out)
     }
+}
+
+/// The error of a solve whose residual `r` went non-finite after `iterations`.
+pub(crate) fn non_finite(r: &[f64], iterations: usize) -> MechError {
+    let dof = r.iter().position(|x| !x.is_finite()).unwrap_or(0);
+    MechError::NonFinite {
+        dof,
+        node: dof / 2,
+        iterations,
+    }
+}
+
+/// A solve's stopping rule: its residual `rn` at the aim (`AIM` of the tolerance), or
+/// within the tolerance's `target` once an iteration (or round) stopped gaining on the
+/// `last` one (round-off).
+pub(crate) fn converged(rn: f64, aim: f64, target: f64, last: f64) -> bool {
+    rn <= aim || (rn <= target && rn > 0.5 * last)
+}
+
+/// Longest fraction (≤ 1) of a correction that takes no sliding spring past the centre
+/// of its stick cone, over `springs`: (spring, its elongations (g, s), the correction's
+/// change of s). See [`ImplicitSolver::slip_reversal_step`] for why.
+pub(crate) fn slip_reversal_limit(
+    model: &MechModel,
+    state: &MechState,
+    springs: impl Iterator<Item = (usize, (f64, f64), f64)>,
+) -> f64 {
+    let mut alpha = 1.0f64;
+    for (s, (g, sh), dsh) in springs {
+        // A held slip has no reversal (its force keeps its sign).
+        if spring_law(model, state, s, g, sh).2 != Regime::Slip
+            || state.held_friction.contains_key(&s)
+        {
+            continue;
+        }
+        let slip = state.springs[s].slip;
+        let t0 = sh - slip;
+        let t1 = sh + dsh - slip;
+        if t0 * t1 < 0.0 {
+            alpha = alpha.min(t0 / (t0 - t1));
+        }
+    }
+    alpha
 }
 
 /// Calls `emit(row, col, value)` for every lower-triangle entry of the bonded stiffness
@@ -1362,6 +1498,87 @@ mod tests {
             err <= 1e-8 * mag,
             "relaxed {err:e} of {mag:e} ({taken} iterations)"
         );
+    }
+
+    /// The largest entry of `a − b` relative to the largest of `b`.
+    fn relative_gap(a: &[f64], b: &[f64]) -> f64 {
+        let mag = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let err = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f64, f64::max);
+        err / mag
+    }
+
+    /// The sparse tangent (`TangentStrategy::Sparse`) reaches the condensed path's
+    /// equilibrium: on the 45° flaw under 20 / 2 MPa, with springs sliding, and with a
+    /// pressure of 12 MPa on the flaw's faces that opens it. Both stop at 1e-10 of the
+    /// load, from which the displacements may differ by the residual over the softest
+    /// stiffness: the bound is 1e-9 of the largest displacement (measured 1.6e-12 shut,
+    /// 6.1e-12 open), with the same regime at every flaw spring. The compliance of the
+    /// open flaw's normal elongations to unit face loads, the same tangent factorised two
+    /// ways, agrees to 1e-9 of its largest entry (measured 2.0e-13).
+    #[test]
+    fn the_sparse_tangent_reaches_the_condensed_equilibrium() {
+        let (model, state, cut) = flawed_square([2.3, 2.3], [3.7, 3.7], 20e6, 2e6);
+        let mut settings = model.settings;
+        settings.implicit_tolerance = 1e-10;
+        let condensed = MechModel { settings, ..model };
+        settings.tangent = TangentStrategy::Sparse;
+        let sparse = MechModel {
+            settings,
+            ..condensed.clone()
+        };
+        for pressure in [0.0, 12e6] {
+            let loads = Loads {
+                face_pressure: cut.iter().map(|&k| (k as u32, [pressure; 2])).collect(),
+                ..Loads::default()
+            };
+            let (mut a, mut b) = (state.clone(), state.clone());
+            let mut solver_a = ImplicitSolver::default();
+            let mut solver_b = ImplicitSolver::default();
+            solver_a.solve(&condensed, &mut a, &loads).unwrap();
+            let report = solver_b.solve(&sparse, &mut b, &loads).unwrap();
+            assert!(report.factorizations >= 1, "{report:?}");
+            assert!(solver_b.slots.springs.is_empty(), "no condensed slots");
+            let gap = relative_gap(&b.u, &a.u);
+            assert!(
+                gap <= 1e-9,
+                "p = {pressure:e}: displacements differ by {gap:e}"
+            );
+            let regimes = |m: &MechModel, st: &MechState| -> Vec<Regime> {
+                cut.iter()
+                    .flat_map(|&k| [2 * k, 2 * k + 1])
+                    .map(|s| {
+                        let (g, sh) = spring_kinematics(m, st, &st.u, s);
+                        spring_law(m, st, s, g, sh).2
+                    })
+                    .collect()
+            };
+            assert_eq!(regimes(&condensed, &a), regimes(&sparse, &b));
+            if pressure > 0.0 {
+                let loads: Vec<Vec<(usize, f64)>> = cut
+                    .iter()
+                    .map(|&k| vec![(2 * k, 1.0), (2 * k + 1, 0.5)])
+                    .collect();
+                let probes: Vec<(usize, usize)> = cut.iter().map(|&k| (2 * k, 0)).collect();
+                let ca = solver_a
+                    .elongation_compliance(&condensed, &a, &loads, &probes)
+                    .unwrap();
+                let cb = solver_b
+                    .elongation_compliance(&sparse, &b, &loads, &probes)
+                    .unwrap();
+                let flat = |c: &Mat<f64>| -> Vec<f64> {
+                    (0..c.ncols())
+                        .flat_map(|j| (0..c.nrows()).map(move |i| (i, j)))
+                        .map(|(i, j)| c[(i, j)])
+                        .collect()
+                };
+                let gap = relative_gap(&flat(&cb), &flat(&ca));
+                assert!(gap <= 1e-9, "compliances differ by {gap:e}");
+            }
+        }
     }
 
     /// A closed broken spring held in a friction regime follows that regime's law whatever

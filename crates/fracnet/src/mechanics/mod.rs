@@ -33,6 +33,7 @@
 pub mod dynamic_relaxation;
 pub mod implicit;
 pub mod model;
+mod sparse_tangent;
 
 pub use model::{InterfaceStrength, MechModel, Rock, Spring, Zone};
 
@@ -143,6 +144,38 @@ pub struct MechanicsSettings {
     pub implicit_tolerance: f64,
     /// Newton/active-set iterations allowed per implicit solve. Default 100.
     pub implicit_max_iterations: usize,
+    /// How the implicit solver's Newton corrections are solved ([`TangentStrategy`]).
+    /// Default `Condensed`: the measured faster path on the shipped scenarios
+    /// (docs/benchmarks.md).
+    pub tangent: TangentStrategy,
+}
+
+/// How the implicit solver solves its Newton corrections and compliances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TangentStrategy {
+    /// The broken and cohesive springs condensed onto a dense Green's matrix against
+    /// one factor of the bonded mesh (`implicit`): cheap while they are few, O(m²)
+    /// memory and O(m³) time per iteration in their number m.
+    #[default]
+    Condensed,
+    /// The whole mesh's tangent as one sparse matrix with the bonded pattern, refactored
+    /// numerically at every Newton iteration (`sparse_tangent`): O(nnz(L + U)) memory
+    /// and time independent of m, but a factorisation per iteration.
+    Sparse,
+    /// Condensed until the springs that depart from the bonded law reach the measured
+    /// crossover ([`crossover_springs`]), sparse from there on (m never falls).
+    Auto,
+}
+
+impl std::fmt::Display for TangentStrategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TangentStrategy::Condensed => "condensed",
+            TangentStrategy::Sparse => "sparse",
+            TangentStrategy::Auto => "auto",
+        })
+    }
 }
 
 impl Default for MechanicsSettings {
@@ -158,6 +191,7 @@ impl Default for MechanicsSettings {
             dr_mass_factor: 0.3,
             implicit_tolerance: 1e-10,
             implicit_max_iterations: 100,
+            tangent: TangentStrategy::Condensed,
         }
     }
 }

@@ -9,7 +9,7 @@ pub mod units;
 
 use crate::dfn::DfnSet;
 use crate::material::Elasticity;
-use crate::mechanics::{InterfaceStrength, MechanicsSettings, SolverKind};
+use crate::mechanics::{InterfaceStrength, MechanicsSettings, SolverKind, TangentStrategy};
 use crate::mesh::{ConstraintSegment, InterfaceTag, MeshSpec, RefineZone};
 use serde::{Deserialize, Serialize};
 use units::{Dimension, Quantity};
@@ -278,6 +278,7 @@ struct RawStep {
 #[serde(deny_unknown_fields)]
 struct RawSolver {
     mechanics: Option<SolverKind>,
+    tangent: Option<TangentStrategy>,
     picard_relaxation: Option<f64>,
     picard_tolerance: Option<f64>,
     max_time_step: Option<Quantity>,
@@ -1715,6 +1716,9 @@ impl Resolver<'_> {
         }
         if let Some(n) = sv.dr_max_iterations {
             mechanics.dr_max_iterations = n;
+        }
+        if let Some(t) = sv.tangent {
+            mechanics.tangent = t;
         }
         let picard_relaxation = match sv.picard_relaxation {
             Some(v) => self.num("solver.picard_relaxation", v, R::Relaxation),
