@@ -36,6 +36,9 @@ use faer::Mat;
 const FACTOR_TASKS: usize = 2;
 
 /// Right-hand sides solved together; bounds the block's memory (columns × equations).
+/// Measured on `fracnet bench --scaling` at 50 k triangles and 1 056 broken springs: the
+/// compliance's 528 columns took 8.1 s in blocks of 32, 9.4 s in blocks of 128 (and
+/// 0.9 GB more memory), 9.5 s in blocks of 16.
 const RHS_BLOCK: usize = 32;
 
 /// The fixed pattern of the tangent and what a refill needs.
