@@ -836,10 +836,13 @@ impl Outputs {
                 "relax_retries": r.counters.relax_retries,
                 "factorizations": r.sim.solver.factorizations(),
                 "linear_solves": r.sim.solver.implicit().map_or(0, |s| s.total_solves),
+                "krylov_iterations": r.sim.solver.implicit().map_or(0, |s| s.total_krylov_iterations),
                 "stage_seconds": stage_seconds,
             },
             "mechanics": {
                 "solver": s.solver.to_string(),
+                "tangent": s.mechanics.tangent.to_string(),
+                "tangent_at_end": r.sim.solver.implicit().map(|i| i.tangent_in_use().to_string()),
                 "coupling": if r.sim.solver.implicit().is_some() { "newton" } else { "picard" },
             },
         });

@@ -1496,9 +1496,15 @@ impl Simulation {
                             continue;
                         }
                         // Then, when the (implicit) mechanics itself failed, once more from
-                        // the first Δt with its stalled Newton corrections relaxed.
+                        // the first Δt with its stalled Newton corrections relaxed (the
+                        // condensed path's; the sparse tangent has no relaxation, and the
+                        // retry would repeat the step for nothing).
                         if self.mechanics_failed
-                            && self.solver.implicit().is_some_and(|i| !i.relaxation())
+                            && self.solver.implicit().is_some_and(|i| {
+                                !i.relaxation()
+                                    && i.tangent_in_use()
+                                        == crate::mechanics::TangentStrategy::Condensed
+                            })
                         {
                             self.set_relax_mechanics(true);
                             self.state = start_state.clone();
