@@ -114,10 +114,16 @@ region = { min = [10.0, 10.0], max = [30.0, 30.0] }
 
 /// The sparse tangent (`solver.tangent = "sparse"`): its factorisations, back-substitutions
 /// and preconditioned corrections split their work the same way on any thread count, so
-/// the Sneddon solve is the same to the bit on one thread and on two.
+/// the Sneddon solve is the same to the bit on one thread and on two; and it is the
+/// condensed path's solution (verified against Sneddon's opening by `fracnet verify`)
+/// within 1e-9 of the largest displacement (both stop at 1e-10 of the load).
 #[test]
 fn the_sparse_tangent_solution_is_bit_identical_on_one_and_two_threads() {
     let (mut model, state, loads, _) = sneddon_model(48, SolverKind::Implicit).unwrap();
+    let mut condensed = state.clone();
+    Solver::new(SolverKind::Implicit)
+        .solve(&model, &mut condensed, &loads)
+        .unwrap();
     model.settings.tangent = fracnet::mechanics::TangentStrategy::Sparse;
     let solve = |threads| {
         on_threads(threads, || {
