@@ -181,7 +181,7 @@ pub fn check(path: &Path) -> ExitCode {
                 * (sigma_min.max(0.0) + s.matrix.strength.tensile_strength)
                 * s.element_size.sqrt();
             println!(
-                "apparent toughness of the strength criterion ≈ {:.2} MPa·m^0.5 (2 (σ_min + T0) √h, measured on the Sneddon crack; see README)",
+                "apparent toughness of the strength criterion ≈ {:.2} MPa·m^0.5 (2 (σ_min + T0) √h, measured on the Sneddon crack; see docs/results.md)",
                 k_eff / 1e6
             );
             ExitCode::SUCCESS

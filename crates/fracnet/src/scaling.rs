@@ -228,9 +228,8 @@ pub fn measure(case: &Case) -> Result<Measure, crate::mechanics::MechError> {
         .flat_map(|&k| [(2 * k, 0), (2 * k + 1, 0)])
         .collect();
     let clock = Instant::now();
-    let c = implicit.elongation_compliance(model, &state, &columns, &probes)?;
+    implicit.elongation_compliance(model, &state, &columns, &probes)?;
     let compliance_seconds = clock.elapsed().as_secs_f64();
-    assert!(c.nrows() == probes.len());
     Ok(Measure {
         triangles: model.mesh.triangles.len(),
         degrees_of_freedom: model.dof_count(),

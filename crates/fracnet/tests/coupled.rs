@@ -220,7 +220,7 @@ fn runs_table_15_case(name: &str, until: f64) -> fracnet::driver::Counters {
 /// every Δt down to 9.6e-7 s failed with the node residual at 2.3e-3 of the stored
 /// volume. Its steps differ since. Every step must converge and conserve volume. (Until
 /// the same change, "Texas two-step, 6 clusters" was run here to 37.6 s; it now stops at
-/// 32.63 s, see the README's "Treatment designs".)
+/// 32.63 s, see docs/results.md, "Treatment designs".)
 #[test]
 fn six_clusters_sequential_passes_its_third_stage_start() {
     runs_table_15_case("sequential, 6 clusters", 64.3);

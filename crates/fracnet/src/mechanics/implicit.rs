@@ -47,7 +47,7 @@
 //! a sliding spring keeps 1e-3 k_s in shear, so that blocks bounded by sliding faces keep
 //! a stiffness.
 
-use super::sparse_tangent::{directions, SparseTangent, Work};
+use super::sparse_tangent::{directions, spring_entries, SparseTangent, Work};
 use super::{
     residual, spring_kinematics, spring_law, spring_tangent, Loads, MechError, MechModel,
     MechState, Regime, SolveReport, SolveStart, SolverKind, TangentStrategy,
@@ -1336,18 +1336,7 @@ pub fn dense_tangent_for_check(model: &MechModel, state: &MechState, exact: bool
         };
         d[0][0] -= sp.kn;
         d[1][1] -= sp.ks;
-        let (dofs, v) = directions(model, s);
-        for r in 0..4 {
-            for c in 0..4 {
-                let mut val = 0.0;
-                for a in 0..2 {
-                    for b in 0..2 {
-                        val += v[a][r] * d[a][b] * v[b][c];
-                    }
-                }
-                k[dofs[r]][dofs[c]] += val;
-            }
-        }
+        spring_entries(model, s, d, |r, c, val| k[r][c] += val);
     }
     k
 }

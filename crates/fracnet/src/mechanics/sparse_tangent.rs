@@ -100,7 +100,7 @@ pub(crate) fn directions(model: &MechModel, s: usize) -> ([usize; 4], [[f64; 4];
 
 /// Entries (row dof, column dof, value) of spring `s` with law tangent `d`, in the fixed
 /// order every emission of that spring follows: V D Vᵀ over its four degrees of freedom.
-fn spring_entries(
+pub(crate) fn spring_entries(
     model: &MechModel,
     s: usize,
     d: [[f64; 2]; 2],
@@ -132,35 +132,34 @@ impl SparseTangent {
                 neq += 1;
             }
         }
+        // Entries in emission order (fixed degrees of freedom left out): the triangles,
+        // then the springs, each remembering where its entries start.
         let mut pairs = Vec::new();
         let mut bonded = Vec::new();
-        let mut spring_start = vec![0; model.springs.len()];
-        {
-            let mut put = |i: usize, j: usize, v: f64| {
-                let (ri, rj) = (eq[i], eq[j]);
-                if ri != usize::MAX && rj != usize::MAX {
-                    pairs.push(Pair { row: ri, col: rj });
-                    bonded.push(v);
-                }
-            };
-            for t in 0..model.mesh.triangles.len() {
-                let k = model.element_stiffness(t);
-                for r in 0..6 {
-                    for c in 0..6 {
-                        put(6 * t + r, 6 * t + c, k[r][c]);
-                    }
+        let put = |pairs: &mut Vec<Pair<usize, usize>>,
+                   bonded: &mut Vec<f64>,
+                   i: usize,
+                   j: usize,
+                   v: f64| {
+            let (ri, rj) = (eq[i], eq[j]);
+            if ri != usize::MAX && rj != usize::MAX {
+                pairs.push(Pair { row: ri, col: rj });
+                bonded.push(v);
+            }
+        };
+        for t in 0..model.mesh.triangles.len() {
+            let k = model.element_stiffness(t);
+            for r in 0..6 {
+                for c in 0..6 {
+                    put(&mut pairs, &mut bonded, 6 * t + r, 6 * t + c, k[r][c]);
                 }
             }
         }
-        // Springs after the triangles, each remembering where its entries start.
+        let mut spring_start = vec![0; model.springs.len()];
         for (s, sp) in model.springs.iter().enumerate() {
             spring_start[s] = bonded.len();
             spring_entries(model, s, [[sp.kn, 0.0], [0.0, sp.ks]], |i, j, v| {
-                let (ri, rj) = (eq[i], eq[j]);
-                if ri != usize::MAX && rj != usize::MAX {
-                    pairs.push(Pair { row: ri, col: rj });
-                    bonded.push(v);
-                }
+                put(&mut pairs, &mut bonded, i, j, v)
             });
         }
         let err = |e: &dyn std::fmt::Debug| MechError::Factorization(format!("{e:?}"));

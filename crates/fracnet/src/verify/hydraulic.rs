@@ -627,7 +627,7 @@ fn balance_check(case_name: &str, case: &KgdCase, run: &KgdRun) -> Check {
 }
 
 /// 𝒦 of a strength-only case from the apparent toughness K ≈ 2 T0 √h (measured on the
-/// Sneddon crack, see the README).
+/// Sneddon crack, see docs/results.md).
 pub fn apparent_toughness(case: &KgdCase) -> f64 {
     let mut kgd = case.reference();
     if case.toughness.is_none() {

@@ -14,7 +14,7 @@
 //! as the net pressure approaches the contrast Δσ.
 //!
 //! Why the stresses are low: the strength criterion's apparent toughness grows with the
-//! closure stress wherever the tip runs ahead of the fluid (README, "What the strength
+//! closure stress wherever the tip runs ahead of the fluid (docs/results.md, "What the strength
 //! criterion implies"). At 30 MPa of closure over 20 MPa of pore pressure and 0.4 m
 //! elements, the same section with no contrast needed 0.84 MPa of net pressure at a 13 m
 //! height (K ≈ 3.8 MPa m^0.5), a fifth of a 4 MPa contrast, and its net pressure at 19 m
