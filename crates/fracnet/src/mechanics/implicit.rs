@@ -47,6 +47,7 @@
 //! a sliding spring keeps 1e-3 k_s in shear, so that blocks bounded by sliding faces keep
 //! a stiffness.
 
+pub use super::sparse_tangent::Border;
 use super::sparse_tangent::{directions, spring_entries, SparseTangent, Work};
 use super::{
     residual, spring_kinematics, spring_law, spring_tangent, Loads, MechError, MechModel,
@@ -1141,6 +1142,25 @@ impl ImplicitSolver {
         }))
     }
 
+    /// The pressure correction of the coupled Newton system bordered by `border`
+    /// ([`Border`]: the mechanics' Newton tangent at `state` with the pressure unknowns'
+    /// face loads, rows and block), solved as one sparse system; `None` when it is
+    /// singular. Only with the sparse tangent in use (`tangent_in_use`): the condensed
+    /// path forms the pressure system from `elongation_compliance` instead.
+    pub fn bordered_solve(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+        border: &Border<'_>,
+    ) -> Result<Option<Vec<f64>>, MechError> {
+        if self.sparse.is_none() {
+            return Err(MechError::Factorization(
+                "the bordered coupled system needs the sparse tangent".into(),
+            ));
+        }
+        self.with_sparse(|t, w| t.bordered_solve(model, state, border, w))
+    }
+
     /// Elongations `probes` — (spring, 0 for its normal elongation or 1 for its shear
     /// elongation) — under the loads `loads` (column c: forces Σ w · (normal direction of
     /// spring s) for (s, w) in `loads[c]`, N/m per unit value), with the Newton tangent at
@@ -1508,6 +1528,90 @@ mod tests {
     /// 6.1e-12 open), with the same regime at every flaw spring. The compliance of the
     /// open flaw's normal elongations to unit face loads, the same tangent factorised two
     /// ways, agrees to 1e-9 of its largest entry (measured 2.0e-13).
+    #[test]
+    fn the_bordered_solve_equals_the_pressure_system_of_the_compliance() {
+        // The pressure correction of the bordered (u, p) system equals that of the dense
+        // pressure system B + R J⁻¹ S built from the compliance, held rows included:
+        // the same linear algebra, two factorisations. Tolerance 1e-8 of the largest
+        // correction: both are direct solves of systems whose condition (scaled) stays
+        // below 1e6, so they agree to well within it unless the border is assembled
+        // wrongly, which changes the correction at O(1).
+        let (model, state, cut) = flawed_square([2.3, 2.3], [3.7, 3.7], 20e6, 2e6);
+        let mut settings = model.settings;
+        settings.implicit_tolerance = 1e-10;
+        settings.tangent = TangentStrategy::Sparse;
+        let model = MechModel { settings, ..model };
+        let loads = Loads {
+            face_pressure: cut.iter().map(|&k| (k as u32, [12e6; 2])).collect(),
+            ..Loads::default()
+        };
+        let mut st = state.clone();
+        let mut solver = ImplicitSolver::default();
+        solver.solve(&model, &mut st, &loads).unwrap();
+        let n = cut.len();
+        let unit_loads: Vec<Vec<(usize, f64)>> = cut
+            .iter()
+            .map(|&k| vec![(2 * k, 1.0), (2 * k + 1, 0.5)])
+            .collect();
+        let rows: Vec<Vec<(usize, usize, f64)>> = cut
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| {
+                let next = cut[(i + 1) % n];
+                vec![(2 * k, 0, 1.0), (2 * k + 1, 1, 0.3), (2 * next, 0, -0.2)]
+            })
+            .collect();
+        let mut block = Vec::new();
+        for i in 0..n {
+            block.push((i, i, 2e-10));
+            block.push((i, (i + 1) % n, -0.5e-10));
+        }
+        let held: Vec<bool> = (0..n).map(|i| i == 1).collect();
+        let rhs: Vec<f64> = (0..n).map(|i| 1e-3 * (i as f64 + 1.0).sin()).collect();
+        let border = Border {
+            loads: &unit_loads,
+            rows: &rows,
+            block: &block,
+            held: &held,
+            rhs: &rhs,
+        };
+        let dp = solver
+            .bordered_solve(&model, &st, &border)
+            .unwrap()
+            .expect("nonsingular");
+        // The dense reference.
+        let probes: Vec<(usize, usize)> = rows.iter().flatten().map(|&(s, c, _)| (s, c)).collect();
+        let c = solver
+            .elongation_compliance(&model, &st, &unit_loads, &probes)
+            .unwrap();
+        let mut jac = Mat::<f64>::zeros(n, n);
+        let mut b = Mat::<f64>::zeros(n, 1);
+        let mut probe = 0;
+        for (i, row) in rows.iter().enumerate() {
+            for &(_, _, coef) in row {
+                for col in 0..n {
+                    jac[(i, col)] += coef * c[(probe, col)];
+                }
+                probe += 1;
+            }
+            b[(i, 0)] = rhs[i];
+        }
+        for &(r, col, v) in &block {
+            jac[(r, col)] += v;
+        }
+        for col in 0..n {
+            jac[(1, col)] = f64::from(u8::from(col == 1));
+        }
+        let x = dense_lu_solve(jac, b.as_ref());
+        let reference: Vec<f64> = (0..n).map(|i| x[(i, 0)]).collect();
+        assert_eq!(dp[1], rhs[1], "a held row gives its right-hand side");
+        let gap = relative_gap(&dp, &reference);
+        assert!(
+            gap <= 1e-8,
+            "bordered and dense corrections differ by {gap:e}"
+        );
+    }
+
     #[test]
     fn the_sparse_tangent_reaches_the_condensed_equilibrium() {
         let (model, state, cut) = flawed_square([2.3, 2.3], [3.7, 3.7], 20e6, 2e6);

@@ -30,6 +30,9 @@ use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{Pair, SparseColMat, SymbolicSparseColMat};
 use faer::Mat;
 
+mod bordered;
+pub use bordered::Border;
+
 /// Sparse factorisations split their work into this many tasks whatever the thread
 /// count, so that the round-off is the same on 1 and 2 threads (as for the bonded
 /// factor, `implicit::FACTOR_TASKS`).
@@ -61,6 +64,8 @@ pub(crate) struct SparseTangent {
     /// factor of equal values is the same whichever solve made it, so the reuse leaves
     /// results unchanged (and a resumed run, which starts without it, the same).
     last: Option<Factor>,
+    /// The pattern of the last bordered system (`bordered_solve`).
+    border: Option<bordered::BorderPattern>,
 }
 
 /// A numeric factor, shared between the cache and its users.
@@ -176,6 +181,7 @@ impl SparseTangent {
             spring_start,
             key: (model.dof_count(), model.springs.len()),
             last: None,
+            border: None,
         })
     }
 
@@ -422,11 +428,22 @@ impl SparseTangent {
         model: &MechModel,
         state: &MechState,
     ) -> Result<Option<(SharedLu, bool)>, MechError> {
+        let (departing, tangents) = self.current_tangent(model, state);
+        self.factor(model, &departing, &tangents)
+    }
+
+    /// The springs that depart from the bonded law at the state and their exact Newton
+    /// tangents at its u.
+    fn current_tangent(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+    ) -> (Vec<usize>, Vec<[[f64; 2]; 2]>) {
         let departing: Vec<usize> = (0..model.springs.len())
             .filter(|&s| departs(state, s))
             .collect();
         let tangents = Self::tangents(model, state, &departing, &state.u, false);
-        self.factor(model, &departing, &tangents)
+        (departing, tangents)
     }
 
     /// J⁻¹ r by GMRES with the step's last factor as preconditioner, when it was made
