@@ -294,16 +294,16 @@ pub fn scaling(
         }
     };
     print_machine();
-    println!("each row: one coupled iteration's mechanics (equilibrium at +1 % pressure, then the compliance) after a first solve; budget {budget_s:.0} s per row");
+    println!("each row: one coupled iteration's mechanics (equilibrium at +1 % pressure, then the pressure correction: compliance and dense pressure system when condensed, one bordered (u, p) system when sparse) after a first solve; budget {budget_s:.0} s per row");
     println!(
-        "{:>9} {:>9} {:>7} {:>10} {:>9} {:>9} {:>11} {:>10} {:>7} {:>9}",
+        "{:>9} {:>9} {:>8} {:>10} {:>9} {:>9} {:>11} {:>10} {:>7} {:>9}",
         "triangles",
         "broken",
-        "columns",
+        "unknowns",
         "solver",
         "setup s",
         "solve s",
-        "compliance s",
+        "pressure s",
         "s/iter",
         "factors",
         "peak GB"
@@ -360,14 +360,14 @@ pub fn scaling(
                     Some(row) => {
                         let r = &row;
                         println!(
-                            "{:>9} {:>9} {:>7} {:>10} {:>9.2} {:>9.3} {:>11.3} {:>10.3} {:>7} {:>9.2}",
+                            "{:>9} {:>9} {:>8} {:>10} {:>9.2} {:>9.3} {:>11.3} {:>10.3} {:>7} {:>9.2}",
                             r.triangles,
                             r.broken_springs,
-                            r.compliance_columns,
+                            r.pressure_unknowns,
                             r.solver,
                             r.setup_seconds,
                             r.solve_seconds,
-                            r.compliance_seconds,
+                            r.pressure_seconds,
                             r.seconds_per_iteration,
                             r.factorizations,
                             row.peak_memory_bytes as f64 / 1e9

@@ -43,6 +43,10 @@ enum Command {
         /// mass_balance (the balance checks of the coupled cases, which run for it).
         #[arg(long = "case", value_name = "NAME")]
         cases: Vec<String>,
+        /// The implicit solver's tangent in the coupled (KGD) cases: condensed (the
+        /// default), sparse (with the bordered pressure correction) or auto.
+        #[arg(long, value_name = "NAME", default_value = "condensed")]
+        tangent: String,
     },
     /// Run a scenario (the built-in default when none is given).
     ///
@@ -232,7 +236,11 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Verify { json, cases } => verify(json, cases),
+        Command::Verify {
+            json,
+            cases,
+            tangent,
+        } => verify(json, cases, &tangent),
         Command::Run {
             scenario,
             out,
@@ -304,7 +312,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn verify(json: Option<PathBuf>, cases: Vec<String>) -> ExitCode {
+fn verify(json: Option<PathBuf>, cases: Vec<String>, tangent: &str) -> ExitCode {
+    use fracnet::mechanics::TangentStrategy;
+    let tangent = match tangent {
+        "condensed" => TangentStrategy::Condensed,
+        "sparse" => TangentStrategy::Sparse,
+        "auto" => TangentStrategy::Auto,
+        other => {
+            eprintln!(
+                "fracnet verify: unknown --tangent '{other}'; expected condensed, sparse or auto"
+            );
+            return ExitCode::from(2);
+        }
+    };
     let names: Vec<String> = if cases.is_empty() {
         fracnet::verify::default_cases()
             .map(|s| s.to_string())
@@ -329,7 +349,7 @@ fn verify(json: Option<PathBuf>, cases: Vec<String>) -> ExitCode {
     );
     for name in &names {
         let t = std::time::Instant::now();
-        match fracnet::verify::run_case(name) {
+        match fracnet::verify::run_case_with(name, tangent) {
             Ok(checks) => {
                 for c in &checks {
                     println!("{c}");

@@ -34,10 +34,12 @@
 use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
+use crate::mechanics::implicit::Border;
 use crate::mechanics::{
     apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, in_friction_corner,
     lag_friction_limit, live_friction_limit, natural_friction, shear_offset, spring_kinematics,
     Friction, Loads, MechError, MechModel, MechState, Overstress, SolveReport, Solver,
+    TangentStrategy,
 };
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -798,6 +800,41 @@ impl Simulation {
         (v, d)
     }
 
+    /// The face loads of a unit pressure at each flow node: (spring, force share) with
+    /// the consistent load of a unit pressure at an element end, l/3 along the normal
+    /// direction of its own spring and l/6 along the other's.
+    fn pressure_loads(&self) -> Vec<Vec<(usize, f64)>> {
+        let net = &self.network;
+        let mut loads: Vec<Vec<(usize, f64)>> = vec![Vec::new(); net.node_count()];
+        for el in &net.elements {
+            let k = el.interface as usize;
+            let length = self.model.mesh.interfaces[k].length;
+            for (j, &node) in el.nodes.iter().enumerate() {
+                let unit = [f64::from(u8::from(j == 0)), f64::from(u8::from(j == 1))];
+                for (g, share) in face_shares(length, unit).into_iter().enumerate() {
+                    loads[node as usize].push((2 * k + g, share));
+                }
+            }
+        }
+        loads
+    }
+
+    /// The hydraulic width of each element end (2e + j) linearised in its spring's
+    /// elongations: (spring, ∂w/∂(normal elongation), ∂w/∂(shear elongation)), the shear
+    /// one nonzero where the width follows the shear offset (dilation).
+    fn width_rows(&self) -> Vec<(usize, f64, f64)> {
+        self.network
+            .elements
+            .iter()
+            .flat_map(|el| (0..2).map(move |j| 2 * el.interface as usize + j))
+            .map(|s| {
+                let (o, d) = self.opening(s);
+                let dw = hydraulic_width(o, self.input.min_width).1;
+                (s, dw, dw * d)
+            })
+            .collect()
+    }
+
     /// ∂w/∂p: the hydraulic width of each element end (2e + j) per unit pressure at each
     /// flow node, with the mechanics' Newton tangent at the current state (condensed onto
     /// the network's springs: the consistent load of a unit pressure at an element end is
@@ -808,20 +845,12 @@ impl Simulation {
             return Ok(None);
         }
         let net = &self.network;
-        let mut loads: Vec<Vec<(usize, f64)>> = vec![Vec::new(); net.node_count()];
-        let mut probes = Vec::with_capacity(2 * net.elements.len());
-        for el in &net.elements {
-            let k = el.interface as usize;
-            let length = self.model.mesh.interfaces[k].length;
-            for (j, &node) in el.nodes.iter().enumerate() {
-                // A unit pressure at this end of the element.
-                let unit = [f64::from(u8::from(j == 0)), f64::from(u8::from(j == 1))];
-                for (g, share) in face_shares(length, unit).into_iter().enumerate() {
-                    loads[node as usize].push((2 * k + g, share));
-                }
-                probes.push((2 * k + j, 0));
-            }
-        }
+        let loads = self.pressure_loads();
+        let mut probes: Vec<(usize, usize)> = net
+            .elements
+            .iter()
+            .flat_map(|el| (0..2).map(move |j| (2 * el.interface as usize + j, 0)))
+            .collect();
         // Ends whose width also follows their shear offset (dilation): their shear
         // elongation is probed too, in rows after the normal ones.
         let openings: Vec<(f64, f64)> = probes.iter().map(|&(s, _)| self.opening(s)).collect();
@@ -1175,26 +1204,38 @@ impl Simulation {
                 accepted = None;
                 continue;
             }
-            let clock = Instant::now();
-            let compliance = self.compliance()?;
-            self.times.compliance += clock.elapsed().as_secs_f64();
-            let Some(c) = &compliance else {
-                unreachable!("Newton runs with the implicit solver only")
+            let bordered = self
+                .solver
+                .implicit()
+                .is_some_and(|i| i.tangent_in_use() == TangentStrategy::Sparse);
+            let mut dp = if bordered {
+                let clock = Instant::now();
+                let dp = self.bordered_step(&flow, &p, (&leak_slope, &node_slope), &r, &is_source);
+                self.times.compliance += clock.elapsed().as_secs_f64();
+                dp?
+            } else {
+                let clock = Instant::now();
+                let compliance = self.compliance()?;
+                self.times.compliance += clock.elapsed().as_secs_f64();
+                let Some(c) = &compliance else {
+                    unreachable!("Newton runs with the implicit solver only")
+                };
+                let clock = Instant::now();
+                let (dp, pocket) = newton_step(
+                    &flow,
+                    &p,
+                    &w,
+                    c,
+                    (&leak_slope, &node_slope),
+                    &r,
+                    floor,
+                    &is_source,
+                    self.drain_pockets,
+                );
+                self.pocket_seen |= pocket;
+                self.times.flow += clock.elapsed().as_secs_f64();
+                dp
             };
-            let clock = Instant::now();
-            let (mut dp, pocket) = newton_step(
-                &flow,
-                &p,
-                &w,
-                c,
-                (&leak_slope, &node_slope),
-                &r,
-                floor,
-                &is_source,
-                self.drain_pockets,
-            );
-            self.pocket_seen |= pocket;
-            self.times.flow += clock.elapsed().as_secs_f64();
             // Trust region: a shut network has almost no storage, and its first Newton
             // corrections overshoot by orders of magnitude (measured: 1e11 Pa from a
             // closed flaw under 10 MPa). Corrections are capped at half the model's
@@ -1230,6 +1271,94 @@ impl Simulation {
             balance,
             worst,
         })
+    }
+
+    /// The Newton correction of the fracture pressures with the sparse tangent: the same
+    /// equations as [`newton_step`] (conduction, leak-off, storage and conductances
+    /// through the widths' dependence on the pressures), solved with the mechanics as one
+    /// bordered sparse system (`ImplicitSolver::bordered_solve`) instead of through the
+    /// dense compliance. Every row is the full Newton row: the rows that `newton_step`
+    /// alters by the sign of a diagonal of the dense pressure Jacobian (lag rows,
+    /// pockets, rows without the conductances' dependence) have no counterpart, since
+    /// that diagonal is not formed. The floor p ≥ p_pore is a primal–dual active set: a
+    /// node at the floor that draws pore fluid in (R > 0) is held there, and a free node
+    /// that the correction takes below it is held and the correction solved again. A
+    /// singular system gives a non-finite correction (the attempt then fails).
+    fn bordered_step(
+        &mut self,
+        flow: &LubricationStep<'_>,
+        p: &[f64],
+        leak_slope: (&[f64], &[f64]),
+        r: &[f64],
+        is_source: &[bool],
+    ) -> Result<Vec<f64>, CouplingError> {
+        let net = flow.network;
+        let n = net.node_count();
+        let (mu, dt) = (flow.viscosity, flow.dt);
+        let floor = self.input.pore_pressure;
+        let loads = self.pressure_loads();
+        let widths = self.width_rows();
+        let mut rows: Vec<Vec<(usize, usize, f64)>> = vec![Vec::new(); n];
+        let mut block = Vec::with_capacity(8 * net.elements.len() + n);
+        for (e, el) in net.elements.iter().enumerate() {
+            let [i, j] = el.nodes.map(|x| x as usize);
+            let h = el.length;
+            let w = flow.width[e];
+            let (w3, dw3a, dw3b) = crate::flow::lubrication::element_cube(w[0], w[1]);
+            let cond = dt * w3 / (12.0 * mu * h);
+            block.extend([(i, i, cond), (j, j, cond), (i, j, -cond), (j, i, -cond)]);
+            let dl = 0.25 * leak_slope.0[e];
+            block.extend([(i, i, dl), (i, j, dl), (j, i, dl), (j, j, dl)]);
+            let dpij = p[i] - p[j];
+            for end in 0..2 {
+                let own = el.nodes[end] as usize;
+                let dcond = dt * [dw3a, dw3b][end] / (12.0 * mu * h) * dpij;
+                let (spring, normal, shear) = widths[2 * e + end];
+                for (row, coef) in [(own, 0.5 * h), (i, dcond), (j, -dcond)] {
+                    rows[row].push((spring, 0, coef * normal));
+                    if shear != 0.0 {
+                        rows[row].push((spring, 1, coef * shear));
+                    }
+                }
+            }
+        }
+        for (i, &d) in leak_slope.1.iter().enumerate() {
+            block.push((i, i, d));
+        }
+        let mut held: Vec<bool> = (0..n)
+            .map(|i| !is_source[i] && p[i] <= floor && r[i] > 0.0)
+            .collect();
+        let mut dp = vec![f64::NAN; n];
+        for _ in 0..=n.min(MAX_LAG_ROUNDS) {
+            let rhs: Vec<f64> = (0..n)
+                .map(|i| if held[i] { floor - p[i] } else { -r[i] })
+                .collect();
+            let border = Border {
+                loads: &loads,
+                rows: &rows,
+                block: &block,
+                held: &held,
+                rhs: &rhs,
+            };
+            let implicit = self
+                .solver
+                .implicit_mut()
+                .expect("the bordered step runs with the implicit solver");
+            let Some(solved) = implicit.bordered_solve(&self.model, &self.state, &border)? else {
+                return Ok(vec![f64::NAN; n]);
+            };
+            dp = solved;
+            let below: Vec<usize> = (0..n)
+                .filter(|&i| !held[i] && !is_source[i] && p[i] + dp[i] < floor)
+                .collect();
+            if below.is_empty() {
+                break;
+            }
+            for i in below {
+                held[i] = true;
+            }
+        }
+        Ok(dp)
     }
 
     /// Holds the regime of broken springs that cycle from one coupled iteration to the
@@ -1501,9 +1630,7 @@ impl Simulation {
                         // retry would repeat the step for nothing).
                         if self.mechanics_failed
                             && self.solver.implicit().is_some_and(|i| {
-                                !i.relaxation()
-                                    && i.tangent_in_use()
-                                        == crate::mechanics::TangentStrategy::Condensed
+                                !i.relaxation() && i.tangent_in_use() == TangentStrategy::Condensed
                             })
                         {
                             self.set_relax_mechanics(true);

@@ -4,15 +4,18 @@
 //! iteration's mechanics on it.
 //!
 //! A coupled (pressure Newton) iteration asks the mechanics for two things: the
-//! equilibrium at the new fracture pressures, and the compliance ∂w/∂p of every element
-//! end's opening to a unit pressure at every flow node. [`measure`] times both after a
-//! first solve (the set-up: the factor of the bonded mesh and the condensed Green's
+//! equilibrium at the new fracture pressures, and the pressure correction, which needs
+//! the widths' dependence on the pressures: the condensed path forms the compliance ∂w/∂p
+//! of every element end's opening to a unit pressure at every flow node and solves the
+//! dense pressure system; the sparse one solves the bordered (u, p) system instead
+//! (`ImplicitSolver::bordered_solve`). [`measure`] times both after a first solve (the set-up: the factor of the bonded mesh and the condensed Green's
 //! matrix, or the sparse pattern), with the pressure raised by 1 %, as the coupled
 //! iteration does between its iterates. Every fracture is open, so every broken spring
 //! departs from the bonded law: the condensed path's worst case, and that of a
 //! pressurised network.
 
 use crate::material::Elasticity;
+use crate::mechanics::implicit::{dense_lu_solve, Border};
 use crate::mechanics::{
     InterfaceStrength, Loads, MechModel, MechState, MechanicsSettings, Rock, Solver, SolverKind,
     TangentStrategy,
@@ -36,6 +39,9 @@ const RAMP: usize = 4;
 /// Fracture length as a fraction of the side (centred; the strips between fractures
 /// stay bonded at both ends).
 const LENGTH_FRACTION: f64 = 0.9;
+/// Conductance between pressure unknowns that share a vertex, m³/(Pa·s) per unit height
+/// times the step (Δt w³ / 12 μ h with w = 1 mm, μ = 1 mPa·s, h = 1 m, Δt = 0.1 s).
+const CONDUCTANCE: f64 = 1e-8;
 
 /// A benchmark case: the model, its initial state with the fractures cut, the loads and
 /// the cut interfaces.
@@ -163,15 +169,16 @@ pub struct Measure {
     pub setup_seconds: f64,
     /// Equilibrium at the raised pressure, s.
     pub solve_seconds: f64,
-    /// Compliance of every cut spring's normal elongation to a unit pressure on every
-    /// cut interface, s.
-    pub compliance_seconds: f64,
-    /// `solve_seconds + compliance_seconds`.
+    /// The pressure correction with one unknown per cut interface: the compliance of
+    /// every cut spring's normal elongation to a unit pressure on every cut interface and
+    /// the dense pressure system (condensed), or the bordered (u, p) system (sparse), s.
+    pub pressure_seconds: f64,
+    /// `solve_seconds + pressure_seconds`.
     pub seconds_per_iteration: f64,
     /// Numeric factorisations within the iteration.
     pub factorizations: usize,
-    /// Columns of the compliance (flow nodes of a real network).
-    pub compliance_columns: usize,
+    /// Pressure unknowns (flow nodes of a real network).
+    pub pressure_unknowns: usize,
     /// Peak resident memory of the process that measured the case alone, bytes (0 when
     /// not known: set by the caller, `fracnet bench --scaling`).
     pub peak_memory_bytes: u64,
@@ -216,6 +223,9 @@ pub fn measure(case: &Case) -> Result<Measure, crate::mechanics::MechError> {
     let clock = Instant::now();
     implicit.solve_near(model, &mut state, &raised)?;
     let solve_seconds = clock.elapsed().as_secs_f64();
+    // The pressure correction of a flow network with one unknown per cut interface:
+    // a unit pressure on both of its ends, its stored volume following both springs'
+    // normal elongations, conduction to the interfaces it shares a vertex with.
     let columns: Vec<Vec<(usize, f64)>> = cut
         .iter()
         .map(|&k| {
@@ -223,13 +233,62 @@ pub fn measure(case: &Case) -> Result<Measure, crate::mechanics::MechError> {
             vec![(2 * k, shares[0]), (2 * k + 1, shares[1])]
         })
         .collect();
-    let probes: Vec<(usize, usize)> = cut
+    let rows: Vec<Vec<(usize, usize, f64)>> = cut
         .iter()
-        .flat_map(|&k| [(2 * k, 0), (2 * k + 1, 0)])
+        .map(|&k| {
+            let half = 0.5 * model.mesh.interfaces[k].length;
+            vec![(2 * k, 0, half), (2 * k + 1, 0, half)]
+        })
         .collect();
+    let mut by_vertex: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+    for (i, &k) in cut.iter().enumerate() {
+        for &v in &model.mesh.interfaces[k].vertices {
+            by_vertex.entry(v).or_default().push(i);
+        }
+    }
+    let mut block = Vec::new();
+    for list in by_vertex.values() {
+        for &a in list {
+            for &b in list {
+                let value = if a == b { CONDUCTANCE } else { -CONDUCTANCE };
+                block.push((a, b, value));
+            }
+        }
+    }
+    let held = vec![false; cut.len()];
+    let rhs: Vec<f64> = (0..cut.len()).map(|i| 1e-6 * (i as f64).sin()).collect();
     let clock = Instant::now();
-    implicit.elongation_compliance(model, &state, &columns, &probes)?;
-    let compliance_seconds = clock.elapsed().as_secs_f64();
+    if implicit.tangent_in_use() == TangentStrategy::Sparse {
+        let border = Border {
+            loads: &columns,
+            rows: &rows,
+            block: &block,
+            held: &held,
+            rhs: &rhs,
+        };
+        implicit.bordered_solve(model, &state, &border)?;
+    } else {
+        let probes: Vec<(usize, usize)> = cut
+            .iter()
+            .flat_map(|&k| [(2 * k, 0), (2 * k + 1, 0)])
+            .collect();
+        let c = implicit.elongation_compliance(model, &state, &columns, &probes)?;
+        let n = cut.len();
+        let mut jac = faer::Mat::<f64>::zeros(n, n);
+        for (i, row) in rows.iter().enumerate() {
+            for (j, &(_, _, coef)) in row.iter().enumerate() {
+                for col in 0..n {
+                    jac[(i, col)] += coef * c[(2 * i + j, col)];
+                }
+            }
+        }
+        for &(a, b, v) in &block {
+            jac[(a, b)] += v;
+        }
+        let b = faer::Mat::<f64>::from_fn(n, 1, |i, _| rhs[i]);
+        dense_lu_solve(jac, b.as_ref());
+    }
+    let pressure_seconds = clock.elapsed().as_secs_f64();
     Ok(Measure {
         triangles: model.mesh.triangles.len(),
         degrees_of_freedom: model.dof_count(),
@@ -237,10 +296,10 @@ pub fn measure(case: &Case) -> Result<Measure, crate::mechanics::MechError> {
         solver: model.settings.tangent.to_string(),
         setup_seconds,
         solve_seconds,
-        compliance_seconds,
-        seconds_per_iteration: solve_seconds + compliance_seconds,
+        pressure_seconds,
+        seconds_per_iteration: solve_seconds + pressure_seconds,
         factorizations: implicit.total_factorizations - before,
-        compliance_columns: columns.len(),
+        pressure_unknowns: columns.len(),
         peak_memory_bytes: 0,
     })
 }

@@ -112,6 +112,36 @@ region = { min = [10.0, 10.0], max = [30.0, 30.0] }
     assert_eq!(two.3, again.3);
 }
 
+/// A coupled run with the sparse tangent, whose pressure corrections are bordered (u, p)
+/// solves: the smoke case with 1 m elements, pumped 0.5 s, gives the same time series
+/// and final state bit for bit on one thread and on two.
+#[test]
+fn a_coupled_run_with_the_sparse_tangent_is_bit_identical_on_one_and_two_threads() {
+    let text = include_str!("../../../scenarios/smoke.toml")
+        .replace(
+            "radius = 10, element_size = 0.5",
+            "radius = 10, element_size = 1.0",
+        )
+        .replace("[solver]\n", "[solver]\ntangent = \"sparse\"\n");
+    assert!(text.contains("element_size = 1.0") && text.contains("tangent = \"sparse\""));
+    let run = |threads: usize| {
+        on_threads(threads, || {
+            let s = fracnet::scenario::Scenario::from_str(&text, "repro.toml").unwrap();
+            let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+            let mut rows = Vec::new();
+            while !r.finished() {
+                rows.push(r.step().unwrap().1);
+            }
+            (rows, r.sim.state)
+        })
+    };
+    let one = run(1);
+    let two = run(2);
+    assert!(one.0.len() > 5);
+    assert_eq!(one.0, two.0, "time series, 1 vs 2 threads");
+    assert_eq!(one.1, two.1, "final state, 1 vs 2 threads");
+}
+
 /// The sparse tangent (`solver.tangent = "sparse"`): its factorisations, back-substitutions
 /// and preconditioned corrections split their work the same way on any thread count, so
 /// the Sneddon solve is the same to the bit on one thread and on two; and it is the

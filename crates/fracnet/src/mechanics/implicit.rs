@@ -279,15 +279,16 @@ pub fn newton_tangent(
 
 /// Springs departing from the bonded law at which `TangentStrategy::Auto` leaves the
 /// condensed path for the sparse one, for a model of `dofs` degrees of freedom:
-/// 590 (dofs / 61 500)^0.55, where one coupled iteration's mechanics costs the same on
-/// both paths in `fracnet bench --scaling` (docs/benchmarks.md; 2-core workplace
-/// machine): about 590 broken springs at 10 k triangles (61 500 DOF), 1 250 at 50 k and
-/// 2 300 at 100 k (the last extrapolated), which the power law meets within 15 %. Below
-/// it the condensed path's dense algebra in the springs is cheaper than the sparse
-/// path's back-substitution per compliance column; above it the condensed cost grows as
-/// m^2.5–3.2 and its Green's matrix as m².
+/// 535 (dofs / 61 500)^0.41, where one coupled iteration (the mechanics' equilibrium and
+/// the pressure correction) costs the same on both paths in `fracnet bench --scaling`
+/// (docs/benchmarks.md; 2-core workplace machine): about 535 broken springs at 10 k
+/// triangles (61 500 DOF), 1 010 at 50 k and 1 440 at 100 k (each the condensed rows
+/// extended at their own slope to the mean of the sparse rows), which the power law meets
+/// within 5 %. Below it the condensed path's dense algebra in the springs is cheaper than
+/// the sparse path's factorisations; above it the condensed cost grows as m^2.5–3.2 and
+/// its Green's matrix as m², while the sparse cost does not grow with m.
 pub fn crossover_springs(dofs: usize) -> usize {
-    (590.0 * (dofs as f64 / 61_500.0).powf(0.55)).round() as usize
+    (535.0 * (dofs as f64 / 61_500.0).powf(0.41)).round() as usize
 }
 
 impl ImplicitSolver {

@@ -160,8 +160,10 @@ pub enum TangentStrategy {
     #[default]
     Condensed,
     /// The whole mesh's tangent as one sparse matrix with the bonded pattern, refactored
-    /// numerically at every Newton iteration (`sparse_tangent`): O(nnz(L + U)) memory
-    /// and time independent of m, but a factorisation per iteration.
+    /// numerically when it changes or preconditioning GMRES (`sparse_tangent`), and the
+    /// coupled Newton's pressure correction as one bordered sparse (u, p) system
+    /// (`ImplicitSolver::bordered_solve`): O(nnz(L + U)) memory and time independent of
+    /// m, but factorisations at every coupled iteration.
     Sparse,
     /// Condensed until the springs that depart from the bonded law reach the measured
     /// crossover ([`crossover_springs`]), sparse from there on (m never falls).

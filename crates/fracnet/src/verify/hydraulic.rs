@@ -13,7 +13,7 @@ use crate::flow::leakoff::Leakoff;
 use crate::material::Elasticity;
 use crate::mechanics::{
     spring_kinematics, InterfaceStrength, MechModel, MechState, MechanicsSettings, Rock, Solver,
-    SolverKind, Stress,
+    SolverKind, Stress, TangentStrategy,
 };
 use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshSpec, RefineZone};
 use crate::reference::Kgd;
@@ -46,6 +46,9 @@ pub struct KgdCase {
     pub domain: f64,
     /// Mesh seed.
     pub seed: u64,
+    /// How the implicit solver forms its tangent (and the coupled Newton its pressure
+    /// correction): condensed by default.
+    pub tangent: TangentStrategy,
 }
 
 impl KgdCase {
@@ -145,7 +148,10 @@ pub fn kgd_simulation(case: &KgdCase) -> Result<Simulation, VerifyError> {
         mesh,
         rock,
         Stress::from_compressive(case.confining_stress, case.confining_stress, 0.0),
-        MechanicsSettings::default(),
+        MechanicsSettings {
+            tangent: case.tangent,
+            ..MechanicsSettings::default()
+        },
     );
     let mut state = MechState::initial(&model);
     let flaw = 2.0 * h + 1e-9;
@@ -363,6 +369,7 @@ pub fn kgd_viscosity_case(h: f64) -> KgdCase {
         path_half_length: 16.0,
         domain: 160.0,
         seed: 11,
+        tangent: TangentStrategy::Condensed,
     }
 }
 
@@ -425,7 +432,7 @@ pub fn vertex_errors(
 /// `kgd_viscosity`: M-vertex length within 5 %, inlet opening 10 %, inlet net pressure
 /// 15 % over the last half of the run with ≥ 30 elements per wing at h = 0.25 m; the
 /// errors must fall from h = 0.5 m; volume balance ≤ 1e-6 at every step.
-pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
+pub fn kgd_viscosity(tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError> {
     let case_name = "kgd_viscosity";
     let mut out = Vec::new();
     let mut errs = Vec::new();
@@ -434,7 +441,13 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
     let runs: Vec<Result<KgdRun, VerifyError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = sizes
             .iter()
-            .map(|&h| scope.spawn(move || run_kgd(&kgd_viscosity_case(h), |_| {})))
+            .map(|&h| {
+                let case = KgdCase {
+                    tangent,
+                    ..kgd_viscosity_case(h)
+                };
+                scope.spawn(move || run_kgd(&case, |_| {}))
+            })
             .collect();
         handles
             .into_iter()
@@ -505,9 +518,12 @@ pub fn kgd_viscosity() -> Result<Vec<Check>, VerifyError> {
 /// is 7–13 % ahead). The half-length compared with the K-vertex, within 5 %, is that of
 /// the equivalent elastic crack (`KgdSample::equivalent_half_length_m`; measured 2.3 %
 /// at worst, −1.8 % at 50 s).
-pub fn kgd_toughness() -> Result<Vec<Check>, VerifyError> {
+pub fn kgd_toughness(tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError> {
     let case_name = "kgd_toughness";
-    let case = kgd_toughness_case(0.25, 3e6, 1.5e6);
+    let case = KgdCase {
+        tangent,
+        ..kgd_toughness_case(0.25, 3e6, 1.5e6)
+    };
     let run = run_kgd(&case, |_| {})?;
     let kgd = case.reference();
     let label = format!(
@@ -580,9 +596,12 @@ pub fn leakoff_dominated_case() -> KgdCase {
 /// of the 7.5 m; measured −6.7 %); the fluid efficiency (stored / injected) at the end
 /// must be ≤ 0.15, or the case would not be in the leak-off-dominated regime the limit
 /// describes (measured 0.09); volume balance ≤ 1e-6 at every step (`mass_balance`).
-pub fn leakoff_dominated() -> Result<Vec<Check>, VerifyError> {
+pub fn leakoff_dominated(tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError> {
     let case_name = "leakoff_dominated";
-    let case = leakoff_dominated_case();
+    let case = KgdCase {
+        tangent,
+        ..leakoff_dominated_case()
+    };
     let run = run_kgd(&case, |_| {})?;
     let cl = case.carter.unwrap_or(0.0);
     let last = run.samples.last().copied();

@@ -25,7 +25,7 @@ use crate::material::Elasticity;
 use crate::mechanics::{
     check_failure, external_forces, internal_forces, potential_energy, residual, spring_kinematics,
     FailureMode, InterfaceStrength, Loads, MechError, MechModel, MechState, MechanicsSettings,
-    Rock, Solver, SolverKind, Stress,
+    Rock, Solver, SolverKind, Stress, TangentStrategy,
 };
 use crate::mesh::{ConstraintSegment, InterfaceTag, Mesh, MeshError, MeshSpec, RefineZone};
 use crate::reference;
@@ -146,8 +146,14 @@ pub fn default_cases() -> impl Iterator<Item = &'static str> {
     CASES.into_iter().filter(|&c| c != "mass_balance")
 }
 
-/// Runs the named case with every solver.
+/// Runs the named case with every solver, the coupled cases with the condensed tangent.
 pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
+    run_case_with(name, TangentStrategy::Condensed)
+}
+
+/// Runs the named case with every solver, the coupled (KGD) cases with `tangent`
+/// (`fracnet verify --tangent`).
+pub fn run_case_with(name: &str, tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError> {
     let solvers = [SolverKind::Implicit, SolverKind::DynamicRelaxation];
     let mut out = Vec::new();
     for kind in solvers {
@@ -159,11 +165,11 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
             "force_fd" if kind == SolverKind::Implicit => out.extend(force_fd()?),
             "force_fd" => {}
             "kgd_viscosity" if kind == SolverKind::Implicit => {
-                out.extend(hydraulic::kgd_viscosity()?)
+                out.extend(hydraulic::kgd_viscosity(tangent)?)
             }
             "kgd_viscosity" => {}
             "kgd_toughness" if kind == SolverKind::Implicit => {
-                out.extend(hydraulic::kgd_toughness()?)
+                out.extend(hydraulic::kgd_toughness(tangent)?)
             }
             "kgd_toughness" => {}
             "carter_leakoff" if kind == SolverKind::Implicit => {
@@ -171,7 +177,7 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
             }
             "carter_leakoff" => {}
             "leakoff_dominated" if kind == SolverKind::Implicit => {
-                out.extend(hydraulic::leakoff_dominated()?)
+                out.extend(hydraulic::leakoff_dominated(tangent)?)
             }
             "leakoff_dominated" => {}
             "layered_equilibrium" if kind == SolverKind::Implicit => {
@@ -187,7 +193,7 @@ pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
             "mass_balance" if kind == SolverKind::Implicit => {
                 for c in COUPLED_CASES {
                     out.extend(
-                        run_case(c)?
+                        run_case_with(c, tangent)?
                             .into_iter()
                             .filter(|k| k.case == "mass_balance"),
                     );
