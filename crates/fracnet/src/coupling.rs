@@ -1348,14 +1348,8 @@ impl Simulation {
                 return Ok(vec![f64::NAN; n]);
             };
             dp = solved;
-            let below: Vec<usize> = (0..n)
-                .filter(|&i| !held[i] && !is_source[i] && p[i] + dp[i] < floor)
-                .collect();
-            if below.is_empty() {
+            if !hold_below_floor(&mut held, p, &dp, floor, is_source) {
                 break;
-            }
-            for i in below {
-                held[i] = true;
             }
         }
         Ok(dp)
@@ -1963,14 +1957,8 @@ fn newton_step(
     let mut dp = vec![0.0; n];
     for _ in 0..=n.min(MAX_LAG_ROUNDS) {
         dp = solve_held(&jac, r, p, floor, &held);
-        let below: Vec<usize> = (0..n)
-            .filter(|&i| !held[i] && !is_source[i] && p[i] + dp[i] < floor)
-            .collect();
-        if below.is_empty() {
+        if !hold_below_floor(&mut held, p, &dp, floor, is_source) {
             break;
-        }
-        for i in below {
-            held[i] = true;
         }
     }
     (dp, pockets)
@@ -2031,6 +2019,24 @@ struct Cycling {
     friction: Option<(bool, usize)>,
     /// Iterations it was seen sliding in the friction corner within the contact band.
     corner: usize,
+}
+
+/// One round of the lag active set: holds the free nodes (not sources) that the
+/// correction `dp` takes below the floor; whether it held any.
+fn hold_below_floor(
+    held: &mut [bool],
+    p: &[f64],
+    dp: &[f64],
+    floor: f64,
+    is_source: &[bool],
+) -> bool {
+    let below: Vec<usize> = (0..p.len())
+        .filter(|&i| !held[i] && !is_source[i] && p[i] + dp[i] < floor)
+        .collect();
+    for &i in &below {
+        held[i] = true;
+    }
+    !below.is_empty()
 }
 
 /// Rounds of the lag active set in one Newton correction.
