@@ -4,7 +4,8 @@
 //! `... --example kgd -- leakoff [element_size_m] [end_time_s] [C_L] [viscosity_Pa_s]`
 //! (against the leak-off-dominated length Q0 √t / (π C')), or
 //! `... --example kgd -- toughness [element_size_m] [end_time_s] [K_Ic_Pa_m05] [T0_Pa]`
-//! (cohesive law, against the K-vertex).
+//! (cohesive law, against the K-vertex). A further argument `sparse` runs the case with
+//! the sparse tangent and its bordered pressure correction (`solver.tangent`).
 use fracnet::verify::hydraulic::{
     kgd_leakoff_case, kgd_toughness_case, kgd_viscosity_case, run_kgd,
 };
@@ -32,6 +33,9 @@ fn main() {
     };
     if let Some(&t) = args.get(1) {
         case.end_time = t;
+    }
+    if raw.iter().any(|a| a == "sparse") {
+        case.tangent = fracnet::mechanics::TangentStrategy::Sparse;
     }
     let kgd = case.reference();
     if case.toughness.is_some() {
