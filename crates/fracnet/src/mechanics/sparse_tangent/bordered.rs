@@ -44,7 +44,9 @@ pub struct Border<'a> {
 
 /// The bordered pattern of one network and its symbolic LU.
 pub(super) struct BorderPattern {
-    pairs: Vec<Pair<usize, usize>>,
+    /// The border's entries (after the tangent's, whose pattern is the model's own and
+    /// never changes): what decides whether the analysis can be reused.
+    border_pairs: Vec<Pair<usize, usize>>,
     symbolic: SymbolicSparseColMat<usize>,
     argsort: faer::sparse::Argsort<usize>,
     lu: SymbolicLu<usize>,
@@ -144,14 +146,19 @@ impl SparseTangent {
             rhs[neq + i] += if border.held[i] { 0.0 } else { border.rhs[i] };
         }
         let err = |e: &dyn std::fmt::Debug| MechError::Factorization(format!("{e:?}"));
-        if self.border.as_ref().is_none_or(|b| b.pairs != pairs) {
+        let tangent_entries = col_ptr[neq];
+        if self
+            .border
+            .as_ref()
+            .is_none_or(|b| b.border_pairs[..] != pairs[tangent_entries..])
+        {
             let size = neq + n;
             let (symbolic, argsort) =
                 SymbolicSparseColMat::try_new_from_indices(size, size, &pairs)
                     .map_err(|e| err(&e))?;
             let lu = SymbolicLu::try_new(symbolic.as_ref()).map_err(|e| err(&e))?;
             self.border = Some(BorderPattern {
-                pairs,
+                border_pairs: pairs[tangent_entries..].to_vec(),
                 symbolic,
                 argsort,
                 lu,
