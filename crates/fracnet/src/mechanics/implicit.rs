@@ -47,8 +47,8 @@
 //! a sliding spring keeps 1e-3 k_s in shear, so that blocks bounded by sliding faces keep
 //! a stiffness.
 
-pub use super::sparse_tangent::Border;
 use super::sparse_tangent::{directions, spring_entries, SparseTangent, Work};
+pub use super::sparse_tangent::{Border, Correction};
 use super::{
     residual, spring_kinematics, spring_law, spring_tangent, Loads, MechError, MechModel,
     MechState, Regime, SolveReport, SolveStart, SolverKind, TangentStrategy,
@@ -1143,7 +1143,7 @@ impl ImplicitSolver {
         }))
     }
 
-    /// The pressure correction of the coupled Newton system bordered by `border`
+    /// The correction (δu, δp) of the coupled Newton system bordered by `border`
     /// ([`Border`]: the mechanics' Newton tangent at `state` with the pressure unknowns'
     /// face loads, rows and block), solved as one sparse system; `None` when it is
     /// singular. Only with the sparse tangent in use (`tangent_in_use`): the condensed
@@ -1153,7 +1153,7 @@ impl ImplicitSolver {
         model: &MechModel,
         state: &MechState,
         border: &Border<'_>,
-    ) -> Result<Option<Vec<f64>>, MechError> {
+    ) -> Result<Option<Correction>, MechError> {
         if self.sparse.is_none() {
             return Err(MechError::Factorization(
                 "the bordered coupled system needs the sparse tangent".into(),
@@ -1575,11 +1575,13 @@ mod tests {
             block: &block,
             held: &held,
             rhs: &rhs,
+            forces: None,
         };
         let dp = solver
             .bordered_solve(&model, &st, &border)
             .unwrap()
-            .expect("nonsingular");
+            .expect("nonsingular")
+            .dp;
         // The dense reference.
         let probes: Vec<(usize, usize)> = rows.iter().flatten().map(|&(s, c, _)| (s, c)).collect();
         let c = solver

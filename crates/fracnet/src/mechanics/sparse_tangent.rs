@@ -31,7 +31,7 @@ use faer::sparse::{Pair, SparseColMat, SymbolicSparseColMat};
 use faer::Mat;
 
 mod bordered;
-pub use bordered::Border;
+pub use bordered::{Border, Correction};
 
 /// Sparse factorisations split their work into this many tasks whatever the thread
 /// count, so that the round-off is the same on 1 and 2 threads (as for the bonded

@@ -40,6 +40,19 @@ pub struct Border<'a> {
     pub held: &'a [bool],
     /// Right-hand side b of the pressure rows.
     pub rhs: &'a [f64],
+    /// Right-hand side of the force rows, per degree of freedom (the out-of-balance
+    /// forces f_ext − f_int of a monolithic Newton step, N/m); `None`: zero, the
+    /// mechanics in equilibrium.
+    pub forces: Option<&'a [f64]>,
+}
+
+/// The solution of a bordered system.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Correction {
+    /// δu per degree of freedom (zero at the fixed ones), m.
+    pub du: Vec<f64>,
+    /// δp per pressure unknown (its right-hand side where held).
+    pub dp: Vec<f64>,
 }
 
 /// The bordered pattern of one network and its symbolic LU.
@@ -53,15 +66,16 @@ pub(super) struct BorderPattern {
 }
 
 impl SparseTangent {
-    /// δp of the bordered system ([`Border`]) with the Newton tangent at the state's u;
-    /// `None` when the bordered matrix is singular or the correction not finite.
+    /// (δu, δp) of the bordered system ([`Border`]) with the Newton tangent at the
+    /// state's u, δu per degree of freedom (zero at the fixed ones); `None` when the
+    /// bordered matrix is singular or the correction not finite.
     pub(crate) fn bordered_solve(
         &mut self,
         model: &MechModel,
         state: &MechState,
         border: &Border<'_>,
         work: &mut Work,
-    ) -> Result<Option<Vec<f64>>, MechError> {
+    ) -> Result<Option<Correction>, MechError> {
         let n = border.rhs.len();
         let neq = self.neq;
         let (departing, tangents) = self.current_tangent(model, state);
@@ -86,6 +100,13 @@ impl SparseTangent {
         let size = neq + n;
         let mut rhs = vec![0.0; size];
         let eq = &self.eq;
+        if let Some(forces) = border.forces {
+            for (d, &e) in eq.iter().enumerate() {
+                if e != usize::MAX {
+                    rhs[e] = forces[d];
+                }
+            }
+        }
         for (i, load) in border.loads.iter().enumerate() {
             let known = border.held[i].then_some(border.rhs[i]);
             for &(s, w) in load {
@@ -230,6 +251,11 @@ impl SparseTangent {
                 }
             })
             .collect();
-        Ok(dp.iter().all(|v| v.is_finite()).then_some(dp))
+        let du: Vec<f64> = eq
+            .iter()
+            .map(|&e| if e == usize::MAX { 0.0 } else { x[(e, 0)] })
+            .collect();
+        let finite = dp.iter().chain(&du).all(|v| v.is_finite());
+        Ok(finite.then_some(Correction { du, dp }))
     }
 }

@@ -34,7 +34,7 @@
 use crate::flow::leakoff::{leaked_volume, Leakoff};
 use crate::flow::lubrication::{stored_volume, LubricationStep};
 use crate::flow::network::FlowNetwork;
-use crate::mechanics::implicit::Border;
+use crate::mechanics::implicit::{Border, Correction};
 use crate::mechanics::{
     apply_failure, check_failure_with_fluid, commit, contact_band, face_shares, in_friction_corner,
     lag_friction_limit, live_friction_limit, natural_friction, shear_offset, spring_kinematics,
@@ -260,6 +260,69 @@ pub struct StageTimes {
     pub flow: f64,
     /// Failure checks and network updates after accepted steps.
     pub failure: f64,
+}
+
+/// What every iteration of one attempt at a step works with.
+struct StepFrame {
+    /// The flow network of the step (fixed within it).
+    net: FlowNetwork,
+    /// Widths at the step's start, m.
+    w_old: Vec<[f64; 2]>,
+    /// Injection: (flow node, rate per unit height, m²/s).
+    sources: Vec<(u32, f64)>,
+    /// Nodes fed at a positive rate (never held at the floor).
+    is_source: Vec<bool>,
+    /// The pore pressure, below which no node pressure goes (Newton only), Pa.
+    floor: f64,
+    /// The volume the balance is judged against: the step's injection, or 1e-3 of the
+    /// stored volume when larger, m².
+    scale_v: f64,
+    /// The node residual a stalled attempt may end with (`STALL_BALANCE`), m².
+    stall_limit: f64,
+    /// Step length, s.
+    dt: f64,
+    /// Newton (the floor holds) rather than Picard.
+    newton: bool,
+}
+
+/// The flow of one iteration: widths, leak-off and the residual at its pressures.
+struct FlowState {
+    /// Widths at the element ends, m.
+    w: Vec<[f64; 2]>,
+    /// Leaked by each element over the step, m², and its slope in the element's mean
+    /// pressure, m²/Pa.
+    leaked: Vec<f64>,
+    leak_slope: Vec<f64>,
+    /// Leaked by each plane sink over the step, m², and per node with its slope.
+    sink_leaked: Vec<f64>,
+    node_leaked: Vec<f64>,
+    node_slope: Vec<f64>,
+    /// Node residuals R_i, m².
+    r: Vec<f64>,
+    /// Σ|R_i| (at a lag node only fluid to spare counts), m².
+    rnorm: f64,
+    /// Pore fluid drawn in at lag nodes, m².
+    drawn: f64,
+    /// rnorm / scale_v.
+    balance: f64,
+    /// Where the largest residual is, with its pressure.
+    worst: Option<([f64; 2], f64)>,
+}
+
+impl FlowState {
+    /// The lubrication step at these widths and leak-off.
+    fn lubrication<'a>(&'a self, frame: &'a StepFrame, viscosity: f64) -> LubricationStep<'a> {
+        LubricationStep {
+            network: &frame.net,
+            viscosity,
+            dt: frame.dt,
+            width: &self.w,
+            width_old: &frame.w_old,
+            leaked: &self.leaked,
+            node_leaked: &self.node_leaked,
+            sources: &frame.sources,
+        }
+    }
 }
 
 /// Result of one attempt at a step, before failure is applied.
@@ -908,12 +971,11 @@ impl Simulation {
         }
     }
 
-    /// The coupled iteration of [`Self::attempt`].
-    fn iterate(&mut self, dt: f64) -> Result<Attempt, CouplingError> {
+    /// What every iteration of a step's attempt works with (`StepFrame`).
+    fn step_frame(&self, dt: f64, newton: bool) -> StepFrame {
         let net = self.network.clone();
         let n = net.node_count();
         let w_old = self.widths();
-        let mut p: Vec<f64> = net.vertices.iter().map(|v| self.pressure[v]).collect();
         let sources: Vec<(u32, f64)> = self
             .input
             .sources
@@ -933,21 +995,89 @@ impl Simulation {
                 is_source[node as usize] = true;
             }
         }
-        // Fluid lag: no node pressure below the pore pressure (Newton only). Ahead of
-        // the fluid the opening tip fills with pore fluid drained from the formation
-        // (the drained lag of Garagash & Detournay) instead of sucking itself shut.
-        let floor = self.input.pore_pressure;
         let stored0 = stored_volume(&net, &w_old);
-        let scale_v = injected.max(1e-3 * stored0).max(f64::MIN_POSITIVE);
-        // The node residual a stalled attempt may end with (`STALL_BALANCE`).
-        let stall_limit = step_allowance(injected, stored0);
-        let (t0, t1) = (self.time, self.time + dt);
+        StepFrame {
+            scale_v: injected.max(1e-3 * stored0).max(f64::MIN_POSITIVE),
+            stall_limit: step_allowance(injected, stored0),
+            net,
+            w_old,
+            sources,
+            is_source,
+            floor: self.input.pore_pressure,
+            dt,
+            newton,
+        }
+    }
+
+    /// The flow residual of the step at the current widths and the pressures p, with the
+    /// leak-off over the step and the norms the coupled iteration judges it by
+    /// (`FlowState`).
+    fn flow_state(&self, frame: &StepFrame, p: &[f64]) -> FlowState {
+        let net = &frame.net;
+        let n = net.node_count();
+        let (t0, t1) = (self.time, self.time + frame.dt);
         let mut leaked = vec![0.0; net.elements.len()];
         let mut leak_slope = vec![0.0; net.elements.len()];
         let mut sink_leaked = vec![0.0; self.sinks.len()];
         let mut sink_slope = vec![0.0; self.sinks.len()];
+        let w = self.widths();
+        self.leaked_in_step(p, t0, t1, &mut leaked, &mut leak_slope);
+        self.sinks_in_step(p, t0, t1, &mut sink_leaked, &mut sink_slope);
+        let (node_leaked, node_slope) = self.sinks_by_node(n, &sink_leaked, &sink_slope);
+        let mut fs = FlowState {
+            w,
+            leaked,
+            leak_slope,
+            sink_leaked,
+            node_leaked,
+            node_slope,
+            r: Vec::new(),
+            rnorm: 0.0,
+            drawn: 0.0,
+            balance: 0.0,
+            worst: None,
+        };
+        let r = fs.lubrication(frame, self.input.viscosity).residual(p);
+        // At a lag node (held at the floor) a positive residual is pore fluid drawn
+        // in; only a negative one (fluid to spare) is an error there.
+        let at_floor = |i: usize| frame.newton && p[i] <= frame.floor && !frame.is_source[i];
+        fs.rnorm = r
+            .iter()
+            .enumerate()
+            .map(|(i, x)| {
+                if at_floor(i) {
+                    x.min(0.0).abs()
+                } else {
+                    x.abs()
+                }
+            })
+            .sum();
+        fs.drawn = (0..n).filter(|&i| at_floor(i)).map(|i| r[i].max(0.0)).sum();
+        fs.balance = fs.rnorm / frame.scale_v;
+        fs.worst = (0..n)
+            .filter(|&i| !at_floor(i) || r[i] < 0.0)
+            .max_by(|&a, &b| r[a].abs().total_cmp(&r[b].abs()))
+            .and_then(|i| {
+                let v = *net.vertices.get(i)?;
+                Some((self.model.mesh.vertices[v as usize], p[i]))
+            });
+        fs.r = r;
+        fs
+    }
+
+    /// The coupled iteration of [`Self::attempt`].
+    fn iterate(&mut self, dt: f64) -> Result<Attempt, CouplingError> {
         let newton =
             self.settings.scheme == CouplingScheme::Newton && self.solver.implicit().is_some();
+        let frame = self.step_frame(dt, newton);
+        let net = &frame.net;
+        let n = net.node_count();
+        let mut p: Vec<f64> = net.vertices.iter().map(|v| self.pressure[v]).collect();
+        // Fluid lag: no node pressure below the pore pressure (Newton only). Ahead of
+        // the fluid the opening tip fills with pore fluid drained from the formation
+        // (the drained lag of Garagash & Detournay) instead of sucking itself shut.
+        let floor = frame.floor;
+        let (is_source, stall_limit) = (&frame.is_source, frame.stall_limit);
         if newton {
             p.iter_mut().for_each(|v| *v = v.max(floor));
         }
@@ -1038,44 +1168,11 @@ impl Simulation {
                 self.hold_cycling_friction(&mut friction_seen, &mut released);
             }
             let clock = Instant::now();
-            let w = self.widths();
-            self.leaked_in_step(&p, t0, t1, &mut leaked, &mut leak_slope);
-            self.sinks_in_step(&p, t0, t1, &mut sink_leaked, &mut sink_slope);
-            let (node_leaked, node_slope) = self.sinks_by_node(n, &sink_leaked, &sink_slope);
-            let flow = LubricationStep {
-                network: &net,
-                viscosity: self.input.viscosity,
-                dt,
-                width: &w,
-                width_old: &w_old,
-                leaked: &leaked,
-                node_leaked: &node_leaked,
-                sources: &sources,
-            };
-            let r = flow.residual(&p);
-            // At a lag node (held at the floor) a positive residual is pore fluid drawn
-            // in; only a negative one (fluid to spare) is an error there.
-            let at_floor = |i: usize| newton && p[i] <= floor && !is_source[i];
-            let rnorm: f64 = r
-                .iter()
-                .enumerate()
-                .map(|(i, x)| {
-                    if at_floor(i) {
-                        x.min(0.0).abs()
-                    } else {
-                        x.abs()
-                    }
-                })
-                .sum();
-            let drawn: f64 = (0..n).filter(|&i| at_floor(i)).map(|i| r[i].max(0.0)).sum();
-            balance = rnorm / scale_v;
-            worst = (0..n)
-                .filter(|&i| !at_floor(i) || r[i] < 0.0)
-                .max_by(|&a, &b| r[a].abs().total_cmp(&r[b].abs()))
-                .and_then(|i| {
-                    let v = *net.vertices.get(i)?;
-                    Some((self.model.mesh.vertices[v as usize], p[i]))
-                });
+            let fs = self.flow_state(&frame, &p);
+            let flow = fs.lubrication(&frame, self.input.viscosity);
+            let (r, rnorm, drawn) = (&fs.r, fs.rnorm, fs.drawn);
+            balance = fs.balance;
+            worst = fs.worst;
             self.times.flow += clock.elapsed().as_secs_f64();
             if !newton {
                 let p_new = flow.solve(&storage, &p)?;
@@ -1085,8 +1182,8 @@ impl Simulation {
                 {
                     return Ok(Attempt {
                         p,
-                        leaked,
-                        sink_leaked,
+                        leaked: fs.leaked,
+                        sink_leaked: fs.sink_leaked,
                         drawn: 0.0,
                         iterations: it,
                         mechanics_iterations: mech_its,
@@ -1170,8 +1267,8 @@ impl Simulation {
                     self.state.held_friction.clear();
                     return Ok(Attempt {
                         p,
-                        leaked,
-                        sink_leaked,
+                        leaked: fs.leaked,
+                        sink_leaked: fs.sink_leaked,
                         drawn,
                         iterations: it,
                         mechanics_iterations: mech_its,
@@ -1210,9 +1307,10 @@ impl Simulation {
                 .is_some_and(|i| i.tangent_in_use() == TangentStrategy::Sparse);
             let mut dp = if bordered {
                 let clock = Instant::now();
-                let dp = self.bordered_step(&flow, &p, (&leak_slope, &node_slope), &r, &is_source);
+                let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
+                let dp = self.bordered_step(&flow, &p, slopes, r, is_source, None);
                 self.times.compliance += clock.elapsed().as_secs_f64();
-                dp?
+                dp?.dp
             } else {
                 let clock = Instant::now();
                 let compliance = self.compliance()?;
@@ -1224,12 +1322,12 @@ impl Simulation {
                 let (dp, pocket) = newton_step(
                     &flow,
                     &p,
-                    &w,
+                    &fs.w,
                     c,
-                    (&leak_slope, &node_slope),
-                    &r,
+                    (&fs.leak_slope, &fs.node_slope),
+                    r,
                     floor,
-                    &is_source,
+                    is_source,
                     self.drain_pockets,
                 );
                 self.pocket_seen |= pocket;
@@ -1291,7 +1389,8 @@ impl Simulation {
         leak_slope: (&[f64], &[f64]),
         r: &[f64],
         is_source: &[bool],
-    ) -> Result<Vec<f64>, CouplingError> {
+        forces: Option<&[f64]>,
+    ) -> Result<Correction, CouplingError> {
         let net = flow.network;
         let n = net.node_count();
         let (mu, dt) = (flow.viscosity, flow.dt);
@@ -1328,6 +1427,7 @@ impl Simulation {
         let mut held: Vec<bool> = (0..n)
             .map(|i| !is_source[i] && p[i] <= floor && r[i] > 0.0)
             .collect();
+        let mut du = Vec::new();
         let mut dp = vec![f64::NAN; n];
         for _ in 0..=n.min(MAX_LAG_ROUNDS) {
             let rhs: Vec<f64> = (0..n)
@@ -1339,20 +1439,24 @@ impl Simulation {
                 block: &block,
                 held: &held,
                 rhs: &rhs,
+                forces,
             };
             let implicit = self
                 .solver
                 .implicit_mut()
                 .expect("the bordered step runs with the implicit solver");
             let Some(solved) = implicit.bordered_solve(&self.model, &self.state, &border)? else {
-                return Ok(vec![f64::NAN; n]);
+                return Ok(Correction {
+                    du: Vec::new(),
+                    dp: vec![f64::NAN; n],
+                });
             };
-            dp = solved;
+            (du, dp) = (solved.du, solved.dp);
             if !hold_below_floor(&mut held, p, &dp, floor, is_source) {
                 break;
             }
         }
-        Ok(dp)
+        Ok(Correction { du, dp })
     }
 
     /// Holds the regime of broken springs that cycle from one coupled iteration to the
