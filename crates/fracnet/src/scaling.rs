@@ -265,7 +265,6 @@ pub fn measure(case: &Case) -> Result<Measure, crate::mechanics::MechError> {
             block: &block,
             held: &held,
             rhs: &rhs,
-            forces: None,
         };
         implicit.bordered_solve(model, &state, &border)?;
     } else {

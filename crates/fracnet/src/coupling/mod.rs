@@ -1102,6 +1102,9 @@ impl Simulation {
         let mut accepted_state: Option<(MechState, Option<crate::mechanics::implicit::Snapshot>)> =
             None;
         let mut alpha = 1.0;
+        // With the bordered correction: its δu from the accepted iterate, the start of
+        // the mechanics solve at each trial pressure (`predict`).
+        let mut predictor: Option<Vec<f64>> = None;
         // Newton converges in well under NEWTON_MAX_ITERATIONS when it converges at all; a
         // failing attempt is cut sooner (measured on the h = 0.5 m M-vertex case: failed
         // attempts of 400 iterations cost 100 s each).
@@ -1158,6 +1161,7 @@ impl Simulation {
                     }
                     alpha *= 0.5;
                     p = along(p_acc, dp, alpha, floor);
+                    self.predict(&accepted_state, &predictor, alpha);
                     continue;
                 }
                 (solved, _) => solved,
@@ -1217,6 +1221,7 @@ impl Simulation {
                 {
                     alpha *= 0.5;
                     p = along(p_acc, dp, alpha, floor);
+                    self.predict(&accepted_state, &predictor, alpha);
                     continue;
                 }
             }
@@ -1260,6 +1265,7 @@ impl Simulation {
                         if full.iterations > 0 {
                             resolved = true;
                             accepted = None;
+                            predictor = None;
                             max_iterations = max_iterations.max(it + 1);
                             continue;
                         }
@@ -1299,6 +1305,7 @@ impl Simulation {
                     }
                 }
                 accepted = None;
+                predictor = None;
                 continue;
             }
             let bordered = self
@@ -1308,9 +1315,11 @@ impl Simulation {
             let mut dp = if bordered {
                 let clock = Instant::now();
                 let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
-                let dp = self.bordered_step(&flow, &p, slopes, r, is_source, None);
+                let dp = self.bordered_step(&flow, &p, slopes, r, is_source);
                 self.times.compliance += clock.elapsed().as_secs_f64();
-                dp?.dp
+                let c = dp?;
+                predictor = Some(c.du);
+                c.dp
             } else {
                 let clock = Instant::now();
                 let compliance = self.compliance()?;
@@ -1342,6 +1351,9 @@ impl Simulation {
             let largest = dp.iter().fold(0.0f64, |m, d| m.max(d.abs()));
             if largest > cap {
                 dp.iter_mut().for_each(|d| *d *= cap / largest);
+                if let Some(du) = predictor.as_mut() {
+                    du.iter_mut().for_each(|d| *d *= cap / largest);
+                }
             }
             if dp.iter().any(|d| !d.is_finite()) {
                 return Err(CouplingError::NotConverged {
@@ -1362,6 +1374,7 @@ impl Simulation {
             for (pi, d) in p.iter_mut().zip(&dp) {
                 *pi = (*pi + d).max(floor);
             }
+            self.predict(&accepted_state, &predictor, alpha);
         }
         Err(CouplingError::NotConverged {
             iterations: max_iterations,
@@ -1369,6 +1382,24 @@ impl Simulation {
             balance,
             worst,
         })
+    }
+
+    /// Starts the mechanics solve at a trial pressure from the accepted iterate's
+    /// displacements plus `alpha` of the bordered correction's δu (`predictor`), where
+    /// the mechanics' own Newton would start from the last trial's: the linearised
+    /// response to the pressure change, so that the solve corrects only what the
+    /// linearisation missed. Nothing without a predictor.
+    fn predict(
+        &mut self,
+        accepted: &Option<(MechState, Option<crate::mechanics::implicit::Snapshot>)>,
+        predictor: &Option<Vec<f64>>,
+        alpha: f64,
+    ) {
+        if let (Some((st, _)), Some(du)) = (accepted, predictor) {
+            for ((u, a), d) in self.state.u.iter_mut().zip(&st.u).zip(du) {
+                *u = a + alpha * d;
+            }
+        }
     }
 
     /// The Newton correction of the fracture pressures with the sparse tangent: the same
@@ -1389,7 +1420,6 @@ impl Simulation {
         leak_slope: (&[f64], &[f64]),
         r: &[f64],
         is_source: &[bool],
-        forces: Option<&[f64]>,
     ) -> Result<Correction, CouplingError> {
         let net = flow.network;
         let n = net.node_count();
@@ -1439,7 +1469,6 @@ impl Simulation {
                 block: &block,
                 held: &held,
                 rhs: &rhs,
-                forces,
             };
             let implicit = self
                 .solver

@@ -1575,7 +1575,6 @@ mod tests {
             block: &block,
             held: &held,
             rhs: &rhs,
-            forces: None,
         };
         let dp = solver
             .bordered_solve(&model, &st, &border)
