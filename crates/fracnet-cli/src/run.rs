@@ -475,6 +475,19 @@ pub fn execute(
         );
         Some(b)
     };
+    if !quiet {
+        let bar = bar.clone();
+        r.sim.on_failed_attempt = Some(Box::new(move |f: &fracnet::coupling::FailedAttempt| {
+            let msg = format!(
+                "step from t = {:.4} s: attempt at Δt {:.3e} s failed ({}); {}",
+                f.start, f.dt, f.reason, f.next
+            );
+            match &bar {
+                Some(b) => b.println(msg),
+                None => eprintln!("{msg}"),
+            }
+        }));
+    }
     let mut last_line = Instant::now();
     let mut last_write = Instant::now();
     steps_start.set(Some(Instant::now()));
@@ -490,14 +503,9 @@ pub fn execute(
         match r.step() {
             Ok((rep, rec)) => {
                 if !quiet {
+                    // The failed attempts were told as they happened (`on_failed_attempt`).
                     let start = rec.time_s - rep.dt;
-                    let mut msgs: Vec<String> = rep
-                        .cut_reasons
-                        .iter()
-                        .map(|(dt, why)| {
-                            format!("step from t = {start:.4} s cut (Δt {dt:.3e} s): {why}")
-                        })
-                        .collect();
+                    let mut msgs: Vec<String> = Vec::new();
                     // The last resorts of a step that failed down to the smallest Δt.
                     if rep.lag_retries > 0 {
                         msgs.push(format!(

@@ -300,3 +300,35 @@ fn a_coupled_run_with_the_sparse_tangent_follows_the_condensed_one() {
         sparse.2
     );
 }
+
+/// Every failed attempt at a step is told as it happens (`Simulation::on_failed_attempt`),
+/// in order: each halving names the Δt the next attempt takes, and the last tells the
+/// stop. Forced here by allowing one coupled iteration per attempt on the smoke scenario,
+/// which no attempt of its first step converges in.
+#[test]
+fn failed_attempts_are_told_as_they_happen() {
+    use std::sync::{Arc, Mutex};
+    let text = include_str!("../../../scenarios/smoke.toml");
+    let s = fracnet::scenario::Scenario::from_str(text, "smoke.toml").unwrap();
+    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+    r.sim.settings.max_iterations = 1;
+    let told = Arc::new(Mutex::new(Vec::new()));
+    let sink = Arc::clone(&told);
+    r.sim.on_failed_attempt = Some(Box::new(move |f| sink.lock().unwrap().push(f.clone())));
+    let err = r.step().expect_err("one iteration converges no attempt");
+    assert!(err.to_string().contains("time step fell below"), "{err}");
+    let told = told.lock().unwrap();
+    assert!(told.len() > 5, "{} attempts told", told.len());
+    assert!(told
+        .iter()
+        .all(|f| f.start == 0.0 && f.reason.contains("did not converge")));
+    for pair in told.windows(2) {
+        if let Some(next) = pair[0].next.strip_prefix("again with Δt = ") {
+            let next: f64 = next.trim_end_matches(" s").parse().unwrap();
+            assert!((next - pair[1].dt).abs() <= 1e-3 * next, "{pair:?}");
+        } else {
+            assert_eq!(pair[0].dt, pair[1].dt, "{pair:?}");
+        }
+    }
+    assert!(told.last().unwrap().next.contains("the run stops"));
+}

@@ -418,6 +418,23 @@ pub fn next_step_length(
     (dt, if calm { kept + 1 } else { 0 })
 }
 
+/// An attempt at a step that failed, as it happens (`Simulation::on_failed_attempt`):
+/// the step's start, the attempt's Δt, why it failed and what is tried next.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedAttempt {
+    /// Start of the step, s.
+    pub start: f64,
+    /// Length of the failed attempt, s.
+    pub dt: f64,
+    /// Why it failed.
+    pub reason: String,
+    /// What comes next: the remedy, the halved Δt, or the stop.
+    pub next: String,
+}
+
+/// What `Simulation::on_failed_attempt` calls.
+pub type AttemptListener = Box<dyn FnMut(&FailedAttempt) + Send>;
+
 /// The coupled simulation state.
 pub struct Simulation {
     pub model: MechModel,
@@ -485,6 +502,9 @@ pub struct Simulation {
     start_sticking: std::collections::BTreeSet<usize>,
     /// Steps in a row that kept their Δt (`next_step_length`).
     kept_steps: usize,
+    /// Told of every failed attempt as it happens (progress on long steps: a step that
+    /// climbs its retries can take minutes before its report).
+    pub on_failed_attempt: Option<AttemptListener>,
 }
 
 impl Simulation {
@@ -528,6 +548,7 @@ impl Simulation {
             mechanics_failed: false,
             start_sticking: std::collections::BTreeSet::new(),
             kept_steps: 0,
+            on_failed_attempt: None,
         };
         sim.planes = (0..sim.input.plane_apertures.len() as u32)
             .filter(|&k| sim.input.plane_apertures[k as usize] > 0.0)
@@ -1722,6 +1743,7 @@ impl Simulation {
                         Retry::None => {}
                     }
                     if next != Retry::None {
+                        self.tell(dt, &e, next.describe());
                         continue;
                     }
                     self.flip_seen = false;
@@ -1734,6 +1756,13 @@ impl Simulation {
                         // again from its first Δt. Before this a run is what it was.
                         let lagged = self.lag_undecided(&mut start_state);
                         if lagged > 0 {
+                            self.tell(
+                                dt,
+                                &e,
+                                format!(
+                                    "at the smallest Δt: again from Δt = {first_dt:.3e} s with {lagged} friction limit(s) lagged"
+                                ),
+                            );
                             self.state = start_state.clone();
                             report.lagged_limits += lagged;
                             report.lag_retries += 1;
@@ -1744,6 +1773,11 @@ impl Simulation {
                         // Then, when a correction met a pocket, once more from the first
                         // Δt with pockets taken toward the floor (`newton_step`).
                         if self.pocket_seen && !self.drain_pockets {
+                            self.tell(
+                                dt,
+                                &e,
+                                format!("at the smallest Δt: again from Δt = {first_dt:.3e} s with pockets taken to the lag floor"),
+                            );
                             self.drain_pockets = true;
                             self.state = start_state.clone();
                             report.drain_retries += 1;
@@ -1760,6 +1794,11 @@ impl Simulation {
                                 !i.relaxation() && i.tangent_in_use() == TangentStrategy::Condensed
                             })
                         {
+                            self.tell(
+                                dt,
+                                &e,
+                                format!("at the smallest Δt: again from Δt = {first_dt:.3e} s with the mechanics relaxed"),
+                            );
                             self.set_relax_mechanics(true);
                             self.state = start_state.clone();
                             report.relax_retries += 1;
@@ -1767,6 +1806,7 @@ impl Simulation {
                             dt = first_dt;
                             continue;
                         }
+                        self.tell(dt, &e, "below the smallest Δt: the run stops".into());
                         self.drain_pockets = false;
                         self.set_relax_mechanics(false);
                         return Err(CouplingError::StepTooSmall {
@@ -1775,6 +1815,7 @@ impl Simulation {
                             undecided: self.undecided.map(|s| self.model.spring_position(s)),
                         });
                     }
+                    self.tell(dt, &e, format!("again with Δt = {:.3e} s", 0.5 * dt));
                     dt *= 0.5;
                     continue;
                 }
@@ -1801,6 +1842,19 @@ impl Simulation {
             self.accept(attempt, dt, &over, &mut report);
             self.times.failure += clock.elapsed().as_secs_f64();
             return Ok(report);
+        }
+    }
+
+    /// Tells `on_failed_attempt` of a failed attempt of length `dt` at the current step.
+    fn tell(&mut self, dt: f64, e: &CouplingError, next: String) {
+        let start = self.time;
+        if let Some(f) = self.on_failed_attempt.as_mut() {
+            f(&FailedAttempt {
+                start,
+                dt,
+                reason: e.to_string(),
+                next,
+            });
         }
     }
 
@@ -2138,6 +2192,22 @@ enum Retry {
     /// Take a full Newton step that flipped a spring between open and in contact and
     /// raised Σ|R|, instead of backtracking from it (`RELINEARISE_FLIPS`).
     Relinearise,
+}
+
+impl Retry {
+    /// What a repeated attempt does, for `FailedAttempt::next`.
+    fn describe(self) -> String {
+        match self {
+            Retry::None => "again".into(),
+            Retry::HoldOpen => "again at the same Δt, holding open the springs that cycled".into(),
+            Retry::HoldCorner => {
+                "again at the same Δt, holding sliding the springs in the friction corner".into()
+            }
+            Retry::Relinearise => {
+                "again at the same Δt, taking the Newton steps that flip a contact".into()
+            }
+        }
+    }
 }
 
 /// What [`Simulation::hold_cycling_friction`] saw of one broken spring over the coupled
