@@ -852,6 +852,7 @@ impl Outputs {
                 "tangent": s.mechanics.tangent.to_string(),
                 "tangent_at_end": r.sim.solver.implicit().map(|i| i.tangent_in_use().to_string()),
                 "coupling": if r.sim.solver.implicit().is_some() { "newton" } else { "picard" },
+                "coupled_newton": s.coupled_newton,
             },
         });
         // The treatment metrics (a second object: one json! of all keys exceeds the macro's

@@ -5,7 +5,9 @@
 //! (against the leak-off-dominated length Q0 √t / (π C')), or
 //! `... --example kgd -- toughness [element_size_m] [end_time_s] [K_Ic_Pa_m05] [T0_Pa]`
 //! (cohesive law, against the K-vertex). A further argument `sparse` runs the case with
-//! the sparse tangent and its bordered pressure correction (`solver.tangent`).
+//! the sparse tangent and its bordered pressure correction (`solver.tangent`), and
+//! `monolithic` with the sparse tangent and the monolithic Newton
+//! (`solver.coupled_newton`).
 use fracnet::verify::hydraulic::{
     kgd_leakoff_case, kgd_toughness_case, kgd_viscosity_case, run_kgd,
 };
@@ -34,8 +36,11 @@ fn main() {
     if let Some(&t) = args.get(1) {
         case.end_time = t;
     }
-    if raw.iter().any(|a| a == "sparse") {
+    if raw.iter().any(|a| a == "sparse" || a == "monolithic") {
         case.tangent = fracnet::mechanics::TangentStrategy::Sparse;
+    }
+    if raw.iter().any(|a| a == "monolithic") {
+        case.coupled_newton = fracnet::coupling::CoupledNewton::Monolithic;
     }
     let kgd = case.reference();
     if case.toughness.is_some() {

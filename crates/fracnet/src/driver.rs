@@ -787,6 +787,7 @@ impl ScenarioRun {
         let settings = CouplingSettings {
             relaxation: s.picard_relaxation,
             tolerance: s.picard_tolerance,
+            coupled_newton: s.coupled_newton,
             max_dt: s.max_time_step,
             min_dt: (s.end_time * 1e-8).max(1e-9),
             ..CouplingSettings::default()

@@ -265,6 +265,7 @@ pub fn measure(case: &Case) -> Result<Measure, crate::mechanics::MechError> {
             block: &block,
             held: &held,
             rhs: &rhs,
+            forces: None,
         };
         implicit.bordered_solve(model, &state, &border)?;
     } else {

@@ -44,6 +44,8 @@ use crate::mechanics::{
 use std::collections::BTreeMap;
 use std::time::Instant;
 
+mod monolithic;
+
 /// How the pressure/width fixed point of a step is solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -53,6 +55,21 @@ pub enum CouplingScheme {
     Newton,
     /// Relaxed Picard with Anderson acceleration (eq. 2.62–2.63).
     Picard,
+}
+
+/// How the Newton scheme solves a step with the sparse tangent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CoupledNewton {
+    /// The pressure Newton around mechanical equilibria (each iterate's mechanics solved
+    /// by a Newton of its own, the pressure correction as one bordered system), with the
+    /// regime holds and retries of [`Simulation::advance`].
+    #[default]
+    Nested,
+    /// One Newton in the displacements and pressures together, the contact and friction
+    /// laws evaluated at every iterate, the mechanics re-equilibrated only at trial
+    /// points where its imbalance dominates, a shorter Δt the only retry (`monolithic`).
+    Monolithic,
 }
 
 /// Numerical parameters of the coupling.
@@ -73,6 +90,9 @@ pub struct CouplingSettings {
     pub min_dt: f64,
     /// Longest time step, s.
     pub max_dt: f64,
+    /// How Newton solves a step with the sparse tangent (the condensed one is always
+    /// nested).
+    pub coupled_newton: CoupledNewton,
 }
 
 impl Default for CouplingSettings {
@@ -86,6 +106,7 @@ impl Default for CouplingSettings {
             max_breaks_per_step: 4,
             min_dt: 1e-4,
             max_dt: 1.0,
+            coupled_newton: CoupledNewton::Nested,
         }
     }
 }
@@ -967,7 +988,11 @@ impl Simulation {
     /// leaves the state's u up to date (the coupled iteration keeps the mechanics in the
     /// implicit solver's slot space: `ImplicitSolver::solve_near`).
     fn attempt(&mut self, dt: f64) -> Result<Attempt, CouplingError> {
-        let result = self.iterate(dt);
+        let result = if self.monolithic() {
+            self.iterate_monolithic(dt)
+        } else {
+            self.iterate(dt)
+        };
         let Some(implicit) = self.solver.implicit_mut() else {
             return result;
         };
@@ -1084,6 +1109,17 @@ impl Simulation {
             });
         fs.r = r;
         fs
+    }
+
+    /// Whether the step is solved by the monolithic Newton (`monolithic`): when asked
+    /// for, with the Newton scheme and the sparse tangent in use.
+    fn monolithic(&self) -> bool {
+        self.settings.coupled_newton == CoupledNewton::Monolithic
+            && self.settings.scheme == CouplingScheme::Newton
+            && self
+                .solver
+                .implicit()
+                .is_some_and(|i| i.tangent_in_use() == TangentStrategy::Sparse)
     }
 
     /// The coupled iteration of [`Self::attempt`].
@@ -1336,7 +1372,7 @@ impl Simulation {
             let mut dp = if bordered {
                 let clock = Instant::now();
                 let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
-                let dp = self.bordered_step(&flow, &p, slopes, r, is_source);
+                let dp = self.bordered_step(&flow, &p, slopes, r, is_source, None);
                 self.times.compliance += clock.elapsed().as_secs_f64();
                 let c = dp?;
                 predictor = Some(c.du);
@@ -1433,7 +1469,9 @@ impl Simulation {
     /// that diagonal is not formed. The floor p ≥ p_pore is a primal–dual active set: a
     /// node at the floor that draws pore fluid in (R > 0) is held there, and a free node
     /// that the correction takes below it is held and the correction solved again. A
-    /// singular system gives a non-finite correction (the attempt then fails).
+    /// singular system gives a non-finite correction (the attempt then fails). With
+    /// `forces` (the out-of-balance forces at the state's u) the force rows carry them:
+    /// the monolithic Newton's correction (`iterate_monolithic`).
     fn bordered_step(
         &mut self,
         flow: &LubricationStep<'_>,
@@ -1441,6 +1479,7 @@ impl Simulation {
         leak_slope: (&[f64], &[f64]),
         r: &[f64],
         is_source: &[bool],
+        forces: Option<&[f64]>,
     ) -> Result<Correction, CouplingError> {
         let net = flow.network;
         let n = net.node_count();
@@ -1490,6 +1529,7 @@ impl Simulation {
                 block: &block,
                 held: &held,
                 rhs: &rhs,
+                forces,
             };
             let implicit = self
                 .solver

@@ -1261,6 +1261,22 @@ pub(crate) fn slip_reversal_limit(
     alpha
 }
 
+/// [`slip_reversal_limit`] over every spring departing from the bonded law, for the
+/// correction `du` of the whole mesh's displacements.
+pub(crate) fn slip_reversal_fraction(model: &MechModel, state: &MechState, du: &[f64]) -> f64 {
+    slip_reversal_limit(
+        model,
+        state,
+        (0..model.springs.len())
+            .filter(|&s| departs(state, s))
+            .map(|s| {
+                let (dofs, v) = super::sparse_tangent::directions(model, s);
+                let dsh: f64 = (0..4).map(|k| v[1][k] * du[dofs[k]]).sum();
+                (s, spring_kinematics(model, state, &state.u, s), dsh)
+            }),
+    )
+}
+
 /// Calls `emit(row, col, value)` for every lower-triangle entry of the bonded stiffness
 /// K₀ in a fixed order.
 fn for_each_entry(model: &MechModel, eq: &[usize], mut emit: impl FnMut(usize, usize, f64)) {
@@ -1575,6 +1591,7 @@ mod tests {
             block: &block,
             held: &held,
             rhs: &rhs,
+            forces: None,
         };
         let dp = solver
             .bordered_solve(&model, &st, &border)

@@ -279,6 +279,7 @@ struct RawStep {
 struct RawSolver {
     mechanics: Option<SolverKind>,
     tangent: Option<TangentStrategy>,
+    coupled_newton: Option<crate::coupling::CoupledNewton>,
     picard_relaxation: Option<f64>,
     picard_tolerance: Option<f64>,
     max_time_step: Option<Quantity>,
@@ -430,6 +431,9 @@ pub struct Scenario {
     pub schedule: Vec<Step>,
     pub solver: SolverKind,
     pub mechanics: MechanicsSettings,
+    /// How Newton solves a step with the sparse tangent (`[solver] coupled_newton`,
+    /// default nested).
+    pub coupled_newton: crate::coupling::CoupledNewton,
     pub picard_relaxation: f64,
     /// Largest relative pressure correction at which a step's coupled iteration ends
     /// (`[solver] picard_tolerance`, default 1e-6; the volume balance must hold too).
@@ -1826,6 +1830,7 @@ impl Resolver<'_> {
             schedule,
             solver: sv.mechanics.unwrap_or_default(),
             mechanics,
+            coupled_newton: sv.coupled_newton.unwrap_or_default(),
             picard_relaxation,
             picard_tolerance,
             max_time_step,

@@ -49,6 +49,8 @@ pub struct KgdCase {
     /// How the implicit solver forms its tangent (and the coupled Newton its pressure
     /// correction): condensed by default.
     pub tangent: TangentStrategy,
+    /// How Newton solves a step with the sparse tangent: nested by default.
+    pub coupled_newton: crate::coupling::CoupledNewton,
 }
 
 impl KgdCase {
@@ -194,6 +196,7 @@ pub fn kgd_simulation(case: &KgdCase) -> Result<Simulation, VerifyError> {
         max_breaks_per_step: 2,
         max_dt: case.end_time / 50.0,
         min_dt: case.end_time * 1e-7,
+        coupled_newton: case.coupled_newton,
         ..CouplingSettings::default()
     };
     Ok(Simulation::new(
@@ -370,6 +373,7 @@ pub fn kgd_viscosity_case(h: f64) -> KgdCase {
         domain: 160.0,
         seed: 11,
         tangent: TangentStrategy::Condensed,
+        coupled_newton: crate::coupling::CoupledNewton::Nested,
     }
 }
 

@@ -40,6 +40,10 @@ pub struct Border<'a> {
     pub held: &'a [bool],
     /// Right-hand side b of the pressure rows.
     pub rhs: &'a [f64],
+    /// Right-hand side of the force rows, per degree of freedom (the out-of-balance
+    /// forces f_ext − f_int of a monolithic Newton step, N/m); `None`: zero, the
+    /// mechanics in equilibrium.
+    pub forces: Option<&'a [f64]>,
 }
 
 /// The solution of a bordered system.
@@ -96,6 +100,13 @@ impl SparseTangent {
         let size = neq + n;
         let mut rhs = vec![0.0; size];
         let eq = &self.eq;
+        if let Some(forces) = border.forces {
+            for (d, &e) in eq.iter().enumerate() {
+                if e != usize::MAX {
+                    rhs[e] = forces[d];
+                }
+            }
+        }
         for (i, load) in border.loads.iter().enumerate() {
             let known = border.held[i].then_some(border.rhs[i]);
             for &(s, w) in load {
