@@ -853,6 +853,7 @@ impl Outputs {
                 "tangent_at_end": r.sim.solver.implicit().map(|i| i.tangent_in_use().to_string()),
                 "coupling": if r.sim.solver.implicit().is_some() { "newton" } else { "picard" },
                 "coupled_newton": s.coupled_newton,
+                "regime_holds": s.regime_holds,
             },
         });
         // The treatment metrics (a second object: one json! of all keys exceeds the macro's

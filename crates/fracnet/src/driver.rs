@@ -788,6 +788,7 @@ impl ScenarioRun {
             relaxation: s.picard_relaxation,
             tolerance: s.picard_tolerance,
             coupled_newton: s.coupled_newton,
+            regime_holds: s.regime_holds,
             max_dt: s.max_time_step,
             min_dt: (s.end_time * 1e-8).max(1e-9),
             ..CouplingSettings::default()

@@ -358,3 +358,22 @@ fn the_monolithic_newton_needs_no_retry_but_a_shorter_step() {
     assert_eq!((c.lag_retries, c.drain_retries, c.relax_retries), (0, 0, 0));
     assert!(c.time_steps >= 10, "{} steps", c.time_steps);
 }
+
+/// With `[solver] regime_holds = false` the nested Newton holds no spring's regime: the
+/// smoke scenario runs to its end with every step's balance kept and a shorter Δt as its
+/// only retry (with the holds it repeats attempts holding springs open at 0.085 s and
+/// relinearising at 0.16 s).
+#[test]
+fn without_regime_holds_a_shorter_step_is_the_only_retry() {
+    let text = include_str!("../../../scenarios/smoke.toml")
+        .replace("[solver]\n", "[solver]\nregime_holds = false\n");
+    let s = fracnet::scenario::Scenario::from_str(&text, "smoke.toml").unwrap();
+    assert!(!s.regime_holds);
+    let c = runs_keeping_each_steps_balance(&s, 0.5);
+    assert_eq!(
+        (c.open_retries, c.corner_retries, c.relinearise_retries),
+        (0, 0, 0)
+    );
+    assert_eq!((c.lag_retries, c.drain_retries, c.relax_retries), (0, 0, 0));
+    assert!(c.cuts > 0, "the case has steps that need a shorter Δt");
+}

@@ -93,6 +93,11 @@ pub struct CouplingSettings {
     /// How Newton solves a step with the sparse tangent (the condensed one is always
     /// nested).
     pub coupled_newton: CoupledNewton,
+    /// The nested Newton holds the regime of broken springs that cycle between its
+    /// iterates (`Simulation::hold_cycling_friction`), and repeats a failed attempt with
+    /// the holds of `Retry`. Off: every iterate takes each spring's own law, and a failed
+    /// attempt is cut (the last resorts at the smallest Δt remain).
+    pub regime_holds: bool,
 }
 
 impl Default for CouplingSettings {
@@ -107,6 +112,7 @@ impl Default for CouplingSettings {
             min_dt: 1e-4,
             max_dt: 1.0,
             coupled_newton: CoupledNewton::Nested,
+            regime_holds: true,
         }
     }
 }
@@ -1225,7 +1231,7 @@ impl Simulation {
             };
             mech_its += solved?.iterations;
             self.flipped_now = false;
-            if newton {
+            if newton && self.settings.regime_holds {
                 self.hold_cycling_friction(&mut friction_seen, &mut released);
             }
             let clock = Instant::now();

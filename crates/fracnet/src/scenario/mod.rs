@@ -280,6 +280,7 @@ struct RawSolver {
     mechanics: Option<SolverKind>,
     tangent: Option<TangentStrategy>,
     coupled_newton: Option<crate::coupling::CoupledNewton>,
+    regime_holds: Option<bool>,
     picard_relaxation: Option<f64>,
     picard_tolerance: Option<f64>,
     max_time_step: Option<Quantity>,
@@ -434,6 +435,9 @@ pub struct Scenario {
     /// How Newton solves a step with the sparse tangent (`[solver] coupled_newton`,
     /// default nested).
     pub coupled_newton: crate::coupling::CoupledNewton,
+    /// Whether the nested Newton holds the regimes of cycling springs
+    /// (`[solver] regime_holds`, default true).
+    pub regime_holds: bool,
     pub picard_relaxation: f64,
     /// Largest relative pressure correction at which a step's coupled iteration ends
     /// (`[solver] picard_tolerance`, default 1e-6; the volume balance must hold too).
@@ -1831,6 +1835,7 @@ impl Resolver<'_> {
             solver: sv.mechanics.unwrap_or_default(),
             mechanics,
             coupled_newton: sv.coupled_newton.unwrap_or_default(),
+            regime_holds: sv.regime_holds.unwrap_or(true),
             picard_relaxation,
             picard_tolerance,
             max_time_step,
