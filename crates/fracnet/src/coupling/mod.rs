@@ -1459,9 +1459,7 @@ impl Simulation {
         alpha: f64,
     ) {
         if let (Some((st, _)), Some(du)) = (accepted, predictor) {
-            for ((u, a), d) in self.state.u.iter_mut().zip(&st.u).zip(du) {
-                *u = a + alpha * d;
-            }
+            displace(&mut self.state.u, &st.u, du, alpha);
         }
     }
 
@@ -2015,6 +2013,13 @@ impl Simulation {
         report.broken = broken;
         self.refresh_network();
         report.elements = self.network.elements.len();
+    }
+}
+
+/// u = origin + alpha · du, in place: a displacement iterate along a correction.
+fn displace(u: &mut [f64], origin: &[f64], du: &[f64], alpha: f64) {
+    for ((u, a), d) in u.iter_mut().zip(origin).zip(du) {
+        *u = a + alpha * d;
     }
 }
 

@@ -29,7 +29,9 @@
 //! mechanics is nearly linear the correction is skipped, and an iteration costs one
 //! bordered factorisation.
 
-use super::{along, CouplingError, FlowState, Simulation, NEWTON_MAX_ITERATIONS, ROUNDOFF_BALANCE};
+use super::{
+    along, displace, CouplingError, FlowState, Simulation, NEWTON_MAX_ITERATIONS, ROUNDOFF_BALANCE,
+};
 use crate::mechanics::implicit::slip_reversal_fraction;
 use crate::mechanics::{residual, SolveStart};
 use std::time::Instant;
@@ -71,14 +73,13 @@ impl Simulation {
         let clock = Instant::now();
         let first = self.solver.solve(&self.model, &mut self.state, &loads);
         self.times.mechanics += clock.elapsed().as_secs_f64();
-        let mechanics_iterations = first?.iterations;
+        let mut mechanics_iterations = first?.iterations;
         let max_iterations = self.settings.max_iterations.min(NEWTON_MAX_ITERATIONS);
         let mut r_u = vec![0.0; self.model.dof_count()];
         let mut accepted: Option<Iterate> = None;
         let mut alpha = 1.0;
         let mut change = f64::INFINITY;
         let mut last: Option<FlowState> = None;
-        let mut mechanics_iterations = mechanics_iterations;
         for it in 1..=max_iterations {
             let (mut force, mut target, mut fs) = self.evaluate(&frame, &p, &mut r_u);
             // A trial point (after the first) whose forces are further from balance
@@ -97,15 +98,8 @@ impl Simulation {
                     }
                     Err(crate::mechanics::MechError::NotConverged { .. }) => {
                         // Judged as it stands (the line search backs off from it).
-                        for ((u, a), d) in self
-                            .state
-                            .u
-                            .iter_mut()
-                            .zip(&accepted.as_ref().expect("a trial point has an origin").u)
-                            .zip(&accepted.as_ref().expect("a trial point has an origin").du)
-                        {
-                            *u = a + alpha * d;
-                        }
+                        let acc = accepted.as_ref().expect("a trial point has an origin");
+                        displace(&mut self.state.u, &acc.u, &acc.du, alpha);
                         (force, target, fs) = self.evaluate(&frame, &p, &mut r_u);
                     }
                     Err(e) => return Err(e.into()),
@@ -118,9 +112,7 @@ impl Simulation {
             if let Some(acc) = accepted.as_ref() {
                 if merit > (1.0 - 1e-4 * alpha) * acc.merit && alpha > MIN_STEP_FRACTION {
                     alpha *= 0.5;
-                    for ((u, a), d) in self.state.u.iter_mut().zip(&acc.u).zip(&acc.du) {
-                        *u = a + alpha * d;
-                    }
+                    displace(&mut self.state.u, &acc.u, &acc.du, alpha);
                     p = along(&acc.p, &acc.dp, alpha, floor);
                     last = Some(fs);
                     continue;
@@ -169,9 +161,7 @@ impl Simulation {
             // correction (as in the mechanics' own Newton).
             alpha = slip_reversal_fraction(&self.model, &self.state, &du);
             let u0 = self.state.u.clone();
-            for ((u, a), d) in self.state.u.iter_mut().zip(&u0).zip(&du) {
-                *u = a + alpha * d;
-            }
+            displace(&mut self.state.u, &u0, &du, alpha);
             let p0 = std::mem::take(&mut p);
             p = along(&p0, &dp, alpha, floor);
             accepted = Some(Iterate {
