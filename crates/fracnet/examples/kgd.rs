@@ -6,8 +6,8 @@
 //! `... --example kgd -- toughness [element_size_m] [end_time_s] [K_Ic_Pa_m05] [T0_Pa]`
 //! (cohesive law, against the K-vertex). A further argument `sparse` runs the case with
 //! the sparse tangent and its bordered pressure correction (`solver.tangent`), and
-//! `monolithic` with the sparse tangent and the monolithic Newton
-//! (`solver.coupled_newton`).
+//! `monolithic` with the monolithic Newton (`solver.coupled_newton`), on the condensed
+//! tangent or, with `sparse` too, on the sparse one.
 use fracnet::verify::hydraulic::{
     kgd_leakoff_case, kgd_toughness_case, kgd_viscosity_case, run_kgd,
 };
@@ -36,7 +36,7 @@ fn main() {
     if let Some(&t) = args.get(1) {
         case.end_time = t;
     }
-    if raw.iter().any(|a| a == "sparse" || a == "monolithic") {
+    if raw.iter().any(|a| a == "sparse") {
         case.tangent = fracnet::mechanics::TangentStrategy::Sparse;
     }
     if raw.iter().any(|a| a == "monolithic") {

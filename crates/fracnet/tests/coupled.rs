@@ -333,30 +333,38 @@ fn failed_attempts_are_told_as_they_happen() {
     assert!(told.last().unwrap().next.contains("the run stops"));
 }
 
-/// The monolithic Newton (`[solver] coupled_newton = "monolithic"`, sparse tangent) runs
-/// the smoke scenario through its breakdown and first growth (to 0.2 s: 11 steps, 8
-/// broken interfaces) with every step's balance kept (`step_leaves_its_balance`) and a
-/// shorter Δt as its only retry: no regime hold, no relinearising attempt, no last
-/// resort (the nested path holds springs open at 0.085 s of the same run). The run's
-/// balance ends within the contract's 1e-6 (measured: 1.4e-11 over the whole run).
+/// The monolithic Newton (`[solver] coupled_newton = "monolithic"`) runs the smoke
+/// scenario with every step's balance kept (`step_leaves_its_balance`) and a shorter Δt
+/// as its only retry: no regime hold, no relinearising attempt, no last resort (the
+/// nested path holds springs open at 0.085 s of the same run). On the sparse tangent to
+/// 0.2 s (its breakdown and first growth: 11 steps, 8 broken interfaces), on the condensed
+/// one to its end (0.5 s: 17 steps). The run's balance ends within the contract's 1e-6
+/// (measured: 1.4e-11 and 1.7e-12 over the whole run).
 #[test]
 fn the_monolithic_newton_needs_no_retry_but_a_shorter_step() {
-    let text = include_str!("../../../scenarios/smoke.toml").replace(
-        "[solver]\n",
-        "[solver]\ntangent = \"sparse\"\ncoupled_newton = \"monolithic\"\n",
-    );
-    let s = fracnet::scenario::Scenario::from_str(&text, "smoke.toml").unwrap();
-    assert_eq!(
-        s.coupled_newton,
-        fracnet::coupling::CoupledNewton::Monolithic
-    );
-    let c = runs_keeping_each_steps_balance(&s, 0.2);
-    assert_eq!(
-        (c.open_retries, c.corner_retries, c.relinearise_retries),
-        (0, 0, 0)
-    );
-    assert_eq!((c.lag_retries, c.drain_retries, c.relax_retries), (0, 0, 0));
-    assert!(c.time_steps >= 10, "{} steps", c.time_steps);
+    for (tangent, until, steps) in [("sparse", 0.2, 10), ("condensed", 0.5, 15)] {
+        let text = include_str!("../../../scenarios/smoke.toml").replace(
+            "[solver]\n",
+            &format!("[solver]\ntangent = \"{tangent}\"\ncoupled_newton = \"monolithic\"\n"),
+        );
+        let s = fracnet::scenario::Scenario::from_str(&text, "smoke.toml").unwrap();
+        assert_eq!(
+            s.coupled_newton,
+            fracnet::coupling::CoupledNewton::Monolithic
+        );
+        let c = runs_keeping_each_steps_balance(&s, until);
+        assert_eq!(
+            (c.open_retries, c.corner_retries, c.relinearise_retries),
+            (0, 0, 0),
+            "{tangent}"
+        );
+        assert_eq!(
+            (c.lag_retries, c.drain_retries, c.relax_retries),
+            (0, 0, 0),
+            "{tangent}"
+        );
+        assert!(c.time_steps >= steps, "{tangent}: {} steps", c.time_steps);
+    }
 }
 
 /// With `[solver] regime_holds = false` the nested Newton holds no spring's regime: the

@@ -1118,14 +1118,18 @@ impl Simulation {
     }
 
     /// Whether the step is solved by the monolithic Newton (`monolithic`): when asked
-    /// for, with the Newton scheme and the sparse tangent in use.
+    /// for, with the Newton scheme and the implicit solver.
     fn monolithic(&self) -> bool {
         self.settings.coupled_newton == CoupledNewton::Monolithic
             && self.settings.scheme == CouplingScheme::Newton
-            && self
-                .solver
-                .implicit()
-                .is_some_and(|i| i.tangent_in_use() == TangentStrategy::Sparse)
+            && self.solver.implicit().is_some()
+    }
+
+    /// Whether the implicit solver is on its sparse tangent now.
+    fn sparse_in_use(&self) -> bool {
+        self.solver
+            .implicit()
+            .is_some_and(|i| i.tangent_in_use() == TangentStrategy::Sparse)
     }
 
     /// The coupled iteration of [`Self::attempt`].
@@ -1371,11 +1375,7 @@ impl Simulation {
                 predictor = None;
                 continue;
             }
-            let bordered = self
-                .solver
-                .implicit()
-                .is_some_and(|i| i.tangent_in_use() == TangentStrategy::Sparse);
-            let mut dp = if bordered {
+            let mut dp = if self.sparse_in_use() {
                 let clock = Instant::now();
                 let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
                 let dp = self.bordered_step(&flow, &p, slopes, r, is_source, None);
@@ -2081,6 +2081,11 @@ fn relative_change(p: &[f64], q: &[f64]) -> f64 {
 ///
 /// Returns the correction and whether a node was a pocket (see the lag rows below);
 /// `drain` takes pockets toward the floor.
+///
+/// `c` may carry one column more than there are nodes: the width change of the element
+/// ends at fixed pressures (the monolithic Newton's mechanics correction J⁻¹ r_u, see
+/// `coupling/monolithic.rs`). Its column goes through the same rows as the compliance's,
+/// and the correction then solves J δp = −(R + (∂R/∂w) δw_u).
 fn newton_step(
     flow: &LubricationStep<'_>,
     p: &[f64],
@@ -2098,8 +2103,9 @@ fn newton_step(
     let dt = flow.dt;
     // The Jacobian at frozen conductances (conduction, storage through the compliance,
     // leak-off), and the conductances' own dependence on the openings.
-    let mut jac = faer::Mat::<f64>::zeros(n, n);
-    let mut opening = faer::Mat::<f64>::zeros(n, n);
+    let cols = c.ncols();
+    let mut jac = faer::Mat::<f64>::zeros(n, cols);
+    let mut opening = faer::Mat::<f64>::zeros(n, cols);
     for (e, el) in net.elements.iter().enumerate() {
         let [i, j] = el.nodes.map(|x| x as usize);
         let h = el.length;
@@ -2120,7 +2126,7 @@ fn newton_step(
             let row_own = el.nodes[end] as usize;
             let dcond = dt * [dw3a, dw3b][end] / (12.0 * mu * h) * dpij;
             let s = 2 * e + end;
-            for col in 0..n {
+            for col in 0..cols {
                 let cs = c[(s, col)];
                 if cs == 0.0 {
                     continue;
@@ -2176,7 +2182,7 @@ fn newton_step(
     // diagonal is positive.
     for i in 0..n {
         if jac[(i, i)] + opening[(i, i)] > 0.0 {
-            for col in 0..n {
+            for col in 0..cols {
                 jac[(i, col)] += opening[(i, col)];
             }
         }
@@ -2186,6 +2192,15 @@ fn newton_step(
     // dp_i = floor − p_i. A free node that the correction would take below the floor is
     // then held too and the correction solved again, so that the clamp p ≥ floor does not
     // cut the correction afterwards (a clamped correction is not a descent direction).
+    // The residual the correction answers: R, or R + (∂R/∂w) δw_u with the width change
+    // at fixed pressures in the extra column.
+    let shifted: Vec<f64>;
+    let r = if cols > n {
+        shifted = (0..n).map(|i| r[i] + jac[(i, n)]).collect();
+        &shifted[..]
+    } else {
+        r
+    };
     let mut held: Vec<bool> = (0..n)
         .map(|i| {
             let d = jac[(i, i)];
@@ -2206,8 +2221,7 @@ fn newton_step(
 /// dependence of each row's stored volume on the nodal pressures through the
 /// compliance `c`), summed in element order as in [`newton_step`].
 fn storage_rows(net: &FlowNetwork, c: &faer::Mat<f64>, rows: &[usize]) -> Vec<Vec<f64>> {
-    let n = net.node_count();
-    let mut out = vec![vec![0.0; n]; rows.len()];
+    let mut out = vec![vec![0.0; c.ncols()]; rows.len()];
     if rows.is_empty() {
         return out;
     }
@@ -2297,10 +2311,10 @@ fn hold_below_floor(
 const MAX_LAG_ROUNDS: usize = 8;
 
 /// The Newton correction with the rows of `held` nodes replaced by dp_i = floor − p_i,
-/// rows scaled to unit largest entry before the dense LU.
+/// rows scaled to unit largest entry before the dense LU (of `jac`'s first n columns).
 fn solve_held(jac: &faer::Mat<f64>, r: &[f64], p: &[f64], floor: f64, held: &[bool]) -> Vec<f64> {
     let n = r.len();
-    let mut jac = jac.clone();
+    let mut jac = jac.as_ref().subcols(0, n).to_owned();
     for i in (0..n).filter(|&i| held[i]) {
         for col in 0..n {
             jac[(i, col)] = if col == i { 1.0 } else { 0.0 };

@@ -90,6 +90,10 @@ impl Simulation {
                 let loads = self.loads(&p);
                 let clock = Instant::now();
                 let solved = self.solver.solve_near(&self.model, &mut self.state, &loads);
+                // The condensed path leaves its solution pending in the slots' space.
+                if let Some(implicit) = self.solver.implicit_mut() {
+                    implicit.materialise(&self.model, &mut self.state);
+                }
                 self.times.mechanics += clock.elapsed().as_secs_f64();
                 match solved {
                     Ok(report) => {
@@ -99,7 +103,7 @@ impl Simulation {
                     Err(crate::mechanics::MechError::NotConverged { .. }) => {
                         // Judged as it stands (the line search backs off from it).
                         let acc = accepted.as_ref().expect("a trial point has an origin");
-                        displace(&mut self.state.u, &acc.u, &acc.du, alpha);
+                        self.displace_state(&acc.u, &acc.du, alpha);
                         (force, target, fs) = self.evaluate(&frame, &p, &mut r_u);
                     }
                     Err(e) => return Err(e.into()),
@@ -112,7 +116,7 @@ impl Simulation {
             if let Some(acc) = accepted.as_ref() {
                 if merit > (1.0 - 1e-4 * alpha) * acc.merit && alpha > MIN_STEP_FRACTION {
                     alpha *= 0.5;
-                    displace(&mut self.state.u, &acc.u, &acc.du, alpha);
+                    self.displace_state(&acc.u, &acc.du, alpha);
                     p = along(&acc.p, &acc.dp, alpha, floor);
                     last = Some(fs);
                     continue;
@@ -138,8 +142,11 @@ impl Simulation {
             let clock = Instant::now();
             let flow = fs.lubrication(&frame, self.input.viscosity);
             let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
-            let correction =
-                self.bordered_step(&flow, &p, slopes, &fs.r, &frame.is_source, Some(&r_u));
+            let correction = if self.sparse_in_use() {
+                self.bordered_step(&flow, &p, slopes, &fs.r, &frame.is_source, Some(&r_u))
+            } else {
+                self.condensed_step(&flow, &p, &fs, &r_u, &frame)
+            };
             self.times.compliance += clock.elapsed().as_secs_f64();
             let super::Correction { mut du, mut dp } = correction?;
             if du.is_empty() || dp.iter().any(|d| !d.is_finite()) {
@@ -161,7 +168,7 @@ impl Simulation {
             // correction (as in the mechanics' own Newton).
             alpha = slip_reversal_fraction(&self.model, &self.state, &du);
             let u0 = self.state.u.clone();
-            displace(&mut self.state.u, &u0, &du, alpha);
+            self.displace_state(&u0, &du, alpha);
             let p0 = std::mem::take(&mut p);
             p = along(&p0, &dp, alpha, floor);
             accepted = Some(Iterate {
@@ -182,6 +189,98 @@ impl Simulation {
         })
     }
 
+    /// u = origin + α δu, with no solution of the implicit solver left pending.
+    fn displace_state(&mut self, origin: &[f64], du: &[f64], alpha: f64) {
+        displace(&mut self.state.u, origin, du, alpha);
+        if let Some(implicit) = self.solver.implicit_mut() {
+            implicit.discard_pending();
+        }
+    }
+
+    /// The monolithic correction on the condensed tangent, by the Schur complement of
+    /// the displacements: with y = J⁻¹ r_u (the mechanics' Newton correction at fixed
+    /// pressures) and C = ∂w/∂p (the nested iteration's compliance), the pressures solve
+    /// (∂R/∂p + (∂R/∂w) C) δp = −(R + (∂R/∂w) δw(y)) by the nested iteration's
+    /// [`newton_step`] (the width change δw(y) as its compliance's extra column), and
+    /// δu = J⁻¹ (r_u + S δp) = J⁻¹ (f_ext(p + δp) − f_int(u)). The same correction as the
+    /// bordered sparse system's, up to the rows `newton_step` treats apart (lag nodes,
+    /// pockets, rows whose conductance change is left out).
+    fn condensed_step(
+        &mut self,
+        flow: &crate::flow::lubrication::LubricationStep<'_>,
+        p: &[f64],
+        fs: &FlowState,
+        r_u: &[f64],
+        frame: &super::StepFrame,
+    ) -> Result<super::Correction, CouplingError> {
+        let y = self.tangent_solve(r_u)?;
+        let Some(c) = self.compliance()? else {
+            unreachable!("the monolithic Newton runs with the implicit solver only")
+        };
+        let (rows, n) = (c.nrows(), c.ncols());
+        let shift: Vec<f64> = self
+            .network
+            .elements
+            .iter()
+            .flat_map(|el| (0..2).map(move |j| 2 * el.interface as usize + j))
+            .map(|s| self.width_change(s, &y))
+            .collect();
+        let c =
+            faer::Mat::<f64>::from_fn(rows, n + 1, |i, j| if j < n { c[(i, j)] } else { shift[i] });
+        let (dp, pocket) = super::newton_step(
+            flow,
+            p,
+            &fs.w,
+            &c,
+            (&fs.leak_slope, &fs.node_slope),
+            &fs.r,
+            frame.floor,
+            &frame.is_source,
+            self.drain_pockets,
+        );
+        self.pocket_seen |= pocket;
+        if dp.iter().any(|d| !d.is_finite()) {
+            return Ok(super::Correction { du: Vec::new(), dp });
+        }
+        let moved: Vec<f64> = p.iter().zip(&dp).map(|(a, b)| a + b).collect();
+        let tol = self.model.settings.implicit_tolerance;
+        let start = SolveStart::new(&self.model, &self.state, &self.loads(&moved), tol);
+        let mut r = vec![0.0; self.model.dof_count()];
+        residual(
+            &self.model,
+            &self.state,
+            &self.state.u,
+            &start.f_ext,
+            &mut r,
+        );
+        let du = self.tangent_solve(&r)?;
+        Ok(super::Correction { du, dp })
+    }
+
+    /// J⁻¹ b with the mechanics' Newton tangent at the state.
+    fn tangent_solve(&mut self, b: &[f64]) -> Result<Vec<f64>, CouplingError> {
+        let implicit = self.solver.implicit_mut().expect("the implicit solver");
+        let x = implicit.solve_tangent(
+            &self.model,
+            &self.state,
+            faer::ColRef::from_slice(b).as_mat(),
+        )?;
+        Ok((0..b.len()).map(|i| x[(i, 0)]).collect())
+    }
+
+    /// The change of spring `s`'s hydraulic width under a displacement change `du`, to
+    /// first order (its normal elongation, and its shear elongation through dilation).
+    fn width_change(&self, s: usize, du: &[f64]) -> f64 {
+        let sp = &self.model.springs[s];
+        let [a, b] = sp.nodes.map(|n| n as usize);
+        let d = [du[2 * b] - du[2 * a], du[2 * b + 1] - du[2 * a + 1]];
+        let t = sp.tangent();
+        let dg = d[0] * sp.normal[0] + d[1] * sp.normal[1];
+        let dsh = d[0] * t[0] + d[1] * t[1];
+        let (o, dilation) = self.opening(s);
+        super::hydraulic_width(o, self.input.min_width).1 * (dg + dilation * dsh)
+    }
+
     /// The out-of-balance forces at the state's u under the pressures p (into `r_u`)
     /// with their norm and the norm they must reach, and the flow there.
     fn evaluate(
@@ -199,5 +298,80 @@ impl Simulation {
         let fs = self.flow_state(frame, p);
         self.times.flow += clock.elapsed().as_secs_f64();
         (force, start.target, fs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Simulation;
+    use crate::mechanics::TangentStrategy;
+    use crate::verify::hydraulic::{kgd_simulation, kgd_viscosity_case};
+
+    /// The monolithic correction of `sim` at its pressures raised by 2 % (the
+    /// displacements kept): (δu, δp), on whichever tangent `sim` solves with.
+    fn raised_correction(sim: &mut Simulation, dt: f64) -> (Vec<f64>, Vec<f64>) {
+        let frame = sim.step_frame(dt, true);
+        let p: Vec<f64> = frame.net.vertices.iter().map(|v| sim.pressure[v]).collect();
+        // Equilibrium at the committed pressures first (it readies a fresh solver).
+        let loads = sim.loads(&p);
+        let report = sim
+            .solver
+            .solve(&sim.model, &mut sim.state, &loads)
+            .unwrap();
+        assert_eq!(
+            report.iterations, 0,
+            "the committed state is in equilibrium"
+        );
+        let p: Vec<f64> = p.iter().map(|v| 1.02 * v).collect();
+        let mut r_u = vec![0.0; sim.model.dof_count()];
+        let (force, target, fs) = sim.evaluate(&frame, &p, &mut r_u);
+        assert!(force > 1e3 * target, "out of balance: {force} vs {target}");
+        let flow = fs.lubrication(&frame, sim.input.viscosity);
+        let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
+        let c = if sim.sparse_in_use() {
+            sim.bordered_step(&flow, &p, slopes, &fs.r, &frame.is_source, Some(&r_u))
+        } else {
+            sim.condensed_step(&flow, &p, &fs, &r_u, &frame)
+        };
+        let c = c.unwrap();
+        (c.du, c.dp)
+    }
+
+    /// The condensed monolithic correction (the Schur complement of the displacements:
+    /// `condensed_step`) is the bordered sparse system's (`bordered_step` with the forces
+    /// as its top right-hand side) at the same out-of-balance iterate: the M-vertex case at
+    /// 1 m elements grown for 12 steps, its state restored into a simulation on the sparse
+    /// tangent, and in both every node's pressure raised by 2 % at the displacements of
+    /// the equilibrium, which puts both the forces and the node balances out of balance.
+    /// Both solve one linear system, by a dense Schur complement and by one sparse LU, so
+    /// they agree to the round-off of those solves: δp and δu within 1e-6 of their largest
+    /// entries (measured 6e-14 and 3e-12). The network then has 5 nodes, 2 of them tips
+    /// that both corrections take to the pore-pressure floor (the lag active set).
+    #[test]
+    fn the_condensed_monolithic_correction_equals_the_bordered_one() {
+        let mut case = kgd_viscosity_case(1.0);
+        let mut sim = kgd_simulation(&case).unwrap();
+        let mut dt = 0.05;
+        for _ in 0..12 {
+            dt = sim.advance(dt).unwrap().next_dt;
+        }
+        case.tangent = TangentStrategy::Sparse;
+        let mut sparse = kgd_simulation(&case).unwrap();
+        sparse
+            .restore(sim.save_state(), sim.input.sources.clone())
+            .unwrap();
+        let (du_c, dp_c) = raised_correction(&mut sim, dt);
+        let (du_s, dp_s) = raised_correction(&mut sparse, dt);
+        assert!(sparse.sparse_in_use() && !sim.sparse_in_use());
+        let gap = |a: &[f64], b: &[f64]| {
+            let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            a.iter()
+                .zip(b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+                / scale
+        };
+        let (gp, gu) = (gap(&dp_c, &dp_s), gap(&du_c, &du_s));
+        assert!(gp <= 1e-6, "δp differs by {gp:e} of its largest entry");
+        assert!(gu <= 1e-6, "δu differs by {gu:e} of its largest entry");
     }
 }
