@@ -2099,47 +2099,8 @@ fn newton_step(
 ) -> (Vec<f64>, bool) {
     let net = flow.network;
     let n = net.node_count();
-    let mu = flow.viscosity;
-    let dt = flow.dt;
-    // The Jacobian at frozen conductances (conduction, storage through the compliance,
-    // leak-off), and the conductances' own dependence on the openings.
     let cols = c.ncols();
-    let mut jac = faer::Mat::<f64>::zeros(n, cols);
-    let mut opening = faer::Mat::<f64>::zeros(n, cols);
-    for (e, el) in net.elements.iter().enumerate() {
-        let [i, j] = el.nodes.map(|x| x as usize);
-        let h = el.length;
-        let (w3, dw3a, dw3b) = crate::flow::lubrication::element_cube(w[e][0], w[e][1]);
-        let cond = dt * w3 / (12.0 * mu * h);
-        jac[(i, i)] += cond;
-        jac[(j, j)] += cond;
-        jac[(i, j)] -= cond;
-        jac[(j, i)] -= cond;
-        let dl = 0.25 * leak_slope.0[e];
-        for a in [i, j] {
-            for b in [i, j] {
-                jac[(a, b)] += dl;
-            }
-        }
-        let dpij = p[i] - p[j];
-        for end in 0..2 {
-            let row_own = el.nodes[end] as usize;
-            let dcond = dt * [dw3a, dw3b][end] / (12.0 * mu * h) * dpij;
-            let s = 2 * e + end;
-            for col in 0..cols {
-                let cs = c[(s, col)];
-                if cs == 0.0 {
-                    continue;
-                }
-                jac[(row_own, col)] += 0.5 * h * cs;
-                opening[(i, col)] += dcond * cs;
-                opening[(j, col)] -= dcond * cs;
-            }
-        }
-    }
-    for (i, d) in leak_slope.1.iter().enumerate() {
-        jac[(i, i)] += d;
-    }
+    let (mut jac, opening) = flow_jacobian(flow, p, w, c, leak_slope);
     // Lag nodes held at the floor with fluid to spare (R < 0) whose own pressure closes
     // their shut elements more than it drives fluid out: the compliance makes the row's
     // diagonal non-positive, the free correction takes the node below the floor, it is
@@ -2215,6 +2176,107 @@ fn newton_step(
         }
     }
     (dp, pockets)
+}
+
+/// The monolithic Newton's pressure correction on the condensed tangent (see
+/// `coupling/monolithic.rs`): J δp = −(R + (∂R/∂w) δw_u) with the whole Jacobian, the
+/// conductances' dependence on the openings in every row, and `c`'s extra column the
+/// width change δw_u at fixed pressures. Its lag active set is the bordered sparse
+/// system's (`Simulation::bordered_step`): a node at the floor short of fluid is held
+/// there, and a free node the correction takes below the floor is held in a next round.
+/// None of the row changes of [`newton_step`]: they change the direction of a pressure
+/// Newton around mechanical equilibria, and the monolithic iteration, which takes the
+/// displacements with the pressures, is judged by a merit of both residuals.
+#[allow(clippy::too_many_arguments)]
+fn exact_step(
+    flow: &LubricationStep<'_>,
+    p: &[f64],
+    w: &[[f64; 2]],
+    c: &faer::Mat<f64>,
+    leak_slope: (&[f64], &[f64]),
+    r: &[f64],
+    floor: f64,
+    is_source: &[bool],
+) -> Vec<f64> {
+    let n = flow.network.node_count();
+    let (mut jac, opening) = flow_jacobian(flow, p, w, c, leak_slope);
+    for i in 0..n {
+        for col in 0..c.ncols() {
+            jac[(i, col)] += opening[(i, col)];
+        }
+    }
+    let shifted: Vec<f64> = if c.ncols() > n {
+        (0..n).map(|i| r[i] + jac[(i, n)]).collect()
+    } else {
+        r.to_vec()
+    };
+    let mut held: Vec<bool> = (0..n)
+        .map(|i| !is_source[i] && p[i] <= floor && r[i] > 0.0)
+        .collect();
+    let mut dp = vec![f64::NAN; n];
+    for _ in 0..=n.min(MAX_LAG_ROUNDS) {
+        dp = solve_held(&jac, &shifted, p, floor, &held);
+        if !hold_below_floor(&mut held, p, &dp, floor, is_source) {
+            break;
+        }
+    }
+    dp
+}
+
+/// The pressure Newton's Jacobian at frozen conductances, n × `c.ncols()` (conduction,
+/// storage through the compliance `c`, leak-off), and the conductances' own dependence on
+/// the openings (see [`newton_step`]).
+fn flow_jacobian(
+    flow: &LubricationStep<'_>,
+    p: &[f64],
+    w: &[[f64; 2]],
+    c: &faer::Mat<f64>,
+    leak_slope: (&[f64], &[f64]),
+) -> (faer::Mat<f64>, faer::Mat<f64>) {
+    let net = flow.network;
+    let n = net.node_count();
+    let mu = flow.viscosity;
+    let dt = flow.dt;
+    // The Jacobian at frozen conductances (conduction, storage through the compliance,
+    // leak-off), and the conductances' own dependence on the openings.
+    let cols = c.ncols();
+    let mut jac = faer::Mat::<f64>::zeros(n, cols);
+    let mut opening = faer::Mat::<f64>::zeros(n, cols);
+    for (e, el) in net.elements.iter().enumerate() {
+        let [i, j] = el.nodes.map(|x| x as usize);
+        let h = el.length;
+        let (w3, dw3a, dw3b) = crate::flow::lubrication::element_cube(w[e][0], w[e][1]);
+        let cond = dt * w3 / (12.0 * mu * h);
+        jac[(i, i)] += cond;
+        jac[(j, j)] += cond;
+        jac[(i, j)] -= cond;
+        jac[(j, i)] -= cond;
+        let dl = 0.25 * leak_slope.0[e];
+        for a in [i, j] {
+            for b in [i, j] {
+                jac[(a, b)] += dl;
+            }
+        }
+        let dpij = p[i] - p[j];
+        for end in 0..2 {
+            let row_own = el.nodes[end] as usize;
+            let dcond = dt * [dw3a, dw3b][end] / (12.0 * mu * h) * dpij;
+            let s = 2 * e + end;
+            for col in 0..cols {
+                let cs = c[(s, col)];
+                if cs == 0.0 {
+                    continue;
+                }
+                jac[(row_own, col)] += 0.5 * h * cs;
+                opening[(i, col)] += dcond * cs;
+                opening[(j, col)] -= dcond * cs;
+            }
+        }
+    }
+    for (i, d) in leak_slope.1.iter().enumerate() {
+        jac[(i, i)] += d;
+    }
+    (jac, opening)
 }
 
 /// The storage terms 0.5 h_e C(s, ·) of the Newton rows `rows` (the Jacobian's

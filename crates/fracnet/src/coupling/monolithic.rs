@@ -30,7 +30,8 @@
 //! bordered factorisation.
 
 use super::{
-    along, displace, CouplingError, FlowState, Simulation, NEWTON_MAX_ITERATIONS, ROUNDOFF_BALANCE,
+    along, displace, exact_step, CouplingError, FlowState, Simulation, NEWTON_MAX_ITERATIONS,
+    ROUNDOFF_BALANCE,
 };
 use crate::mechanics::implicit::slip_reversal_fraction;
 use crate::mechanics::{residual, SolveStart};
@@ -200,11 +201,10 @@ impl Simulation {
     /// The monolithic correction on the condensed tangent, by the Schur complement of
     /// the displacements: with y = J⁻¹ r_u (the mechanics' Newton correction at fixed
     /// pressures) and C = ∂w/∂p (the nested iteration's compliance), the pressures solve
-    /// (∂R/∂p + (∂R/∂w) C) δp = −(R + (∂R/∂w) δw(y)) by the nested iteration's
-    /// [`newton_step`] (the width change δw(y) as its compliance's extra column), and
-    /// δu = J⁻¹ (r_u + S δp) = J⁻¹ (f_ext(p + δp) − f_int(u)). The same correction as the
-    /// bordered sparse system's, up to the rows `newton_step` treats apart (lag nodes,
-    /// pockets, rows whose conductance change is left out).
+    /// (∂R/∂p + (∂R/∂w) C) δp = −(R + (∂R/∂w) δw(y)) ([`exact_step`], the width change
+    /// δw(y) as the compliance's extra column), and δu = J⁻¹ (r_u + S δp) =
+    /// J⁻¹ (f_ext(p + δp) − f_int(u)): the bordered sparse system's correction, by the
+    /// dense algebra of the condensed springs.
     fn condensed_step(
         &mut self,
         flow: &crate::flow::lubrication::LubricationStep<'_>,
@@ -227,7 +227,7 @@ impl Simulation {
             .collect();
         let c =
             faer::Mat::<f64>::from_fn(rows, n + 1, |i, j| if j < n { c[(i, j)] } else { shift[i] });
-        let (dp, pocket) = super::newton_step(
+        let dp = exact_step(
             flow,
             p,
             &fs.w,
@@ -236,9 +236,7 @@ impl Simulation {
             &fs.r,
             frame.floor,
             &frame.is_source,
-            self.drain_pockets,
         );
-        self.pocket_seen |= pocket;
         if dp.iter().any(|d| !d.is_finite()) {
             return Ok(super::Correction { du: Vec::new(), dp });
         }
