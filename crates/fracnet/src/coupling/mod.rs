@@ -411,6 +411,15 @@ pub const KEPT_STEPS_TO_GROW: usize = 10;
 /// Coupled iterations within which a step counts as easy (the next one is longer).
 pub const EASY_ITERATIONS: usize = 8;
 
+/// The elongations a compliance probes: the normal one of each element end's spring
+/// (2e + j), then the shear one of the ends whose width also follows their shear offset
+/// (dilation); with each end's opening and dilation slope, and the rows of the sheared ends.
+struct Probes {
+    probes: Vec<(usize, usize)>,
+    openings: Vec<(f64, f64)>,
+    sheared: Vec<usize>,
+}
+
 /// What the step controller reads of an accepted step.
 #[derive(Debug, Clone, Copy)]
 pub struct StepOutcome {
@@ -955,15 +964,22 @@ impl Simulation {
         if self.solver.implicit().is_none() {
             return Ok(None);
         }
-        let net = &self.network;
         let loads = self.pressure_loads();
+        let probes = self.compliance_probes();
+        let implicit = self.solver.implicit_mut().expect("checked above");
+        let full =
+            implicit.elongation_compliance(&self.model, &self.state, &loads, &probes.probes)?;
+        Ok(Some(self.width_compliance(&full, &probes)))
+    }
+
+    /// The elongations a compliance probes ([`Probes`]).
+    fn compliance_probes(&self) -> Probes {
+        let net = &self.network;
         let mut probes: Vec<(usize, usize)> = net
             .elements
             .iter()
             .flat_map(|el| (0..2).map(move |j| (2 * el.interface as usize + j, 0)))
             .collect();
-        // Ends whose width also follows their shear offset (dilation): their shear
-        // elongation is probed too, in rows after the normal ones.
         let openings: Vec<(f64, f64)> = probes.iter().map(|&(s, _)| self.opening(s)).collect();
         let sheared: Vec<usize> = (0..probes.len())
             .filter(|&row| openings[row].1 != 0.0)
@@ -971,9 +987,18 @@ impl Simulation {
         let shear_probes: Vec<(usize, usize)> =
             sheared.iter().map(|&row| (probes[row].0, 1)).collect();
         probes.extend(shear_probes);
-        let implicit = self.solver.implicit_mut().expect("checked above");
-        let full = implicit.elongation_compliance(&self.model, &self.state, &loads, &probes)?;
-        let rows = 2 * net.elements.len();
+        Probes {
+            probes,
+            openings,
+            sheared,
+        }
+    }
+
+    /// The hydraulic widths' compliance from the elongations' at the probes of
+    /// [`Self::compliance_probes`] (`full`, any number of columns).
+    fn width_compliance(&self, full: &faer::Mat<f64>, probes: &Probes) -> faer::Mat<f64> {
+        let (openings, sheared) = (&probes.openings, &probes.sheared);
+        let rows = 2 * self.network.elements.len();
         let mut c = full.as_ref().subrows(0, rows).to_owned();
         for (i, &row) in sheared.iter().enumerate() {
             let d = openings[row].1;
@@ -987,7 +1012,7 @@ impl Simulation {
                 c[(row, col)] *= dw;
             }
         }
-        Ok(Some(c))
+        c
     }
 
     /// Solves the step's fixed point on the current network from the current state, and

@@ -33,16 +33,63 @@ use super::{
     along, displace, exact_step, CouplingError, FlowState, Simulation, NEWTON_MAX_ITERATIONS,
     ROUNDOFF_BALANCE,
 };
-use crate::mechanics::implicit::slip_reversal_fraction;
+use crate::mechanics::implicit::{slip_reversal_fraction, SlotIterate};
 use crate::mechanics::{residual, SolveStart};
 use std::time::Instant;
 
-/// An iterate the line search returns to: (u, p), its merit, and the correction from it.
+/// Where a monolithic iterate's mechanics lives: the mesh's displacements (the state's
+/// u), or the condensed slots' departure forces (`SlotIterate`, the state's u rebuilt
+/// only at the end).
+enum Mechanics {
+    Mesh,
+    Slots(SlotIterate),
+}
+
+/// The mechanics' part of an iterate the line search returns to, with its correction:
+/// (u, δu) on the mesh, (ψ, δψ) in the slots' space.
+enum Origin {
+    Mesh { u: Vec<f64>, du: Vec<f64> },
+    Slots { it: SlotIterate, dpsi: Vec<f64> },
+}
+
+/// An iterate the line search returns to: its mechanics and p, its merit, and the
+/// correction from it.
 struct Iterate {
-    u: Vec<f64>,
+    origin: Origin,
     p: Vec<f64>,
     merit: f64,
-    du: Vec<f64>,
+    dp: Vec<f64>,
+}
+
+/// A correction's mechanics part: δu, or δψ with the displacement change in slot weights.
+enum Step {
+    Mesh { du: Vec<f64> },
+    Slots { dpsi: Vec<f64>, dx: Vec<f64> },
+}
+
+impl Step {
+    fn is_empty(&self) -> bool {
+        match self {
+            Step::Mesh { du } => du.is_empty(),
+            Step::Slots { dpsi, .. } => dpsi.is_empty(),
+        }
+    }
+
+    fn scale(&mut self, by: f64) {
+        let parts: Vec<&mut Vec<f64>> = match self {
+            Step::Mesh { du } => vec![du],
+            Step::Slots { dpsi, dx } => vec![dpsi, dx],
+        };
+        for part in parts {
+            part.iter_mut().for_each(|d| *d *= by);
+        }
+    }
+}
+
+/// A correction in the slots' space: δψ, the displacement change in slot weights, δp.
+struct SlotStep {
+    dpsi: Vec<f64>,
+    dx: Vec<f64>,
     dp: Vec<f64>,
 }
 
@@ -73,8 +120,22 @@ impl Simulation {
         let loads = self.loads(&p);
         let clock = Instant::now();
         let first = self.solver.solve(&self.model, &mut self.state, &loads);
-        self.times.mechanics += clock.elapsed().as_secs_f64();
         let mut mechanics_iterations = first?.iterations;
+        // On the condensed path the iteration runs in the slots' space, from the
+        // equilibrium's slot form (`solve_near` at the same loads).
+        let mut mech = Mechanics::Mesh;
+        if !self.sparse_in_use() {
+            let near = self
+                .solver
+                .solve_near(&self.model, &mut self.state, &loads)?;
+            mechanics_iterations += near.iterations;
+            let implicit = self.solver.implicit_mut().expect("the implicit solver");
+            match implicit.slot_iterate(&self.model, &self.state, &loads) {
+                Some(it) => mech = Mechanics::Slots(it),
+                None => implicit.materialise(&self.model, &mut self.state),
+            }
+        }
+        self.times.mechanics += clock.elapsed().as_secs_f64();
         let max_iterations = self.settings.max_iterations.min(NEWTON_MAX_ITERATIONS);
         let mut r_u = vec![0.0; self.model.dof_count()];
         let mut accepted: Option<Iterate> = None;
@@ -82,33 +143,18 @@ impl Simulation {
         let mut change = f64::INFINITY;
         let mut last: Option<FlowState> = None;
         for it in 1..=max_iterations {
-            let (mut force, mut target, mut fs) = self.evaluate(&frame, &p, &mut r_u);
+            let (mut force, mut target, mut fs) = self.evaluate(&mut mech, &frame, &p, &mut r_u)?;
             // A trial point (after the first) whose forces are further from balance
             // than its flow: the mechanics is re-equilibrated at its pressures from
             // there (the correction as the predictor), and the point judged from that.
             let btol = self.settings.balance_tolerance;
             if it > 1 && force > target && force / target > fs.balance / btol {
-                let loads = self.loads(&p);
-                let clock = Instant::now();
-                let solved = self.solver.solve_near(&self.model, &mut self.state, &loads);
-                // The condensed path leaves its solution pending in the slots' space.
-                if let Some(implicit) = self.solver.implicit_mut() {
-                    implicit.materialise(&self.model, &mut self.state);
-                }
-                self.times.mechanics += clock.elapsed().as_secs_f64();
-                match solved {
-                    Ok(report) => {
-                        mechanics_iterations += report.iterations;
-                        (force, target, fs) = self.evaluate(&frame, &p, &mut r_u);
-                    }
-                    Err(crate::mechanics::MechError::NotConverged { .. }) => {
-                        // Judged as it stands (the line search backs off from it).
-                        let acc = accepted.as_ref().expect("a trial point has an origin");
-                        self.displace_state(&acc.u, &acc.du, alpha);
-                        (force, target, fs) = self.evaluate(&frame, &p, &mut r_u);
-                    }
-                    Err(e) => return Err(e.into()),
-                }
+                let origin = &accepted
+                    .as_ref()
+                    .expect("a trial point has an origin")
+                    .origin;
+                mechanics_iterations += self.equilibrate(&mut mech, &p, origin, alpha)?;
+                (force, target, fs) = self.evaluate(&mut mech, &frame, &p, &mut r_u)?;
             }
             let merit = (force / target).hypot(fs.balance / btol);
             if !merit.is_finite() {
@@ -117,7 +163,7 @@ impl Simulation {
             if let Some(acc) = accepted.as_ref() {
                 if merit > (1.0 - 1e-4 * alpha) * acc.merit && alpha > MIN_STEP_FRACTION {
                     alpha *= 0.5;
-                    self.displace_state(&acc.u, &acc.du, alpha);
+                    self.place(&mut mech, &acc.origin, alpha);
                     p = along(&acc.p, &acc.dp, alpha, floor);
                     last = Some(fs);
                     continue;
@@ -127,6 +173,9 @@ impl Simulation {
                 && change <= self.settings.tolerance)
                 || (change <= 1e-9 && fs.balance <= ROUNDOFF_BALANCE);
             if force <= target && balanced {
+                if let Some(implicit) = self.solver.implicit_mut() {
+                    implicit.materialise(&self.model, &mut self.state);
+                }
                 return Ok(super::Attempt {
                     p,
                     leaked: fs.leaked,
@@ -143,14 +192,25 @@ impl Simulation {
             let clock = Instant::now();
             let flow = fs.lubrication(&frame, self.input.viscosity);
             let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
-            let correction = if self.sparse_in_use() {
-                self.bordered_step(&flow, &p, slopes, &fs.r, &frame.is_source, Some(&r_u))
-            } else {
-                self.condensed_step(&flow, &p, &fs, &r_u, &frame)
+            let (mut step, mut dp) = match &mech {
+                Mechanics::Slots(slots) => {
+                    let SlotStep { dpsi, dx, dp } =
+                        self.slot_step(&flow, &p, &fs, &frame, slots)?;
+                    (Step::Slots { dpsi, dx }, dp)
+                }
+                Mechanics::Mesh => {
+                    let correction = if self.sparse_in_use() {
+                        let r = &fs.r;
+                        self.bordered_step(&flow, &p, slopes, r, &frame.is_source, Some(&r_u))
+                    } else {
+                        self.condensed_step(&flow, &p, &fs, &r_u, &frame)
+                    };
+                    let super::Correction { du, dp } = correction?;
+                    (Step::Mesh { du }, dp)
+                }
             };
             self.times.compliance += clock.elapsed().as_secs_f64();
-            let super::Correction { mut du, mut dp } = correction?;
-            if du.is_empty() || dp.iter().any(|d| !d.is_finite()) {
+            if step.is_empty() || dp.iter().any(|d| !d.is_finite()) {
                 last = Some(fs);
                 break;
             }
@@ -161,25 +221,45 @@ impl Simulation {
             if largest > cap {
                 let shrink = cap / largest;
                 dp.iter_mut().for_each(|d| *d *= shrink);
-                du.iter_mut().for_each(|d| *d *= shrink);
+                step.scale(shrink);
             }
             change = dp.iter().map(|d| d.abs()).fold(0.0, f64::max)
                 / p.iter().map(|v| v.abs()).fold(0.0, f64::max).max(1.0);
             // No sliding spring is taken past the centre of its stick cone in one
             // correction (as in the mechanics' own Newton).
-            alpha = slip_reversal_fraction(&self.model, &self.state, &du);
-            let u0 = self.state.u.clone();
-            self.displace_state(&u0, &du, alpha);
+            let origin = match (step, &mech) {
+                (Step::Mesh { du }, _) => {
+                    alpha = slip_reversal_fraction(&self.model, &self.state, &du);
+                    Origin::Mesh {
+                        u: self.state.u.clone(),
+                        du,
+                    }
+                }
+                (Step::Slots { dpsi, dx }, Mechanics::Slots(slots)) => {
+                    let implicit = self.solver.implicit().expect("the implicit solver");
+                    alpha = implicit.slot_slip_fraction(&self.model, &self.state, &dx);
+                    Origin::Slots {
+                        it: slots.clone(),
+                        dpsi,
+                    }
+                }
+                (Step::Slots { .. }, Mechanics::Mesh) => {
+                    unreachable!("a slots' step is in their space")
+                }
+            };
+            self.place(&mut mech, &origin, alpha);
             let p0 = std::mem::take(&mut p);
             p = along(&p0, &dp, alpha, floor);
             accepted = Some(Iterate {
-                u: u0,
+                origin,
                 p: p0,
                 merit,
-                du,
                 dp,
             });
             last = Some(fs);
+        }
+        if let Some(implicit) = self.solver.implicit_mut() {
+            implicit.materialise(&self.model, &mut self.state);
         }
         let (balance, worst) = last.map_or((f64::INFINITY, None), |fs| (fs.balance, fs.worst));
         Err(CouplingError::NotConverged {
@@ -188,6 +268,91 @@ impl Simulation {
             balance,
             worst,
         })
+    }
+
+    /// The mechanics at `origin` moved by `alpha` of its correction.
+    fn place(&mut self, mech: &mut Mechanics, origin: &Origin, alpha: f64) {
+        match origin {
+            Origin::Mesh { u, du } => self.displace_state(u, du, alpha),
+            Origin::Slots { it, dpsi } => *mech = Mechanics::Slots(it.moved(dpsi, alpha)),
+        }
+    }
+
+    /// Re-equilibrates the mechanics at the pressures `p` from where it stands (`origin`
+    /// moved by `alpha` is the point itself: a mesh solve that does not converge leaves
+    /// it there); returns the mechanics iterations.
+    fn equilibrate(
+        &mut self,
+        mech: &mut Mechanics,
+        p: &[f64],
+        origin: &Origin,
+        alpha: f64,
+    ) -> Result<usize, CouplingError> {
+        let loads = self.loads(p);
+        let clock = Instant::now();
+        let implicit = self.solver.implicit_mut().expect("the implicit solver");
+        let taken = match mech {
+            Mechanics::Slots(slots) => {
+                Ok(implicit.slot_equilibrate(&self.model, &self.state, &loads, slots)?)
+            }
+            Mechanics::Mesh => {
+                let solved = self.solver.solve_near(&self.model, &mut self.state, &loads);
+                // The condensed path leaves its solution pending in the slots' space.
+                if let Some(implicit) = self.solver.implicit_mut() {
+                    implicit.materialise(&self.model, &mut self.state);
+                }
+                match solved {
+                    Ok(report) => Ok(report.iterations),
+                    Err(crate::mechanics::MechError::NotConverged { .. }) => {
+                        // Judged as it stands (the line search backs off from it).
+                        self.place(mech, origin, alpha);
+                        Ok(0)
+                    }
+                    Err(e) => Err(e.into()),
+                }
+            }
+        };
+        self.times.mechanics += clock.elapsed().as_secs_f64();
+        taken
+    }
+
+    /// The monolithic correction in the slots' space ([`SlotIterate`]): the compliance
+    /// with F as its extra column ([`exact_step`] takes the width change under F at fixed
+    /// pressures as the condensed step's δw(y)).
+    fn slot_step(
+        &mut self,
+        flow: &crate::flow::lubrication::LubricationStep<'_>,
+        p: &[f64],
+        fs: &FlowState,
+        frame: &super::StepFrame,
+        slots: &SlotIterate,
+    ) -> Result<SlotStep, CouplingError> {
+        let loads = self.pressure_loads();
+        let probes = self.compliance_probes();
+        let implicit = self.solver.implicit_mut().expect("the implicit solver");
+        let correction =
+            implicit.slot_correction(&self.model, &self.state, &loads, &probes.probes, slots)?;
+        let c = self.width_compliance(&correction.compliance, &probes);
+        let dp = exact_step(
+            flow,
+            p,
+            &fs.w,
+            &c,
+            (&fs.leak_slope, &fs.node_slope),
+            &fs.r,
+            frame.floor,
+            &frame.is_source,
+        );
+        if dp.iter().any(|d| !d.is_finite()) {
+            return Ok(SlotStep {
+                dpsi: Vec::new(),
+                dx: Vec::new(),
+                dp,
+            });
+        }
+        let implicit = self.solver.implicit().expect("the implicit solver");
+        let (dpsi, dx) = implicit.slot_step(&loads, &correction, &dp);
+        Ok(SlotStep { dpsi, dx, dp })
     }
 
     /// u = origin + α δu, with no solution of the implicit solver left pending.
@@ -279,35 +444,48 @@ impl Simulation {
         super::hydraulic_width(o, self.input.min_width).1 * (dg + dilation * dsh)
     }
 
-    /// The out-of-balance forces at the state's u under the pressures p (into `r_u`)
-    /// with their norm and the norm they must reach, and the flow there.
+    /// The out-of-balance forces of the mechanics under the pressures p (on the mesh:
+    /// into `r_u`) with their norm and the norm they must reach, and the flow there.
     fn evaluate(
         &mut self,
+        mech: &mut Mechanics,
         frame: &super::StepFrame,
         p: &[f64],
         r_u: &mut [f64],
-    ) -> (f64, f64, FlowState) {
+    ) -> Result<(f64, f64, FlowState), CouplingError> {
         let clock = Instant::now();
-        let tol = self.model.settings.implicit_tolerance;
-        let start = SolveStart::new(&self.model, &self.state, &self.loads(p), tol);
-        let force = residual(&self.model, &self.state, &self.state.u, &start.f_ext, r_u);
+        let loads = self.loads(p);
+        let (force, target) = match mech {
+            Mechanics::Slots(slots) => {
+                let implicit = self.solver.implicit_mut().expect("the implicit solver");
+                implicit.slot_evaluate(&self.model, &self.state, &loads, slots)?
+            }
+            Mechanics::Mesh => {
+                let tol = self.model.settings.implicit_tolerance;
+                let start = SolveStart::new(&self.model, &self.state, &loads, tol);
+                let force = residual(&self.model, &self.state, &self.state.u, &start.f_ext, r_u);
+                (force, start.target)
+            }
+        };
         self.times.mechanics += clock.elapsed().as_secs_f64();
         let clock = Instant::now();
         let fs = self.flow_state(frame, p);
         self.times.flow += clock.elapsed().as_secs_f64();
-        (force, start.target, fs)
+        Ok((force, target, fs))
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::Simulation;
+    use super::{Mechanics, Simulation};
     use crate::mechanics::TangentStrategy;
     use crate::verify::hydraulic::{kgd_simulation, kgd_viscosity_case};
 
     /// The monolithic correction of `sim` at its pressures raised by 2 % (the
-    /// displacements kept): (δu, δp), on whichever tangent `sim` solves with.
-    fn raised_correction(sim: &mut Simulation, dt: f64) -> (Vec<f64>, Vec<f64>) {
+    /// displacements kept), on whichever tangent `sim` solves with, and in the slots'
+    /// space with `slots` (condensed only): δp, and the fracture widths after the full
+    /// correction, at p + δp.
+    fn raised_correction(sim: &mut Simulation, dt: f64, slots: bool) -> (Vec<f64>, Vec<f64>) {
         let frame = sim.step_frame(dt, true);
         let p: Vec<f64> = frame.net.vertices.iter().map(|v| sim.pressure[v]).collect();
         // Equilibrium at the committed pressures first (it readies a fresh solver).
@@ -321,45 +499,82 @@ mod tests {
             "the committed state is in equilibrium"
         );
         let p: Vec<f64> = p.iter().map(|v| 1.02 * v).collect();
+        let mut mech = Mechanics::Mesh;
+        if slots {
+            // The equilibrium's slot form x, taken to the raised pressures with x (so u)
+            // kept: ψ = Δβ − x there.
+            sim.solver
+                .solve_near(&sim.model, &mut sim.state, &loads)
+                .unwrap();
+            let raised = sim.loads(&p);
+            let implicit = sim.solver.implicit_mut().unwrap();
+            let it = implicit.slot_iterate(&sim.model, &sim.state, &raised);
+            mech = Mechanics::Slots(it.expect("the anchor serves the fracture pressures"));
+        }
         let mut r_u = vec![0.0; sim.model.dof_count()];
-        let (force, target, fs) = sim.evaluate(&frame, &p, &mut r_u);
+        let (force, target, fs) = sim.evaluate(&mut mech, &frame, &p, &mut r_u).unwrap();
         assert!(force > 1e3 * target, "out of balance: {force} vs {target}");
         let flow = fs.lubrication(&frame, sim.input.viscosity);
         let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
-        let c = if sim.sparse_in_use() {
-            sim.bordered_step(&flow, &p, slopes, &fs.r, &frame.is_source, Some(&r_u))
-        } else {
-            sim.condensed_step(&flow, &p, &fs, &r_u, &frame)
+        let dp = match &mech {
+            Mechanics::Slots(it) => {
+                let it = it.clone();
+                let step = sim.slot_step(&flow, &p, &fs, &frame, &it).unwrap();
+                mech = Mechanics::Slots(it.moved(&step.dpsi, 1.0));
+                step.dp
+            }
+            Mechanics::Mesh => {
+                let c = if sim.sparse_in_use() {
+                    let r = &fs.r;
+                    sim.bordered_step(&flow, &p, slopes, r, &frame.is_source, Some(&r_u))
+                } else {
+                    sim.condensed_step(&flow, &p, &fs, &r_u, &frame)
+                };
+                let c = c.unwrap();
+                let u0 = sim.state.u.clone();
+                sim.displace_state(&u0, &c.du, 1.0);
+                c.dp
+            }
         };
-        let c = c.unwrap();
-        (c.du, c.dp)
+        let moved: Vec<f64> = p.iter().zip(&dp).map(|(a, b)| a + b).collect();
+        let (_, _, after) = sim.evaluate(&mut mech, &frame, &moved, &mut r_u).unwrap();
+        (dp, after.w.iter().flatten().copied().collect())
     }
 
-    /// The condensed monolithic correction (the Schur complement of the displacements:
-    /// `condensed_step`) is the bordered sparse system's (`bordered_step` with the forces
-    /// as its top right-hand side) at the same out-of-balance iterate: the M-vertex case at
-    /// 1 m elements grown for 12 steps, its state restored into a simulation on the sparse
-    /// tangent, and in both every node's pressure raised by 2 % at the displacements of
-    /// the equilibrium, which puts both the forces and the node balances out of balance.
-    /// Both solve one linear system, by a dense Schur complement and by one sparse LU, so
-    /// they agree to the round-off of those solves: δp and δu within 1e-6 of their largest
-    /// entries (measured 6e-14 and 3e-12). The network then has 5 nodes, 2 of them tips
-    /// that both corrections take to the pore-pressure floor (the lag active set).
+    /// The condensed monolithic correction, in the mesh's displacements (`condensed_step`,
+    /// the Schur complement of the displacements) and in the slots' space (`slot_step`),
+    /// is the bordered sparse system's (`bordered_step` with the forces as its top
+    /// right-hand side) at the same out-of-balance iterate: the M-vertex case at 1 m
+    /// elements grown for 12 steps, its state restored into a simulation on the sparse
+    /// tangent, and in each every node's pressure raised by 2 % at the displacements of the
+    /// equilibrium, which puts both the forces and the node balances out of balance. All
+    /// three solve one linear system (two dense Schur complements and one sparse LU), so
+    /// they agree to the round-off of those solves: δp, and the fracture widths after the
+    /// full correction, within 1e-6 of their largest entries (measured: δp 6e-14 and
+    /// 1.3e-13, widths 4e-15 and 5e-15). The network then has 5 nodes, 2 of them tips that
+    /// the corrections take to the pore-pressure floor (the lag active set).
     #[test]
     fn the_condensed_monolithic_correction_equals_the_bordered_one() {
-        let mut case = kgd_viscosity_case(1.0);
+        let case = kgd_viscosity_case(1.0);
         let mut sim = kgd_simulation(&case).unwrap();
         let mut dt = 0.05;
         for _ in 0..12 {
             dt = sim.advance(dt).unwrap().next_dt;
         }
-        case.tangent = TangentStrategy::Sparse;
-        let mut sparse = kgd_simulation(&case).unwrap();
-        sparse
-            .restore(sim.save_state(), sim.input.sources.clone())
-            .unwrap();
-        let (du_c, dp_c) = raised_correction(&mut sim, dt);
-        let (du_s, dp_s) = raised_correction(&mut sparse, dt);
+        let saved = || sim.save_state();
+        let sources = sim.input.sources.clone();
+        let fresh = |tangent| {
+            let mut c = case;
+            c.tangent = tangent;
+            let mut other = kgd_simulation(&c).unwrap();
+            other.restore(saved(), sources.clone()).unwrap();
+            other
+        };
+        let mut slots = fresh(TangentStrategy::Condensed);
+        let mut sparse = fresh(TangentStrategy::Sparse);
+        let (dp_s, w_s) = raised_correction(&mut sparse, dt, false);
+        let (dp_c, w_c) = raised_correction(&mut sim, dt, false);
+        let (dp_q, w_q) = raised_correction(&mut slots, dt, true);
         assert!(sparse.sparse_in_use() && !sim.sparse_in_use());
         let gap = |a: &[f64], b: &[f64]| {
             let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
@@ -368,8 +583,16 @@ mod tests {
                 .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
                 / scale
         };
-        let (gp, gu) = (gap(&dp_c, &dp_s), gap(&du_c, &du_s));
-        assert!(gp <= 1e-6, "δp differs by {gp:e} of its largest entry");
-        assert!(gu <= 1e-6, "δu differs by {gu:e} of its largest entry");
+        for (name, dp, w) in [("mesh", &dp_c, &w_c), ("slots", &dp_q, &w_q)] {
+            let (gp, gw) = (gap(dp, &dp_s), gap(w, &w_s));
+            assert!(
+                gp <= 1e-6,
+                "{name}: δp differs by {gp:e} of its largest entry"
+            );
+            assert!(
+                gw <= 1e-6,
+                "{name}: widths differ by {gw:e} of their largest"
+            );
+        }
     }
 }

@@ -47,6 +47,9 @@
 //! a sliding spring keeps 1e-3 k_s in shear, so that blocks bounded by sliding faces keep
 //! a stiffness.
 
+mod slot_newton;
+pub use slot_newton::{SlotCorrection, SlotIterate};
+
 use super::sparse_tangent::{directions, spring_entries, SparseTangent, Work};
 pub use super::sparse_tangent::{Border, Correction};
 use super::{
@@ -1035,15 +1038,7 @@ impl ImplicitSolver {
         if self.sparse_ready(model)? {
             return self.solve(model, state, loads);
         }
-        let usable = self.anchor.as_ref().is_some_and(|a| {
-            a.boundary_stress == loads.boundary_stress
-                && loads.face_pressure.iter().all(|&(k, _)| {
-                    let k = k as usize;
-                    self.slots.index.contains_key(&(2 * k))
-                        && self.slots.index.contains_key(&(2 * k + 1))
-                })
-        });
-        if !usable {
+        if !self.anchor_serves(loads) {
             return self.solve(model, state, loads);
         }
         self.ensure_slots(model, state, &[])?;
@@ -1053,26 +1048,9 @@ impl ImplicitSolver {
             &start.f_ext,
             AIM * model.settings.implicit_tolerance,
         );
-        let anchor = self.anchor.clone().expect("usable anchor");
-        let beta = face_weights(model, loads);
-        let mut dbeta = vec![0.0; 2 * self.slots.springs.len()];
-        for (&sp, &w) in &beta {
-            dbeta[2 * self.slots.index[&sp]] += w;
-        }
-        for (&sp, &w) in &anchor.beta {
-            match self.slots.index.get(&sp) {
-                Some(&i) => dbeta[2 * i] -= w,
-                // A loaded spring of the anchor is no longer a slot: start afresh.
-                None => return self.solve(model, state, loads),
-            }
-        }
-        let gd = self.green_times(&dbeta);
-        let q_lin: Vec<f64> = self
-            .coordinates(model, state, &anchor.u_lin)
-            .iter()
-            .zip(&gd)
-            .map(|(a, b)| a + b)
-            .collect();
+        let Some((dbeta, q_lin)) = self.near_linear(model, state, loads) else {
+            return self.solve(model, state, loads);
+        };
         let q0 = self.current_coordinates(model, state);
         let phi0 = self.departure(model, state, &q0);
         let (psi, its, rn) = self.condensed_newton(
@@ -1095,6 +1073,47 @@ impl ImplicitSolver {
         let mut report = self.solve(model, state, loads)?;
         report.iterations += its.max(1);
         Ok(report)
+    }
+
+    /// Whether the anchor serves `loads` ([`Self::solve_near`]): the same boundary stress,
+    /// and face pressures on slot springs only.
+    fn anchor_serves(&self, loads: &Loads) -> bool {
+        self.anchor.as_ref().is_some_and(|a| {
+            a.boundary_stress == loads.boundary_stress
+                && loads.face_pressure.iter().all(|&(k, _)| {
+                    let k = k as usize;
+                    self.slots.index.contains_key(&(2 * k))
+                        && self.slots.index.contains_key(&(2 * k + 1))
+                })
+        })
+    }
+
+    /// For `loads` the anchor serves: their slot weights less the anchor's, Δβ, and the
+    /// slots' elongations of the bonded response to them, q_lin = q(u_lin) + G Δβ.
+    /// `None` when a loaded spring of the anchor is no longer a slot (start afresh).
+    fn near_linear(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        loads: &Loads,
+    ) -> Option<(Vec<f64>, Vec<f64>)> {
+        let anchor = self.anchor.clone().expect("usable anchor");
+        let beta = face_weights(model, loads);
+        let mut dbeta = vec![0.0; 2 * self.slots.springs.len()];
+        for (&sp, &w) in &beta {
+            dbeta[2 * self.slots.index[&sp]] += w;
+        }
+        for (&sp, &w) in &anchor.beta {
+            dbeta[2 * *self.slots.index.get(&sp)?] -= w;
+        }
+        let gd = self.green_times(&dbeta);
+        let q_lin: Vec<f64> = self
+            .coordinates(model, state, &anchor.u_lin)
+            .iter()
+            .zip(&gd)
+            .map(|(a, b)| a + b)
+            .collect();
+        Some((dbeta, q_lin))
     }
 
     /// Solves J X = B with the Newton tangent J = K₀ + V Φ' Vᵀ at `state` (Woodbury:
@@ -1178,23 +1197,57 @@ impl ImplicitSolver {
             return self
                 .with_sparse(|t, w| t.elongation_compliance(model, state, loads, probes, w));
         }
+        self.ensure_slots_for(model, state, loads, probes)?;
+        Ok(self
+            .condensed_compliance(model, state, loads, probes, None)
+            .0)
+    }
+
+    /// Makes the loaded and probed springs of a compliance slots.
+    fn ensure_slots_for(
+        &mut self,
+        model: &MechModel,
+        state: &MechState,
+        loads: &[Vec<(usize, f64)>],
+        probes: &[(usize, usize)],
+    ) -> Result<(), MechError> {
         let mut extra: Vec<usize> = loads.iter().flatten().map(|&(s, _)| s).collect();
         extra.extend(probes.iter().map(|&(s, _)| s));
-        self.ensure_slots(model, state, &extra)?;
+        self.ensure_slots(model, state, &extra)
+    }
+
+    /// [`Self::elongation_compliance`] on the condensed path, its slots made: the
+    /// compliance G X at the probes with X = (I + Φ' G)⁻¹ [β | f] (β the loads' slot
+    /// weights, f an optional further column in the slots' space, zero past its end),
+    /// and X.
+    fn condensed_compliance(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        loads: &[Vec<(usize, f64)>],
+        probes: &[(usize, usize)],
+        f: Option<&[f64]>,
+    ) -> (Mat<f64>, Mat<f64>) {
         let m2 = 2 * self.slots.springs.len();
+        let cols = loads.len() + usize::from(f.is_some());
         let q = self.current_coordinates(model, state);
         let tangents = self.departure_tangents(model, state, &q, false);
-        let mut beta = Mat::<f64>::zeros(m2, loads.len());
+        let mut beta = Mat::<f64>::zeros(m2, cols);
         for (c, load) in loads.iter().enumerate() {
             for &(s, w) in load {
                 beta[(2 * self.slots.index[&s], c)] += w;
+            }
+        }
+        if let Some(f) = f {
+            for (r, &v) in f.iter().enumerate() {
+                beta[(r, loads.len())] = v;
             }
         }
         let x = self.newton_solve(&tangents, beta.as_ref());
         // G is exactly symmetric (`add_slots`): row `row` is read as column `row`, in
         // the same order, contiguous in memory. x is zero at the identity rows without a
         // load (x = β there): only its nonzero rows enter the sums, in the same order.
-        let support: Vec<Vec<usize>> = (0..loads.len())
+        let support: Vec<Vec<usize>> = (0..cols)
             .map(|c| (0..m2).filter(|&r| x[(r, c)] != 0.0).collect())
             .collect();
         let g = &self.slots.green;
@@ -1202,7 +1255,7 @@ impl ImplicitSolver {
             .iter()
             .map(|&(s, component)| 2 * self.slots.index[&s] + component.min(1))
             .collect();
-        let mut c_out = Mat::<f64>::zeros(probes.len(), loads.len());
+        let mut c_out = Mat::<f64>::zeros(probes.len(), cols);
         c_out
             .as_mut()
             .par_col_iter_mut()
@@ -1214,7 +1267,7 @@ impl ImplicitSolver {
                     out[p] = support[c].iter().map(|&r| g_row[r] * x_col[r]).sum();
                 }
             });
-        Ok(c_out)
+        (c_out, x)
     }
 }
 
