@@ -385,3 +385,34 @@ fn without_regime_holds_a_shorter_step_is_the_only_retry() {
     assert_eq!((c.lag_retries, c.drain_retries, c.relax_retries), (0, 0, 0));
     assert!(c.cuts > 0, "the case has steps that need a shorter Δt");
 }
+
+/// A monolithic attempt that runs out of iterations takes the best point it has seen
+/// within the mechanics' target and the step's balance allowance (`step_allowance`), as
+/// the nested iteration accepts a stall. Allowed 3 coupled iterations, too few for the
+/// usual test (the last correction within the pressure tolerance) on most steps, the smoke
+/// scenario (condensed tangent) runs from 0.02 to 0.1 s with every step's balance within
+/// its allowance (`step_leaves_its_balance`) and the run's within the contract's 1e-6, in
+/// 10 steps with 6 cuts (measured); without the rule it takes 97 steps with 43 cuts.
+#[test]
+fn a_monolithic_attempt_out_of_iterations_takes_its_best_point_within_the_allowance() {
+    const ITERATIONS: usize = 3;
+    let text = include_str!("../../../scenarios/smoke.toml")
+        .replace("[solver]\n", "[solver]\ncoupled_newton = \"monolithic\"\n");
+    let s = fracnet::scenario::Scenario::from_str(&text, "smoke.toml").unwrap();
+    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+    while r.sim.time < 0.02 {
+        r.step().unwrap();
+    }
+    let steps = r.counters.time_steps;
+    r.sim.settings.max_iterations = ITERATIONS;
+    while r.sim.time < 0.1 {
+        let before = (r.sim.unaccounted(), r.sim.stored());
+        let injected = r.sim.injected;
+        r.step()
+            .unwrap_or_else(|e| panic!("step at {} s: {e}", r.sim.time));
+        step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
+    }
+    assert!(r.sim.balance_error() <= 1e-6);
+    let taken = r.counters.time_steps - steps;
+    assert!((3..=30).contains(&taken), "{taken} steps");
+}

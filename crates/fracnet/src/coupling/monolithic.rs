@@ -61,6 +61,17 @@ struct Iterate {
     dp: Vec<f64>,
 }
 
+/// The best iterate an attempt has seen within the mechanics' target and the step's
+/// balance allowance (`step_allowance`): taken when the attempt runs out of iterations.
+struct Best {
+    merit: f64,
+    mechanics: Origin,
+    p: Vec<f64>,
+    leaked: Vec<f64>,
+    sink_leaked: Vec<f64>,
+    drawn: f64,
+}
+
 /// A correction's mechanics part: δu, or δψ with the displacement change in slot weights.
 enum Step {
     Mesh { du: Vec<f64> },
@@ -142,6 +153,7 @@ impl Simulation {
         let mut alpha = 1.0;
         let mut change = f64::INFINITY;
         let mut last: Option<FlowState> = None;
+        let mut best: Option<Best> = None;
         for it in 1..=max_iterations {
             let (mut force, mut target, mut fs) = self.evaluate(&mut mech, &frame, &p, &mut r_u)?;
             // A trial point (after the first) whose forces are further from balance
@@ -160,6 +172,28 @@ impl Simulation {
             if !merit.is_finite() {
                 break;
             }
+            if force <= target
+                && fs.rnorm <= frame.stall_limit
+                && best.as_ref().is_none_or(|b| merit < b.merit)
+            {
+                best = Some(Best {
+                    merit,
+                    mechanics: match &mech {
+                        Mechanics::Mesh => Origin::Mesh {
+                            u: self.state.u.clone(),
+                            du: Vec::new(),
+                        },
+                        Mechanics::Slots(slots) => Origin::Slots {
+                            it: slots.clone(),
+                            dpsi: Vec::new(),
+                        },
+                    },
+                    p: p.clone(),
+                    leaked: fs.leaked.clone(),
+                    sink_leaked: fs.sink_leaked.clone(),
+                    drawn: fs.drawn,
+                });
+            }
             if let Some(acc) = accepted.as_ref() {
                 if merit > (1.0 - 1e-4 * alpha) * acc.merit && alpha > MIN_STEP_FRACTION {
                     alpha *= 0.5;
@@ -169,9 +203,16 @@ impl Simulation {
                     continue;
                 }
             }
+            // The pressure change is the step this iterate took, α of the correction: a
+            // backtracked point within both tolerances is a solution whatever the full
+            // correction from its origin was (measured on full-size two-well design 1 at
+            // 31.17 s: points of merit 0.73 after α = 1/4–1/64 were rejected for the full
+            // correction's 3–12e-6 against the tolerance of 1e-6, at every Δt down to the
+            // smallest, and the run stopped).
+            let taken = alpha * change;
             let balanced = (fs.balance <= self.settings.balance_tolerance
-                && change <= self.settings.tolerance)
-                || (change <= 1e-9 && fs.balance <= ROUNDOFF_BALANCE);
+                && taken <= self.settings.tolerance)
+                || (taken <= 1e-9 && fs.balance <= ROUNDOFF_BALANCE);
             if force <= target && balanced {
                 if let Some(implicit) = self.solver.implicit_mut() {
                     implicit.materialise(&self.model, &mut self.state);
@@ -257,6 +298,37 @@ impl Simulation {
                 dp,
             });
             last = Some(fs);
+        }
+        // Out of iterations: the best point within the mechanics' target and the step's
+        // balance allowance, if any, is the step's solution. Near a solution where the
+        // widths carry the mechanics' round-off (at short steps, 1e-8 of the step's
+        // volume) the pressure corrections stall at 1e-6–1e-5 of the pressure, above the
+        // tolerance, and a shorter step only repeats that (measured on full-size two-well
+        // design 1 at 31.17 s: every attempt down to the smallest Δt ended with the balance
+        // at 1.0e-8–2e-6 of its volume and was cut, and the run stopped). The nested
+        // iteration accepts such a stall the same way (`STALL_BALANCE`).
+        if let Some(b) = best {
+            match b.mechanics {
+                Origin::Mesh { u, .. } => {
+                    self.displace_state(&u, &[], 0.0);
+                    self.state.u = u;
+                }
+                Origin::Slots { it, .. } => {
+                    let mut slots = Mechanics::Slots(it);
+                    self.evaluate(&mut slots, &frame, &b.p, &mut r_u)?;
+                }
+            }
+            if let Some(implicit) = self.solver.implicit_mut() {
+                implicit.materialise(&self.model, &mut self.state);
+            }
+            return Ok(super::Attempt {
+                p: b.p,
+                leaked: b.leaked,
+                sink_leaked: b.sink_leaked,
+                drawn: b.drawn,
+                iterations: max_iterations,
+                mechanics_iterations,
+            });
         }
         if let Some(implicit) = self.solver.implicit_mut() {
             implicit.materialise(&self.model, &mut self.state);
