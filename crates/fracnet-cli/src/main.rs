@@ -47,6 +47,11 @@ enum Command {
         /// default), sparse (with the bordered pressure correction) or auto.
         #[arg(long, value_name = "NAME", default_value = "condensed")]
         tangent: String,
+        /// How the coupled (KGD) cases solve a step: nested (the default: the pressure
+        /// Newton around mechanical equilibria) or monolithic (one Newton in the
+        /// displacements and pressures together; `[solver] coupled_newton`).
+        #[arg(long = "coupled-newton", value_name = "NAME", default_value = "nested")]
+        coupled_newton: String,
     },
     /// Run a scenario (the built-in default when none is given).
     ///
@@ -240,7 +245,8 @@ fn main() -> ExitCode {
             json,
             cases,
             tangent,
-        } => verify(json, cases, &tangent),
+            coupled_newton,
+        } => verify(json, cases, &tangent, &coupled_newton),
         Command::Run {
             scenario,
             out,
@@ -312,7 +318,8 @@ fn main() -> ExitCode {
     }
 }
 
-fn verify(json: Option<PathBuf>, cases: Vec<String>, tangent: &str) -> ExitCode {
+fn verify(json: Option<PathBuf>, cases: Vec<String>, tangent: &str, newton: &str) -> ExitCode {
+    use fracnet::coupling::CoupledNewton;
     use fracnet::mechanics::TangentStrategy;
     let tangent = match tangent {
         "condensed" => TangentStrategy::Condensed,
@@ -325,6 +332,17 @@ fn verify(json: Option<PathBuf>, cases: Vec<String>, tangent: &str) -> ExitCode 
             return ExitCode::from(2);
         }
     };
+    let newton = match newton {
+        "nested" => CoupledNewton::Nested,
+        "monolithic" => CoupledNewton::Monolithic,
+        other => {
+            eprintln!(
+                "fracnet verify: unknown --coupled-newton '{other}'; expected nested or monolithic"
+            );
+            return ExitCode::from(2);
+        }
+    };
+    let solver = fracnet::verify::CoupledSolver { tangent, newton };
     let names: Vec<String> = if cases.is_empty() {
         fracnet::verify::default_cases()
             .map(|s| s.to_string())
@@ -349,7 +367,7 @@ fn verify(json: Option<PathBuf>, cases: Vec<String>, tangent: &str) -> ExitCode 
     );
     for name in &names {
         let t = std::time::Instant::now();
-        match fracnet::verify::run_case_with(name, tangent) {
+        match fracnet::verify::run_case_with(name, solver) {
             Ok(checks) => {
                 for c in &checks {
                     println!("{c}");

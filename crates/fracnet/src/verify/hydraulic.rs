@@ -436,7 +436,7 @@ pub fn vertex_errors(
 /// `kgd_viscosity`: M-vertex length within 5 %, inlet opening 10 %, inlet net pressure
 /// 15 % over the last half of the run with ≥ 30 elements per wing at h = 0.25 m; the
 /// errors must fall from h = 0.5 m; volume balance ≤ 1e-6 at every step.
-pub fn kgd_viscosity(tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError> {
+pub fn kgd_viscosity(solver: super::CoupledSolver) -> Result<Vec<Check>, VerifyError> {
     let case_name = "kgd_viscosity";
     let mut out = Vec::new();
     let mut errs = Vec::new();
@@ -447,7 +447,8 @@ pub fn kgd_viscosity(tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError
             .iter()
             .map(|&h| {
                 let case = KgdCase {
-                    tangent,
+                    tangent: solver.tangent,
+                    coupled_newton: solver.newton,
                     ..kgd_viscosity_case(h)
                 };
                 scope.spawn(move || run_kgd(&case, |_| {}))
@@ -522,10 +523,11 @@ pub fn kgd_viscosity(tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError
 /// is 7–13 % ahead). The half-length compared with the K-vertex, within 5 %, is that of
 /// the equivalent elastic crack (`KgdSample::equivalent_half_length_m`; measured 2.3 %
 /// at worst, −1.8 % at 50 s).
-pub fn kgd_toughness(tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError> {
+pub fn kgd_toughness(solver: super::CoupledSolver) -> Result<Vec<Check>, VerifyError> {
     let case_name = "kgd_toughness";
     let case = KgdCase {
-        tangent,
+        tangent: solver.tangent,
+        coupled_newton: solver.newton,
         ..kgd_toughness_case(0.25, 3e6, 1.5e6)
     };
     let run = run_kgd(&case, |_| {})?;
@@ -600,10 +602,11 @@ pub fn leakoff_dominated_case() -> KgdCase {
 /// of the 7.5 m; measured −6.7 %); the fluid efficiency (stored / injected) at the end
 /// must be ≤ 0.15, or the case would not be in the leak-off-dominated regime the limit
 /// describes (measured 0.09); volume balance ≤ 1e-6 at every step (`mass_balance`).
-pub fn leakoff_dominated(tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError> {
+pub fn leakoff_dominated(solver: super::CoupledSolver) -> Result<Vec<Check>, VerifyError> {
     let case_name = "leakoff_dominated";
     let case = KgdCase {
-        tangent,
+        tangent: solver.tangent,
+        coupled_newton: solver.newton,
         ..leakoff_dominated_case()
     };
     let run = run_kgd(&case, |_| {})?;

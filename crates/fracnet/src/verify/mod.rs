@@ -146,14 +146,22 @@ pub fn default_cases() -> impl Iterator<Item = &'static str> {
     CASES.into_iter().filter(|&c| c != "mass_balance")
 }
 
-/// Runs the named case with every solver, the coupled cases with the condensed tangent.
+/// How the coupled (KGD) cases are solved (`fracnet verify --tangent --coupled-newton`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CoupledSolver {
+    pub tangent: TangentStrategy,
+    pub newton: crate::coupling::CoupledNewton,
+}
+
+/// Runs the named case with every solver, the coupled cases with the condensed tangent
+/// and the nested Newton.
 pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
-    run_case_with(name, TangentStrategy::Condensed)
+    run_case_with(name, CoupledSolver::default())
 }
 
 /// Runs the named case with every solver, the coupled (KGD) cases with `tangent`
-/// (`fracnet verify --tangent`).
-pub fn run_case_with(name: &str, tangent: TangentStrategy) -> Result<Vec<Check>, VerifyError> {
+/// and the coupled Newton of `tangent.newton`.
+pub fn run_case_with(name: &str, tangent: CoupledSolver) -> Result<Vec<Check>, VerifyError> {
     let solvers = [SolverKind::Implicit, SolverKind::DynamicRelaxation];
     let mut out = Vec::new();
     for kind in solvers {
