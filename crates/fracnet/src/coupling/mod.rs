@@ -2106,11 +2106,6 @@ fn relative_change(p: &[f64], q: &[f64]) -> f64 {
 ///
 /// Returns the correction and whether a node was a pocket (see the lag rows below);
 /// `drain` takes pockets toward the floor.
-///
-/// `c` may carry one column more than there are nodes: the width change of the element
-/// ends at fixed pressures (the monolithic Newton's mechanics correction J⁻¹ r_u, see
-/// `coupling/monolithic.rs`). Its column goes through the same rows as the compliance's,
-/// and the correction then solves J δp = −(R + (∂R/∂w) δw_u).
 fn newton_step(
     flow: &LubricationStep<'_>,
     p: &[f64],
@@ -2178,15 +2173,6 @@ fn newton_step(
     // dp_i = floor − p_i. A free node that the correction would take below the floor is
     // then held too and the correction solved again, so that the clamp p ≥ floor does not
     // cut the correction afterwards (a clamped correction is not a descent direction).
-    // The residual the correction answers: R, or R + (∂R/∂w) δw_u with the width change
-    // at fixed pressures in the extra column.
-    let shifted: Vec<f64>;
-    let r = if cols > n {
-        shifted = (0..n).map(|i| r[i] + jac[(i, n)]).collect();
-        &shifted[..]
-    } else {
-        r
-    };
     let mut held: Vec<bool> = (0..n)
         .map(|i| {
             let d = jac[(i, i)];

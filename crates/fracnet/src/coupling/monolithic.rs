@@ -405,16 +405,7 @@ impl Simulation {
         let correction =
             implicit.slot_correction(&self.model, &self.state, &loads, &probes.probes, slots)?;
         let c = self.width_compliance(&correction.compliance, &probes);
-        let dp = exact_step(
-            flow,
-            p,
-            &fs.w,
-            &c,
-            (&fs.leak_slope, &fs.node_slope),
-            &fs.r,
-            frame.floor,
-            &frame.is_source,
-        );
+        let dp = Self::pressure_correction(flow, p, fs, frame, &c);
         if dp.iter().any(|d| !d.is_finite()) {
             return Ok(SlotStep {
                 dpsi: Vec::new(),
@@ -464,16 +455,7 @@ impl Simulation {
             .collect();
         let c =
             faer::Mat::<f64>::from_fn(rows, n + 1, |i, j| if j < n { c[(i, j)] } else { shift[i] });
-        let dp = exact_step(
-            flow,
-            p,
-            &fs.w,
-            &c,
-            (&fs.leak_slope, &fs.node_slope),
-            &fs.r,
-            frame.floor,
-            &frame.is_source,
-        );
+        let dp = Self::pressure_correction(flow, p, fs, frame, &c);
         if dp.iter().any(|d| !d.is_finite()) {
             return Ok(super::Correction { du: Vec::new(), dp });
         }
@@ -490,6 +472,28 @@ impl Simulation {
         );
         let du = self.tangent_solve(&r)?;
         Ok(super::Correction { du, dp })
+    }
+
+    /// δp of the monolithic correction ([`exact_step`]) for the width compliance `c`, whose
+    /// last column is the width change under the force residual at fixed pressures.
+    fn pressure_correction(
+        flow: &crate::flow::lubrication::LubricationStep<'_>,
+        p: &[f64],
+        fs: &FlowState,
+        frame: &super::StepFrame,
+        c: &faer::Mat<f64>,
+    ) -> Vec<f64> {
+        let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
+        exact_step(
+            flow,
+            p,
+            &fs.w,
+            c,
+            slopes,
+            &fs.r,
+            frame.floor,
+            &frame.is_source,
+        )
     }
 
     /// J⁻¹ b with the mechanics' Newton tangent at the state.
