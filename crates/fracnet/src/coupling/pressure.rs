@@ -275,3 +275,293 @@ fn solve_held(jac: &faer::Mat<f64>, r: &[f64], p: &[f64], floor: f64, held: &[bo
     let x = crate::mechanics::implicit::dense_lu_solve(jac, rhs.as_ref());
     (0..n).map(|i| x[(i, 0)]).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flow::network::FlowElement;
+
+    /// The Newton correction never takes a non-source node below the pore-pressure floor
+    /// (the lag active set is made consistent before the correction is returned, so the
+    /// clamp p ≥ floor never cuts it). Checked on 200 seeded chains with coupled compliances, of which some must end with a
+    /// node held at the floor. With the active set taken from the diagonal prediction only
+    /// (`MAX_LAG_ROUNDS` = 0, the previous rule) this test fails.
+    #[test]
+    fn newton_corrections_respect_the_lag_floor_without_clamping() {
+        let mut seed = 12345u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let floor = 20e6;
+        let mut at_floor = 0;
+        for _ in 0..200 {
+            let n = 5;
+            let mut net = FlowNetwork::default();
+            for i in 0..n {
+                net.vertices.push(i as u32);
+                net.node_of_vertex.insert(i as u32, i as u32);
+            }
+            for i in 0..n - 1 {
+                net.elements.push(FlowElement {
+                    interface: i as u32,
+                    nodes: [i as u32, i as u32 + 1],
+                    length: 1.0,
+                });
+            }
+            let w: Vec<[f64; 2]> = (0..n - 1)
+                .map(|_| [1e-4 * (0.5 + next()), 1e-4 * (0.5 + next())])
+                .collect();
+            // Old widths larger at some nodes: they must lose fluid, their pressure drop.
+            let w_old: Vec<[f64; 2]> = w
+                .iter()
+                .map(|e| e.map(|x| x * (0.9 + 0.4 * next())))
+                .collect();
+            let p: Vec<f64> = (0..n).map(|_| floor + 2e6 * next()).collect();
+            // A compliance with neighbours coupled: each end responds to its own node and,
+            // more weakly, to the other end's.
+            let mut c = faer::Mat::<f64>::zeros(2 * (n - 1), n);
+            for (e, el) in net.elements.iter().enumerate() {
+                for j in 0..2 {
+                    let own = el.nodes[j] as usize;
+                    let other = el.nodes[1 - j] as usize;
+                    c[(2 * e + j, own)] = 1e-11 * (0.5 + next());
+                    c[(2 * e + j, other)] = 0.8e-11 * next();
+                }
+            }
+            let leaked = vec![0.0; n - 1];
+            let sources = [(0u32, 1e-4)];
+            let flow = LubricationStep {
+                network: &net,
+                viscosity: 0.01,
+                dt: 0.1,
+                width: &w,
+                width_old: &w_old,
+                leaked: &leaked,
+                node_leaked: &[],
+                sources: &sources,
+            };
+            let r = flow.residual(&p);
+            let is_source: Vec<bool> = (0..n).map(|i| i == 0).collect();
+            let dp = plain_step(&flow, &p, &w, &c, &r, floor, &is_source);
+            for i in 1..n {
+                assert!(
+                    p[i] + dp[i] >= floor - 1e-6,
+                    "node {i} taken to {:.6e} below the floor {floor:e}",
+                    p[i] + dp[i]
+                );
+            }
+            // Cases where the floor is active (a node held there).
+            if (1..n).any(|i| (p[i] + dp[i] - floor).abs() < 1e-6) {
+                at_floor += 1;
+            }
+        }
+        assert!(
+            at_floor > 0,
+            "no case reached the floor: the test checks nothing"
+        );
+    }
+
+    /// The Newton correction with no pocket drained, the leak-off slopes those of
+    /// `flow`'s leaked volumes (none of the tests leaks).
+    fn plain_step(
+        flow: &LubricationStep<'_>,
+        p: &[f64],
+        w: &[[f64; 2]],
+        c: &faer::Mat<f64>,
+        r: &[f64],
+        floor: f64,
+        is_source: &[bool],
+    ) -> Vec<f64> {
+        newton_step(
+            flow,
+            p,
+            w,
+            c,
+            (flow.leaked, &[]),
+            r,
+            floor,
+            is_source,
+            false,
+        )
+        .0
+    }
+
+    /// Three nodes in a row joined by two elements 0.78 m long.
+    fn chain_of_three() -> FlowNetwork {
+        let mut net = FlowNetwork::default();
+        for i in 0..3u32 {
+            net.vertices.push(i);
+            net.node_of_vertex.insert(i, i);
+        }
+        for i in 0..2u32 {
+            net.elements.push(FlowElement {
+                interface: i,
+                nodes: [i, i + 1],
+                length: 0.78,
+            });
+        }
+        net
+    }
+
+    /// A step of Δt `dt` of a 0.003 Pa·s fluid with no leak-off to the pore space.
+    fn shut_in_step<'a>(
+        net: &'a FlowNetwork,
+        w: &'a [[f64; 2]],
+        w_old: &'a [[f64; 2]],
+        leaked: &'a [f64],
+        sources: &'a [(u32, f64)],
+        dt: f64,
+    ) -> LubricationStep<'a> {
+        LubricationStep {
+            network: net,
+            viscosity: 0.003,
+            dt,
+            width: w,
+            width_old: w_old,
+            leaked,
+            node_leaked: &[],
+            sources,
+        }
+    }
+
+    /// A shut tip element beside a pressurised one: opening it raises its conductance so
+    /// much that the tip node's residual falls as its pressure rises (negative diagonal of
+    /// the full Jacobian). The correction must still raise the tip node off the floor to
+    /// absorb the surplus it receives; with the full row it went down, was held at the
+    /// floor and the iteration stalled (the Table 3 case at 0.85 m, seed 42, at 18.51 s).
+    #[test]
+    fn a_surplus_at_a_shut_tip_raises_its_pressure() {
+        let floor = 28e6;
+        let net = chain_of_three();
+        let w = vec![[5e-4, 1e-4], [1e-4, 1.67e-5]];
+        let w_old = vec![[5e-4, 1e-4], [1.63e-5, 1.637e-5]];
+        let p = vec![45e6, 44.7e6, floor];
+        // Each end opens with its own node's pressure.
+        let mut c = faer::Mat::<f64>::zeros(4, 3);
+        for (e, el) in net.elements.iter().enumerate() {
+            for j in 0..2 {
+                c[(2 * e + j, el.nodes[j] as usize)] = 4e-12;
+            }
+        }
+        let leaked = vec![0.0; 2];
+        let sources = [(0u32, 1e-3)];
+        let flow = shut_in_step(&net, &w, &w_old, &leaked, &sources, 0.1625);
+        let r = flow.residual(&p);
+        assert!(r[2] < 0.0, "the tip must receive a surplus: r = {:e}", r[2]);
+        let is_source = [true, false, false];
+        let dp = plain_step(&flow, &p, &w, &c, &r, floor, &is_source);
+        assert!(dp[2] > 0.0, "tip correction {:e} Pa", dp[2]);
+    }
+
+    /// A pocket, as at (24.20, 103.88) m of full-size two-well design 6 at 6.43 s (the
+    /// figures below are that node's): node 1 sits at a kink between a sliding contact
+    /// end (element 0's end at it, shut at the flow floor) and an open end (element 1's)
+    /// that its own pressure closes, c = −4.4e-12 m/Pa; the open end widened since the
+    /// last step, so the node is short of fluid (R > 0), and at Δt = 1.3e-6 s the flow
+    /// through the shut ends cannot make it up. Newton raises the node (its diagonal is
+    /// negative) toward the pressure where the contact end opens; with `drain` the
+    /// correction takes it down to the floor instead, where pore fluid fills the lag.
+    #[test]
+    fn a_pocket_short_of_fluid_is_taken_to_the_floor_only_when_drained() {
+        let floor = 25e6;
+        let net = chain_of_three();
+        let w = vec![[1.2814e-4, 1.6910e-5], [8.0676e-5, 1.6532e-5]];
+        let mut w_old = vec![[1.2831e-4, 1.6936e-5], [8.0589e-5, 1.6532e-5]];
+        let p = vec![36.98e6, 35.82e6, 32.60e6];
+        let mut c = faer::Mat::<f64>::zeros(4, 3);
+        for (row, col, v) in [
+            (0, 0, 6.2e-11),
+            (0, 1, 1.5e-11),
+            (1, 0, 8.7e-13),
+            (1, 1, 1.1e-12),
+            (2, 1, -4.4e-12),
+            (2, 2, 4.7e-13),
+            (3, 2, 2.2e-14),
+        ] {
+            c[(row, col)] = v;
+        }
+        let leaked = vec![0.0; 2];
+        let is_source = [false; 3];
+        // Node 1's residual and the correction without and with `drain`.
+        let corrections = |w_old: &[[f64; 2]]| {
+            let flow = shut_in_step(&net, &w, w_old, &leaked, &[], 1.256e-6);
+            let r = flow.residual(&p);
+            let step = |drain| {
+                newton_step(
+                    &flow,
+                    &p,
+                    &w,
+                    &c,
+                    (&leaked, &[]),
+                    &r,
+                    floor,
+                    &is_source,
+                    drain,
+                )
+            };
+            (r[1], step(false), step(true))
+        };
+        let (r, newton, drained) = corrections(&w_old);
+        assert!(r > 0.0, "node 1 must be short of fluid: r = {r:e}");
+        assert!(newton.1 && drained.1, "node 1 is a pocket");
+        assert!(
+            newton.0[1] > 0.0,
+            "Newton's correction {:e} Pa",
+            newton.0[1]
+        );
+        assert_eq!(p[1] + drained.0[1], floor, "drained: {:e} Pa", drained.0[1]);
+        // With fluid to spare at node 1 it is no pocket: the same correction either way.
+        w_old[1][0] = 8.07e-5;
+        let (r, newton, drained) = corrections(&w_old);
+        assert!(r < 0.0, "node 1 must have fluid to spare: r = {r:e}");
+        assert!(!newton.1 && !drained.1);
+        assert_eq!(newton.0, drained.0);
+    }
+
+    /// A junction node held at the lag floor with fluid to spare (R < 0), fed by a
+    /// neighbour 2.6 MPa above it, where raising its own pressure closes its shut
+    /// elements more than it drives fluid out: the compliance makes its row's diagonal
+    /// negative. With the full row the free correction goes below the floor, the node is
+    /// held and dp = 0, so the surplus is never absorbed (measured: section 4.4's 0.85
+    /// simultaneous case, node 135 at 27.94 s, every step stalled). The correction must
+    /// raise the node to pass the surplus on.
+    #[test]
+    fn a_surplus_at_a_lag_node_whose_diagonal_is_negative_raises_its_pressure() {
+        let floor = 28e6;
+        let net = chain_of_three();
+        let w = vec![[3e-4, 3e-5], [2e-5, 2e-5]];
+        let w_old = w.clone();
+        let p = vec![floor + 2.6e6, floor, floor];
+        // The far ends open with their own node's pressure; both ends at the junction
+        // (node 1) close with it.
+        let mut c = faer::Mat::<f64>::zeros(4, 3);
+        c[(0, 0)] = 4e-12;
+        c[(1, 1)] = -1e-12;
+        c[(2, 1)] = -1e-12;
+        c[(3, 2)] = 4e-12;
+        let leaked = vec![0.0; 2];
+        let sources = [(0u32, 1e-3)];
+        let flow = shut_in_step(&net, &w, &w_old, &leaked, &sources, 1e-3);
+        let r = flow.residual(&p);
+        assert!(
+            r[1] < 0.0,
+            "the junction must receive a surplus: r = {:e}",
+            r[1]
+        );
+        // The conduction out of node 1 is far below its negative storage term
+        // 0.5 h (c_11 + c_21) = -7.8e-13 m/Pa: the full row's diagonal is negative.
+        let conduction: f64 = w
+            .iter()
+            .map(|e| flow.dt * crate::flow::lubrication::element_cube(e[0], e[1]).0)
+            .sum::<f64>()
+            / (12.0 * flow.viscosity * 0.78);
+        assert!(conduction < 0.1 * 7.8e-13, "conduction {conduction:e}");
+        let is_source = [true, false, false];
+        let dp = plain_step(&flow, &p, &w, &c, &r, floor, &is_source);
+        assert!(dp[1] > 0.0, "junction correction {:e} Pa", dp[1]);
+        assert!(p[2] + dp[2] >= floor, "node 2 below the floor: {:e}", dp[2]);
+    }
+}
