@@ -1,5 +1,5 @@
 //! The coupled step as one Newton iteration in the displacements and the fracture
-//! pressures together (the sparse tangent only).
+//! pressures together.
 //!
 //! The nested iteration ([`Simulation::iterate`]) solves the mechanics to equilibrium at
 //! every pressure iterate, a Newton of its own with a factorisation whenever a spring's
@@ -12,7 +12,11 @@
 //!   ⎣ R    B ⎦ ⎣δp⎦ = ⎣ −R   ⎦
 //! ```
 //!
-//! one sparse LU per iteration (plus the lag floor's active-set rounds), with the contact
+//! one sparse LU per iteration on the sparse tangent (plus the lag floor's active-set
+//! rounds), or on the condensed one the same system by the Schur complement of the
+//! displacements, the mechanics kept in the slots' space (`implicit::SlotIterate`: one
+//! dense solve of the slots' block per iteration, no back-substitution over the mesh until
+//! the step ends); with the contact
 //! and friction laws evaluated at every iterate: no regime is held, and a failed attempt
 //! has one remedy, a shorter Δt. The iteration is globalised by a backtracking line
 //! search on the merit ‖(r_u / t_u, R / t_R)‖₂, each residual scaled by the value it must
@@ -113,9 +117,10 @@ impl Simulation {
     /// It starts from the mechanical equilibrium at the step's first pressures (a full
     /// mechanics solve: the interfaces that broke since the last step release their
     /// forces there) and ends when the forces balance to the mechanics' target, the node
-    /// balances to `balance_tolerance` of the step's volume and the last pressure
-    /// correction is below `tolerance` (or, at round-off, below 1e-9 with the balance
-    /// within `ROUNDOFF_BALANCE`).
+    /// balances to `balance_tolerance` of the step's volume and the pressure change of
+    /// the step taken to the iterate is below `tolerance` (or, at round-off, below 1e-9
+    /// with the balance within `ROUNDOFF_BALANCE`); out of iterations, at the best point
+    /// within the mechanics' target and the step's balance allowance, if any.
     pub(super) fn iterate_monolithic(&mut self, dt: f64) -> Result<super::Attempt, CouplingError> {
         let frame = self.step_frame(dt, true);
         let floor = frame.floor;
