@@ -47,6 +47,12 @@ fn runs_keeping_each_steps_balance(
     until: f64,
 ) -> fracnet::driver::Counters {
     let mut r = fracnet::driver::ScenarioRun::new(s).unwrap();
+    continues_keeping_each_steps_balance(&mut r, until);
+    r.counters
+}
+
+/// [`runs_keeping_each_steps_balance`] from where the run `r` stands.
+fn continues_keeping_each_steps_balance(r: &mut fracnet::driver::ScenarioRun, until: f64) {
     while r.sim.time < until {
         let before = (r.sim.unaccounted(), r.sim.stored());
         let injected = r.sim.injected;
@@ -55,7 +61,6 @@ fn runs_keeping_each_steps_balance(
         step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
     }
     assert!(r.sim.balance_error() <= 1e-6);
-    r.counters
 }
 
 #[test]
@@ -405,14 +410,7 @@ fn a_monolithic_attempt_out_of_iterations_takes_its_best_point_within_the_allowa
     }
     let steps = r.counters.time_steps;
     r.sim.settings.max_iterations = ITERATIONS;
-    while r.sim.time < 0.1 {
-        let before = (r.sim.unaccounted(), r.sim.stored());
-        let injected = r.sim.injected;
-        r.step()
-            .unwrap_or_else(|e| panic!("step at {} s: {e}", r.sim.time));
-        step_leaves_its_balance(&r.sim, before, r.sim.injected - injected);
-    }
-    assert!(r.sim.balance_error() <= 1e-6);
+    continues_keeping_each_steps_balance(&mut r, 0.1);
     let taken = r.counters.time_steps - steps;
     assert!((3..=30).contains(&taken), "{taken} steps");
 }
