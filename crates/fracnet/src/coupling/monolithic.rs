@@ -315,8 +315,10 @@ impl Simulation {
         if let Some(b) = best {
             match b.mechanics {
                 Origin::Mesh { u, .. } => {
-                    self.displace_state(&u, &[], 0.0);
                     self.state.u = u;
+                    if let Some(implicit) = self.solver.implicit_mut() {
+                        implicit.discard_pending();
+                    }
                 }
                 Origin::Slots { it, .. } => {
                     let mut slots = Mechanics::Slots(it);
