@@ -414,3 +414,57 @@ fn a_monolithic_attempt_out_of_iterations_takes_its_best_point_within_the_allowa
     let taken = r.counters.time_steps - steps;
     assert!((3..=30).contains(&taken), "{taken} steps");
 }
+
+/// The monolithic Newton's line search is non-monotone (`MERIT_WINDOW`): a trial point is
+/// judged against the largest merit of the last few accepted iterates, so that a full
+/// step across a kink of the residual (faces coming into contact, a node reaching the
+/// lag floor) is taken. With a monotone search (`merit_window = 1`) the shipped
+/// `texas_two_step.toml` on the monolithic Newton creeps at Δt ≈ 1e-4 s from the start
+/// of its second stage at 40 s and stops at 40.0017 s, every Δt down to the smallest
+/// out of iterations (measured). Run that far with the monotone search and on with the
+/// default window, the same state passes that step and runs to 40.5 s with every step's
+/// balance kept.
+#[test]
+fn a_non_monotone_line_search_carries_the_monolithic_newton_across_kinks() {
+    let text = include_str!("../../../scenarios/texas_two_step.toml")
+        .replace("[solver]\n", "[solver]\ncoupled_newton = \"monolithic\"\n");
+    let s = fracnet::scenario::Scenario::from_str(&text, "texas_two_step.toml").unwrap();
+    assert_eq!(
+        s.coupled_newton,
+        fracnet::coupling::CoupledNewton::Monolithic
+    );
+    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+    let window = r.sim.settings.merit_window;
+    assert!(window > 1, "the default search is non-monotone");
+    r.sim.settings.merit_window = 1;
+    continues_keeping_each_steps_balance(&mut r, 40.0017);
+    assert!(
+        (r.sim.time - 40.001734).abs() < 1e-5,
+        "the monotone run reaches the step it stopped at: t = {} s",
+        r.sim.time
+    );
+    r.sim.settings.merit_window = window;
+    continues_keeping_each_steps_balance(&mut r, 40.5);
+}
+
+/// A monolithic step whose opening mechanics solve (at the step's first pressures, where
+/// the interfaces broken at the end of the last step release) does not converge starts
+/// from the state as it stands: the monolithic Newton balances the forces with the
+/// pressures. The smoke scenario with its mechanics' Newton allowed 4 iterations from
+/// 0.02 s runs to its end (0.5 s) with every step's balance kept and interfaces breaking
+/// on the way. When such attempts failed instead, the run stopped at 0.352 s, the opening
+/// solve of that step at 5.9e-2 of its load after the 4 iterations whatever the Δt
+/// (measured; likewise with 1, 2, 3 or 6 iterations).
+#[test]
+fn a_monolithic_step_starts_from_forces_out_of_balance() {
+    let text = include_str!("../../../scenarios/smoke.toml")
+        .replace("[solver]\n", "[solver]\ncoupled_newton = \"monolithic\"\n");
+    let s = fracnet::scenario::Scenario::from_str(&text, "smoke.toml").unwrap();
+    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+    continues_keeping_each_steps_balance(&mut r, 0.02);
+    r.sim.model.settings.implicit_max_iterations = 4;
+    let broken = |r: &fracnet::driver::ScenarioRun| r.sim.state.failures.iter().flatten().count();
+    let before = broken(&r);
+    continues_keeping_each_steps_balance(&mut r, 0.5);
+    assert!(broken(&r) > before, "interfaces break on the way");
+}

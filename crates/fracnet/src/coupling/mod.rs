@@ -104,6 +104,10 @@ pub struct CouplingSettings {
     /// the holds of `Retry`. Off: every iterate takes each spring's own law, and a failed
     /// attempt is cut (the last resorts at the smallest Δt remain).
     pub regime_holds: bool,
+    /// The monolithic Newton's line search judges a trial point against the largest merit
+    /// of the last `merit_window` iterates it accepted (1: a monotone search; see
+    /// `coupling/monolithic.rs`, `MERIT_WINDOW`).
+    pub merit_window: usize,
 }
 
 impl Default for CouplingSettings {
@@ -119,6 +123,7 @@ impl Default for CouplingSettings {
             max_dt: 1.0,
             coupled_newton: CoupledNewton::Nested,
             regime_holds: true,
+            merit_window: monolithic::MERIT_WINDOW,
         }
     }
 }

@@ -16,12 +16,12 @@
 //! rounds), or on the condensed one the same system by the Schur complement of the
 //! displacements, the mechanics kept in the slots' space (`implicit::SlotIterate`: one
 //! dense solve of the slots' block per iteration, no back-substitution over the mesh until
-//! the step ends); with the contact
-//! and friction laws evaluated at every iterate: no regime is held, and a failed attempt
-//! has one remedy, a shorter Δt. The iteration is globalised by a backtracking line
-//! search on the merit ‖(r_u / t_u, R / t_R)‖₂, each residual scaled by the value it must
-//! reach (t_u the mechanics' target force, t_R the balance tolerance times the step's
-//! volume scale), so that the merit is below one only near a solution of both.
+//! the step ends); with the contact and friction laws evaluated at every iterate: no
+//! regime is held, and a failed attempt has one remedy, a shorter Δt. The iteration is
+//! globalised by a non-monotone backtracking line search (`MERIT_WINDOW`) on the merit
+//! ‖(r_u / t_u, R / t_R)‖₂, each residual scaled by the value it must reach (t_u the
+//! mechanics' target force, t_R the balance tolerance times the step's volume scale), so
+//! that the merit is below one only near a solution of both.
 //!
 //! A trial point whose forces are further from their target than its flow is from its
 //! own (relative to each tolerance) is first re-equilibrated at its pressures by the
@@ -38,7 +38,7 @@ use super::{
     ROUNDOFF_BALANCE,
 };
 use crate::mechanics::implicit::{slip_reversal_fraction, SlotIterate};
-use crate::mechanics::{residual, SolveStart};
+use crate::mechanics::{residual, MechError, SolveStart};
 use std::time::Instant;
 
 /// Where a monolithic iterate's mechanics lives: the mesh's displacements (the state's
@@ -111,6 +111,19 @@ struct SlotStep {
 /// Smallest fraction of a correction the line search tries before taking it anyway.
 const MIN_STEP_FRACTION: f64 = 1.0 / 64.0;
 
+/// Iterates whose largest merit a trial point is judged against: the line search is
+/// non-monotone (Grippo, Lampariello & Lucidi, SIAM J. Numer. Anal. 23, 1986), the usual
+/// globalisation of a semismooth Newton, whose full steps cross kinks of the residual
+/// (faces that come into contact, a node reaching the lag floor) where the merit rises
+/// for an iteration or two before it falls. With a monotone search (a window of 1) such a
+/// full step is rejected and the backtracked points, short of the kink, are judged with
+/// the linearisation of the far side's regime each time: the corrections halve toward the
+/// kink and the attempt runs out of iterations at every Δt (measured: the shipped
+/// `laminated_staging.toml` with `coupled_newton = "monolithic"` stopped at 32.51 s, a
+/// node at (19.88, 58.03) m whose faces close as its pressure falls; with a window of 3,
+/// 5 or 10 it completes its 96 s, docs/convergence.md).
+pub(super) const MERIT_WINDOW: usize = 5;
+
 impl Simulation {
     /// The coupled iteration of [`Simulation::attempt`] as one Newton in (u, p).
     ///
@@ -135,12 +148,21 @@ impl Simulation {
         self.corner_seen = false;
         let loads = self.loads(&p);
         let clock = Instant::now();
-        let first = self.solver.solve(&self.model, &mut self.state, &loads);
-        let mut mechanics_iterations = first?.iterations;
+        // A start the mechanics' own Newton does not bring to equilibrium is taken as it
+        // stands, in the mesh's displacements: this iteration balances the forces with
+        // the pressures. (Measured: the shipped `laminated_staging.toml` at 92.18 s, after
+        // a break, where that solve stopped at 2e-4 of the load after 100 iterations
+        // whatever the Δt, and the run stopped.)
+        let (mut mechanics_iterations, settled) =
+            match self.solver.solve(&self.model, &mut self.state, &loads) {
+                Ok(report) => (report.iterations, true),
+                Err(MechError::NotConverged { iterations, .. }) => (iterations, false),
+                Err(e) => return Err(e.into()),
+            };
         // On the condensed path the iteration runs in the slots' space, from the
         // equilibrium's slot form (`solve_near` at the same loads).
         let mut mech = Mechanics::Mesh;
-        if !self.sparse_in_use() {
+        if settled && !self.sparse_in_use() {
             let near = self
                 .solver
                 .solve_near(&self.model, &mut self.state, &loads)?;
@@ -159,6 +181,8 @@ impl Simulation {
         let mut change = f64::INFINITY;
         let mut last: Option<FlowState> = None;
         let mut best: Option<Best> = None;
+        // The merits of the last accepted iterates (the line search's reference).
+        let mut merits = std::collections::VecDeque::with_capacity(self.settings.merit_window);
         for it in 1..=max_iterations {
             let (mut force, mut target, mut fs) = self.evaluate(&mut mech, &frame, &p, &mut r_u)?;
             // A trial point (after the first) whose forces are further from balance
@@ -200,7 +224,8 @@ impl Simulation {
                 });
             }
             if let Some(acc) = accepted.as_ref() {
-                if merit > (1.0 - 1e-4 * alpha) * acc.merit && alpha > MIN_STEP_FRACTION {
+                let reference = merits.iter().copied().fold(acc.merit, f64::max);
+                if merit > (1.0 - 1e-4 * alpha) * reference && alpha > MIN_STEP_FRACTION {
                     alpha *= 0.5;
                     self.place(&mut mech, &acc.origin, alpha);
                     p = along(&acc.p, &acc.dp, alpha, floor);
@@ -296,6 +321,10 @@ impl Simulation {
             self.place(&mut mech, &origin, alpha);
             let p0 = std::mem::take(&mut p);
             p = along(&p0, &dp, alpha, floor);
+            if merits.len() >= self.settings.merit_window.max(1) {
+                merits.pop_front();
+            }
+            merits.push_back(merit);
             accepted = Some(Iterate {
                 origin,
                 p: p0,

@@ -122,9 +122,31 @@ pub(super) fn exact_step(
     floor: f64,
     is_source: &[bool],
 ) -> Vec<f64> {
-    let n = flow.network.node_count();
+    let net = flow.network;
+    let n = net.node_count();
     let (mut jac, opening) = flow_jacobian(flow, p, w, c, leak_slope);
-    for i in 0..n {
+    // A lag node with fluid to spare (at the floor, R < 0) whose whole row has a
+    // non-positive diagonal: raising its pressure draws in more than it stores (it opens
+    // a shut element toward a much higher pressure, or closes its own ends). The whole
+    // row sends it below the floor, where it is held with dp = 0 and the surplus is never
+    // passed on; the attempt then runs out of iterations with corrections of 1e-14 of the
+    // pressure (measured: the shipped `texas_two_step.toml` on the monolithic Newton at
+    // 4.25 s, a node at (45.01, 45.54) m with a surplus of 3.5e-5 m² beside nodes
+    // 18.9 MPa above it, diagonal −1.3e-12 m²/Pa). Its row keeps conduction at frozen
+    // conductances and leak-off, whose diagonal is positive, so that the correction
+    // raises it, as the nested iteration's rows do ([`newton_step`]). Only the direction
+    // changes: the iterate is judged on the whole residual.
+    let lag_rows: Vec<usize> = (0..n)
+        .filter(|&i| {
+            !is_source[i] && p[i] <= floor && r[i] < 0.0 && jac[(i, i)] + opening[(i, i)] <= 0.0
+        })
+        .collect();
+    for (i, row) in lag_rows.iter().zip(storage_rows(net, c, &lag_rows)) {
+        for (col, v) in row.into_iter().enumerate() {
+            jac[(*i, col)] -= v;
+        }
+    }
+    for i in (0..n).filter(|i| !lag_rows.contains(i)) {
         for col in 0..c.ncols() {
             jac[(i, col)] += opening[(i, col)];
         }
@@ -562,6 +584,11 @@ mod tests {
         let is_source = [true, false, false];
         let dp = plain_step(&flow, &p, &w, &c, &r, floor, &is_source);
         assert!(dp[1] > 0.0, "junction correction {:e} Pa", dp[1]);
+        assert!(p[2] + dp[2] >= floor, "node 2 below the floor: {:e}", dp[2]);
+        // The monolithic Newton's correction (`exact_step`, the conductances' change
+        // with the openings in every row) likewise.
+        let dp = exact_step(&flow, &p, &w, &c, (flow.leaked, &[]), &r, floor, &is_source);
+        assert!(dp[1] > 0.0, "monolithic junction correction {:e} Pa", dp[1]);
         assert!(p[2] + dp[2] >= floor, "node 2 below the floor: {:e}", dp[2]);
     }
 }
