@@ -63,11 +63,7 @@ pub(super) fn newton_step(
                 || (drain && pocket(i))
         })
         .collect();
-    for (i, row) in lag_rows.iter().zip(storage_rows(net, c, &lag_rows)) {
-        for (col, v) in row.into_iter().enumerate() {
-            jac[(*i, col)] -= v;
-        }
-    }
+    drop_storage(&mut jac, net, c, &lag_rows);
     // Full Newton, except in rows where opening a shut element toward a much higher
     // pressure draws in more than the node stores: there R_i falls as p_i rises (the
     // diagonal is negative) and the full row sends p_i down to the floor, where the
@@ -141,11 +137,7 @@ pub(super) fn exact_step(
             !is_source[i] && p[i] <= floor && r[i] < 0.0 && jac[(i, i)] + opening[(i, i)] <= 0.0
         })
         .collect();
-    for (i, row) in lag_rows.iter().zip(storage_rows(net, c, &lag_rows)) {
-        for (col, v) in row.into_iter().enumerate() {
-            jac[(*i, col)] -= v;
-        }
-    }
+    drop_storage(&mut jac, net, c, &lag_rows);
     for i in (0..n).filter(|i| !lag_rows.contains(i)) {
         for col in 0..c.ncols() {
             jac[(i, col)] += opening[(i, col)];
@@ -223,6 +215,15 @@ fn flow_jacobian(
         jac[(i, i)] += d;
     }
     (jac, opening)
+}
+
+/// Takes the storage terms ([`storage_rows`]) out of the Newton rows `rows` of `jac`.
+fn drop_storage(jac: &mut faer::Mat<f64>, net: &FlowNetwork, c: &faer::Mat<f64>, rows: &[usize]) {
+    for (i, row) in rows.iter().zip(storage_rows(net, c, rows)) {
+        for (col, v) in row.into_iter().enumerate() {
+            jac[(*i, col)] -= v;
+        }
+    }
 }
 
 /// The storage terms 0.5 h_e C(s, ·) of the Newton rows `rows` (the Jacobian's
