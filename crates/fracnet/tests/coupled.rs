@@ -419,32 +419,44 @@ fn a_monolithic_attempt_out_of_iterations_takes_its_best_point_within_the_allowa
 /// judged against the largest merit of the last few accepted iterates, so that a full
 /// step across a kink of the residual (faces coming into contact, a node reaching the
 /// lag floor) is taken. With a monotone search (`merit_window = 1`) the shipped
-/// `texas_two_step.toml` on the monolithic Newton creeps at Δt ≈ 1e-4 s from the start
-/// of its second stage at 40 s and stops at 40.0017 s, every Δt down to the smallest
-/// out of iterations (measured). Run that far with the monotone search and on with the
-/// default window, the same state passes that step and runs to 40.5 s with every step's
-/// balance kept.
+/// `two_wells.toml` on the monolithic Newton stops at 12.3268 s, every Δt down to the
+/// smallest out of iterations (measured; `texas_two_step.toml` stopped so at 40.0017 s
+/// before the lag rule held off the floor, and now completes). With the default window
+/// the same run passes that step and goes on to 13 s with every step's balance kept.
 #[test]
 fn a_non_monotone_line_search_carries_the_monolithic_newton_across_kinks() {
-    let text = include_str!("../../../scenarios/texas_two_step.toml")
+    const STOP: f64 = 12.326809;
+    let text = include_str!("../../../scenarios/two_wells.toml")
         .replace("[solver]\n", "[solver]\ncoupled_newton = \"monolithic\"\n");
-    let s = fracnet::scenario::Scenario::from_str(&text, "texas_two_step.toml").unwrap();
+    let s = fracnet::scenario::Scenario::from_str(&text, "two_wells.toml").unwrap();
     assert_eq!(
         s.coupled_newton,
         fracnet::coupling::CoupledNewton::Monolithic
     );
-    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
-    let window = r.sim.settings.merit_window;
-    assert!(window > 1, "the default search is non-monotone");
-    r.sim.settings.merit_window = 1;
-    continues_keeping_each_steps_balance(&mut r, 40.0017);
+    let (monotone, mut r) = std::thread::scope(|scope| {
+        let monotone = scope.spawn(|| {
+            let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+            r.sim.settings.merit_window = 1;
+            while r.sim.time < STOP + 1.0 {
+                if r.step().is_err() {
+                    break;
+                }
+            }
+            r.sim.time
+        });
+        let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+        assert!(
+            r.sim.settings.merit_window > 1,
+            "the default search is non-monotone"
+        );
+        continues_keeping_each_steps_balance(&mut r, STOP - 0.5);
+        (monotone.join().unwrap(), r)
+    });
     assert!(
-        (r.sim.time - 40.001734).abs() < 1e-5,
-        "the monotone run reaches the step it stopped at: t = {} s",
-        r.sim.time
+        (monotone - STOP).abs() < 1e-5,
+        "the monotone search stops at the step it stopped at: t = {monotone} s"
     );
-    r.sim.settings.merit_window = window;
-    continues_keeping_each_steps_balance(&mut r, 40.5);
+    continues_keeping_each_steps_balance(&mut r, STOP + 0.7);
 }
 
 /// A monolithic step whose opening mechanics solve (at the step's first pressures, where

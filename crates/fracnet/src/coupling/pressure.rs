@@ -121,21 +121,22 @@ pub(super) fn exact_step(
     let net = flow.network;
     let n = net.node_count();
     let (mut jac, opening) = flow_jacobian(flow, p, w, c, leak_slope);
-    // A lag node with fluid to spare (at the floor, R < 0) whose whole row has a
-    // non-positive diagonal: raising its pressure draws in more than it stores (it opens
-    // a shut element toward a much higher pressure, or closes its own ends). The whole
-    // row sends it below the floor, where it is held with dp = 0 and the surplus is never
-    // passed on; the attempt then runs out of iterations with corrections of 1e-14 of the
-    // pressure (measured: the shipped `texas_two_step.toml` on the monolithic Newton at
-    // 4.25 s, a node at (45.01, 45.54) m with a surplus of 3.5e-5 m² beside nodes
-    // 18.9 MPa above it, diagonal −1.3e-12 m²/Pa). Its row keeps conduction at frozen
-    // conductances and leak-off, whose diagonal is positive, so that the correction
-    // raises it, as the nested iteration's rows do ([`newton_step`]). Only the direction
+    // A node with fluid to spare (R < 0) whose whole row has a non-positive diagonal:
+    // raising its pressure draws in more than it stores (it opens a shut element toward a
+    // much higher pressure, or closes its own ends). The whole row lowers it, and at the
+    // floor it is held there with dp = 0 and the surplus is never passed on; the attempt
+    // then runs out of iterations with corrections of 1e-14 of the pressure (measured:
+    // the shipped `texas_two_step.toml` on the monolithic Newton at 4.25 s, a node at
+    // (45.01, 45.54) m with a surplus of 3.5e-5 m² beside nodes 18.9 MPa above it,
+    // diagonal −1.3e-12 m²/Pa). Its row keeps conduction at frozen conductances and
+    // leak-off, whose diagonal is positive, so that the correction raises it, as the
+    // nested iteration's rows do ([`newton_step`]). The rule holds off the floor too:
+    // applied at the floor only, a node raised off it took the whole row again and went
+    // back, and the iteration cycled between the two points (full-size two-well design 1
+    // at 31.62 s, node (63.75, 306.56) m, which stopped the run). Only the direction
     // changes: the iterate is judged on the whole residual.
     let lag_rows: Vec<usize> = (0..n)
-        .filter(|&i| {
-            !is_source[i] && p[i] <= floor && r[i] < 0.0 && jac[(i, i)] + opening[(i, i)] <= 0.0
-        })
+        .filter(|&i| !is_source[i] && r[i] < 0.0 && jac[(i, i)] + opening[(i, i)] <= 0.0)
         .collect();
     drop_storage(&mut jac, net, c, &lag_rows);
     for i in (0..n).filter(|i| !lag_rows.contains(i)) {
@@ -591,5 +592,14 @@ mod tests {
         let dp = exact_step(&flow, &p, &w, &c, (flow.leaked, &[]), &r, floor, &is_source);
         assert!(dp[1] > 0.0, "monolithic junction correction {:e} Pa", dp[1]);
         assert!(p[2] + dp[2] >= floor, "node 2 below the floor: {:e}", dp[2]);
+        // Raised 0.3 MPa off the floor with fluid still to spare, the junction is raised
+        // again: with the whole row only at the floor it went back to it, and the
+        // monolithic iteration cycled between the two points (measured: full-size
+        // two-well design 1 at 31.62 s, node (63.75, 306.56) m).
+        let p = vec![floor + 2.6e6, floor + 0.3e6, floor];
+        let r = flow.residual(&p);
+        assert!(r[1] < 0.0, "the junction keeps a surplus: r = {:e}", r[1]);
+        let dp = exact_step(&flow, &p, &w, &c, (flow.leaked, &[]), &r, floor, &is_source);
+        assert!(dp[1] > 0.0, "raised junction correction {:e} Pa", dp[1]);
     }
 }

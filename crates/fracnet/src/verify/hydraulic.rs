@@ -194,7 +194,7 @@ pub fn kgd_simulation(case: &KgdCase) -> Result<Simulation, VerifyError> {
     };
     let settings = CouplingSettings {
         max_breaks_per_step: 2,
-        max_dt: case.end_time / 50.0,
+        max_dt: case.end_time / MIN_STEPS as f64,
         min_dt: case.end_time * 1e-7,
         coupled_newton: case.coupled_newton,
         ..CouplingSettings::default()
@@ -270,6 +270,17 @@ pub fn kgd_sample(sim: &Simulation, confining: f64) -> KgdSample {
         leaked_m2: sim.leaked,
     }
 }
+
+/// The fewest steps a coupled case's run takes (its `max_dt` is the end time over this):
+/// enough that the time discretisation's error lies below the mesh's, so that the
+/// cases measure the h-convergence they claim. The front advances once per step, after
+/// its equilibrium, so a long step errs to first order in Δt. Measured on `kgd_viscosity`
+/// at h = 0.25 m, monolithic Newton: the half-length error is 9.3 % at end / 50 (Δt grew
+/// to its 1 s ceiling and the h-refinement ratio was 1.16), 5.9 % at end / 100 and 2.8 %
+/// at end / 200; the nested Newton, whose rejected attempts hold its Δt shorter, 2.4 % at
+/// end / 50 and 2.6 % at end / 200. The other coupled cases' errors move by at most 0.4
+/// percentage points between end / 50 and end / 200.
+pub const MIN_STEPS: usize = 200;
 
 /// The part of the traction-free crack, from its centre, whose opening the equivalent
 /// elastic crack is fitted to: away from the process zones (where the opening departs
