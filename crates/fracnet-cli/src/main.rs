@@ -47,10 +47,14 @@ enum Command {
         /// default), sparse (with the bordered pressure correction) or auto.
         #[arg(long, value_name = "NAME", default_value = "condensed")]
         tangent: String,
-        /// How the coupled (KGD) cases solve a step: nested (the default: the pressure
-        /// Newton around mechanical equilibria) or monolithic (one Newton in the
-        /// displacements and pressures together; `[solver] coupled_newton`).
-        #[arg(long = "coupled-newton", value_name = "NAME", default_value = "nested")]
+        /// How the coupled (KGD) cases solve a step: monolithic (the default: one Newton
+        /// in the displacements and pressures together; `[solver] coupled_newton`) or
+        /// nested (the pressure Newton around mechanical equilibria).
+        #[arg(
+            long = "coupled-newton",
+            value_name = "NAME",
+            default_value = "monolithic"
+        )]
         coupled_newton: String,
     },
     /// Run a scenario (the built-in default when none is given).

@@ -204,7 +204,11 @@ fn closing_fractures_keep_each_steps_balance() {
 
 /// Runs case `name` of section 6.4's Table 15 study (`laminated_staging.toml`, full
 /// size) to `until`, keeping each step's balance.
-fn runs_table_15_case(name: &str, until: f64) -> fracnet::driver::Counters {
+fn runs_table_15_case(
+    name: &str,
+    until: f64,
+    newton: fracnet::coupling::CoupledNewton,
+) -> fracnet::driver::Counters {
     use fracnet::study::Study;
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../scenarios/studies/laminated_staging.toml");
@@ -214,7 +218,9 @@ fn runs_table_15_case(name: &str, until: f64) -> fracnet::driver::Counters {
         .iter()
         .find(|c| c.name == name)
         .unwrap_or_else(|| panic!("the study has no case {name}"));
-    runs_keeping_each_steps_balance(&case.scenario, until)
+    let mut scenario = case.scenario.clone();
+    scenario.coupled_newton = newton;
+    runs_keeping_each_steps_balance(&scenario, until)
 }
 
 /// Section 6.4's "sequential, 6 clusters" at full size (1.5 m) to 64.3 s, a little past
@@ -228,7 +234,7 @@ fn runs_table_15_case(name: &str, until: f64) -> fracnet::driver::Counters {
 /// 32.63 s, see docs/results.md, "Treatment designs".)
 #[test]
 fn six_clusters_sequential_passes_its_third_stage_start() {
-    runs_table_15_case("sequential, 6 clusters", 64.3);
+    runs_table_15_case("sequential, 6 clusters", 64.3, Default::default());
 }
 
 /// Section 6.4's "Texas two-step, 9 clusters" at full size to 43.3 s, a little past the
@@ -241,10 +247,15 @@ fn six_clusters_sequential_passes_its_third_stage_start() {
 /// conserve volume. Since the relinearising retry (`RELINEARISE_FLIPS`) the case takes
 /// other steps and completes its 96 s, so the hold this test is named for may no longer
 /// be met on the way; the retry is taken before 43.3 s, and the steps it gives must keep
-/// their balance like any other.
+/// their balance like any other. The holds and the retry are the nested Newton's
+/// (`coupled_newton = "nested"`).
 #[test]
 fn a_spring_let_go_of_an_open_hold_keeps_sticking() {
-    let counters = runs_table_15_case("Texas two-step, 9 clusters", 43.3);
+    let counters = runs_table_15_case(
+        "Texas two-step, 9 clusters",
+        43.3,
+        fracnet::coupling::CoupledNewton::Nested,
+    );
     assert!(
         counters.relinearise_retries > 0,
         "no relinearising retry before 43.3 s: the test no longer covers it"
@@ -372,14 +383,16 @@ fn the_monolithic_newton_needs_no_retry_but_a_shorter_step() {
     }
 }
 
-/// With `[solver] regime_holds = false` the nested Newton holds no spring's regime: the
-/// smoke scenario runs to its end with every step's balance kept and a shorter Δt as its
-/// only retry (with the holds it repeats attempts holding springs open at 0.085 s and
-/// relinearising at 0.16 s).
+/// With `[solver] regime_holds = false` the nested Newton (`coupled_newton = "nested"`)
+/// holds no spring's regime: the smoke scenario runs to its end with every step's balance
+/// kept and a shorter Δt as its only retry (with the holds it repeats attempts holding
+/// springs open at 0.085 s and relinearising at 0.16 s).
 #[test]
 fn without_regime_holds_a_shorter_step_is_the_only_retry() {
-    let text = include_str!("../../../scenarios/smoke.toml")
-        .replace("[solver]\n", "[solver]\nregime_holds = false\n");
+    let text = include_str!("../../../scenarios/smoke.toml").replace(
+        "[solver]\n",
+        "[solver]\ncoupled_newton = \"nested\"\nregime_holds = false\n",
+    );
     let s = fracnet::scenario::Scenario::from_str(&text, "smoke.toml").unwrap();
     assert!(!s.regime_holds);
     let c = runs_keeping_each_steps_balance(&s, 0.5);

@@ -69,9 +69,13 @@ fn small_angles_open_natural_fractures_large_angles_cross_them() {
 /// (`ImplicitSolver::set_relaxation`) the run stopped there. (Over the study's 60 s the
 /// steps fall otherwise and the stall comes at 24.775 s.) With it the run completes,
 /// with the volume balanced as in every other step. About 14 s of wall time on 2 cores.
+/// The relaxed retry is the nested Newton's (`coupled_newton = "nested"`); on the
+/// monolithic Newton the case completes with no retry but Δt cuts.
 #[test]
 fn the_viscous_three_cluster_case_passes_its_stalled_mechanics_step() {
-    let text = include_str!("../../../scenarios/nf_multicluster.toml")
+    assert!(!include_str!("../../../scenarios/nf_multicluster.toml").contains("[solver]"));
+    let text = (include_str!("../../../scenarios/nf_multicluster.toml").to_owned()
+        + "\n[solver]\ncoupled_newton = \"nested\"\n")
         .replace("viscosity = \"0.009 Pa s\"", "viscosity = \"0.9 Pa s\"")
         .replace("duration = \"60 s\"", "duration = \"40 s\"");
     assert_eq!(

@@ -5,8 +5,13 @@
 use fracnet::verify::{run_case, Check};
 
 fn check_case(name: &str) {
-    let checks: Vec<Check> =
-        run_case(name).unwrap_or_else(|e| panic!("case {name} could not run: {e}"));
+    check_checks(
+        name,
+        run_case(name).unwrap_or_else(|e| panic!("case {name} could not run: {e}")),
+    );
+}
+
+fn check_checks(name: &str, checks: Vec<Check>) {
     assert!(!checks.is_empty(), "case {name} produced no checks");
     for c in &checks {
         println!("{c}");
@@ -114,14 +119,26 @@ fn cohesive_zones_agree_between_solvers() {
     assert!(diff <= 1e-4 * umax, "solvers differ: {:.3e}", diff / umax);
 }
 
-/// The M-vertex case (implicit mechanics, Newton coupling, h = 0.5 and 0.25 m): every
-/// check gated — half-length (5 %), inlet opening (10 %), inlet net pressure (15 %) over
-/// the last half at h = 0.25 m, volume balance (1e-6) at both sizes, the errors falling
-/// with h (measured with the drained lag and the 1e-8 step balance: 3.9 %, 2.2 %, 2.5 %;
-/// ratio 0.25; about 5–6 minutes on 2 cores).
+/// The M-vertex case (implicit mechanics, the monolithic Newton, h = 0.5 and 0.25 m):
+/// every check gated — half-length (5 %), inlet opening (10 %), inlet net pressure (15 %)
+/// over the last half at h = 0.25 m, volume balance (1e-6) at both sizes, the errors
+/// falling with h (measured with at least 200 steps: 2.8 %, 1.9 %, 2.3 %; ratio 0.18).
 #[test]
 fn kgd_viscosity() {
     check_case("kgd_viscosity");
+}
+
+/// The M-vertex case on the nested Newton (`coupled_newton = "nested"`), which stays a
+/// setting: the same checks (measured: 2.6 %, 2.4 %, 2.9 %; ratio 0.19).
+#[test]
+fn kgd_viscosity_on_the_nested_newton() {
+    let solver = fracnet::verify::CoupledSolver {
+        newton: fracnet::coupling::CoupledNewton::Nested,
+        ..Default::default()
+    };
+    let checks = fracnet::verify::run_case_with("kgd_viscosity", solver)
+        .unwrap_or_else(|e| panic!("nested kgd_viscosity could not run: {e}"));
+    check_checks("kgd_viscosity (nested)", checks);
 }
 
 #[test]

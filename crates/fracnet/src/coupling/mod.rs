@@ -70,11 +70,12 @@ pub enum CoupledNewton {
     /// The pressure Newton around mechanical equilibria (each iterate's mechanics solved
     /// by a Newton of its own, the pressure correction as one bordered system), with the
     /// regime holds and retries of [`Simulation::advance`].
-    #[default]
     Nested,
     /// One Newton in the displacements and pressures together, the contact and friction
     /// laws evaluated at every iterate, the mechanics re-equilibrated only at trial
-    /// points where its imbalance dominates, a shorter Δt the only retry (`monolithic`).
+    /// points where its imbalance dominates, a shorter Δt the only retry (`monolithic`;
+    /// the default).
+    #[default]
     Monolithic,
 }
 
@@ -121,7 +122,7 @@ impl Default for CouplingSettings {
             max_breaks_per_step: 4,
             min_dt: 1e-4,
             max_dt: 1.0,
-            coupled_newton: CoupledNewton::Nested,
+            coupled_newton: CoupledNewton::Monolithic,
             regime_holds: true,
             merit_window: monolithic::MERIT_WINDOW,
         }

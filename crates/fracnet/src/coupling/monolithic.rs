@@ -657,7 +657,8 @@ mod tests {
     /// the Schur complement of the displacements) and in the slots' space (`slot_step`),
     /// is the bordered sparse system's (`bordered_step` with the forces as its top
     /// right-hand side) at the same out-of-balance iterate: the M-vertex case at 1 m
-    /// elements grown for 12 steps, its state restored into a simulation on the sparse
+    /// elements grown for 12 steps on the nested Newton (whose accepted steps end at
+    /// mechanical equilibria, which the iterate is built from), its state restored into a simulation on the sparse
     /// tangent, and in each every node's pressure raised by 2 % at the displacements of the
     /// equilibrium, which puts both the forces and the node balances out of balance. All
     /// three solve one linear system (two dense Schur complements and one sparse LU), so
@@ -667,7 +668,10 @@ mod tests {
     /// the corrections take to the pore-pressure floor (the lag active set).
     #[test]
     fn the_condensed_monolithic_correction_equals_the_bordered_one() {
-        let case = kgd_viscosity_case(1.0);
+        let case = crate::verify::hydraulic::KgdCase {
+            coupled_newton: crate::coupling::CoupledNewton::Nested,
+            ..kgd_viscosity_case(1.0)
+        };
         let mut sim = kgd_simulation(&case).unwrap();
         let mut dt = 0.05;
         for _ in 0..12 {

@@ -432,8 +432,7 @@ pub struct Scenario {
     pub schedule: Vec<Step>,
     pub solver: SolverKind,
     pub mechanics: MechanicsSettings,
-    /// How Newton solves a step with the sparse tangent (`[solver] coupled_newton`,
-    /// default nested).
+    /// How Newton solves a step (`[solver] coupled_newton`, default monolithic).
     pub coupled_newton: crate::coupling::CoupledNewton,
     /// Whether the nested Newton holds the regimes of cycling springs
     /// (`[solver] regime_holds`, default true).

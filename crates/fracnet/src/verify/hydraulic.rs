@@ -49,7 +49,7 @@ pub struct KgdCase {
     /// How the implicit solver forms its tangent (and the coupled Newton its pressure
     /// correction): condensed by default.
     pub tangent: TangentStrategy,
-    /// How Newton solves a step with the sparse tangent: nested by default.
+    /// How Newton solves a step: monolithic by default.
     pub coupled_newton: crate::coupling::CoupledNewton,
 }
 
@@ -384,7 +384,7 @@ pub fn kgd_viscosity_case(h: f64) -> KgdCase {
         domain: 160.0,
         seed: 11,
         tangent: TangentStrategy::Condensed,
-        coupled_newton: crate::coupling::CoupledNewton::Nested,
+        coupled_newton: crate::coupling::CoupledNewton::Monolithic,
     }
 }
 

@@ -8,9 +8,9 @@
 //! | `tensile_strength` | specimen pulled until its first interface fails | 5 % (a random mesh has interfaces within a few degrees of normal to the load; the interface traction follows the element stresses to the springs' compliance, ~0.5 %) |
 //! | `shear_slip` | weak plane under normal stress, shear raised until it slips | 5 % (the same reasons) |
 //! | `force_fd` | forces vs finite-difference derivative of the stored energy; K vs force increments | 1e-6 relative (central differences of a piecewise-quadratic energy are exact up to round-off) |
-//! | `kgd_viscosity` | fluid-driven plane-strain fracture on a prescribed straight path vs the M-vertex, h = 0.5 and 0.25 m (implicit mechanics, Newton coupling) | the issue's: half-length 5 %, inlet opening 10 %, inlet net pressure 15 % over the last half with ≥ 30 elements per wing; volume balance 1e-6 (`mass_balance`); errors must fall with h |
+//! | `kgd_viscosity` | fluid-driven plane-strain fracture on a prescribed straight path vs the M-vertex, h = 0.5 and 0.25 m (implicit mechanics, the monolithic Newton, at least 200 steps) | the issue's: half-length 5 %, inlet opening 10 %, inlet net pressure 15 % over the last half with ≥ 30 elements per wing; volume balance 1e-6 (`mass_balance`); errors must fall with h |
 //! | `leakoff_dominated` | the KGD path with Carter leak-off C_L = 3e-4 m/s^0.5 and μ = 0.01 Pa·s, h = 0.5 m, 200 s | the 10 % on the large-time half-length vs Q0 √t / (π C') (the front moves by whole 0.5 m elements: 6.7 % of the 7.5 m; measured −6.7 %); fluid efficiency ≤ 0.15 so that the limit applies (measured 0.09) |
-//! | `mass_balance` | every coupled case's volume balance at every step (its checks come with `kgd_viscosity` and `leakoff_dominated`; `--case mass_balance` runs those and keeps only them) | 1e-6 (the issue's; measured ≤ 5e-9 with the per-step balance tolerance of 1e-8) |
+//! | `mass_balance` | every coupled case's volume balance at every step (its checks come with `kgd_viscosity` and `leakoff_dominated`; `--case mass_balance` runs those and keeps only them) | 1e-6 (the issue's; measured ≤ 5e-9 on the nested Newton and ≤ 3.2e-8 on the monolithic one, whose attempts out of iterations may end within the step's allowance of 1e-6 of its volume) |
 //! | `layered_equilibrium` | a section with a pay half as stiff as its barriers and its own horizontal stress, no load | 1e-12 on the initial residual / load and on the displacement of a solve (round-off: the layered stress is in equilibrium by construction) |
 //! | `gravity` | the layered section under its own weight (σyy rising by ρ g, σxx by 0.7 ρ g, soft pay), after the initial solve | 1e-10 on the balance of the applied loads (round-off); 1 % of ρ g h on every element's stress against the far field at its centroid (constant-stress elements in a linear field: 0.15 % measured); 1e-6 m on the displacement |
 //! | `containment` | fracture started in an 8 m pay between barriers 4 MPa more compressed (`scenarios/containment.toml`), thin fluid pumped slowly, vs the zero-toughness equilibrium height (Simonson et al.) | 10 % of the contrast on the net pressure over heights 1.25–2.5 H (apparent toughness ≈ 4 %, one element of height 1–2 %); the final height above 2.5 H; net pressure at most 1.05 × the contrast; volume balance 1e-6 |
@@ -154,7 +154,7 @@ pub struct CoupledSolver {
 }
 
 /// Runs the named case with every solver, the coupled cases with the condensed tangent
-/// and the nested Newton.
+/// and the monolithic Newton (the defaults).
 pub fn run_case(name: &str) -> Result<Vec<Check>, VerifyError> {
     run_case_with(name, CoupledSolver::default())
 }
