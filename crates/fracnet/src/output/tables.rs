@@ -1,5 +1,5 @@
 //! The CSV tables of a run: timeseries.csv (a row per time step) and profile.csv (pressure
-//! and opening along each cluster's main fracture), columns as SCENARIO.md lists them.
+//! and opening along each cluster's main fracture), columns as docs/outputs.md lists them.
 
 use crate::driver::Record;
 

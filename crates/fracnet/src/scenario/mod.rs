@@ -1,4 +1,4 @@
-//! Scenario files (TOML, the contract of SCENARIO.md): parsing, units, validation and
+//! Scenario files (TOML, the contract of docs/scenario-reference.md): parsing, units, validation and
 //! resolution to SI.
 //!
 //! A file is refused before any work starts when it misses a required key, has an unknown
@@ -694,9 +694,9 @@ pub(crate) fn toml_error(e: toml::de::Error, text: &str, file: &str) -> Scenario
         "(syntax)".into()
     };
     let hint = if message.contains("unknown field") {
-        " (check the spelling against SCENARIO.md)"
+        " (check the spelling against docs/scenario-reference.md)"
     } else if message.contains("missing field") {
-        " (add it: see SCENARIO.md for its meaning and unit)"
+        " (add it: see docs/scenario-reference.md for its meaning and unit)"
     } else {
         ""
     };
