@@ -658,9 +658,10 @@ mod tests {
     /// is the bordered sparse system's (`bordered_step` with the forces as its top
     /// right-hand side) at the same out-of-balance iterate: the M-vertex case at 1 m
     /// elements grown for 12 steps on the nested Newton (whose accepted steps end at
-    /// mechanical equilibria, which the iterate is built from), its state restored into a simulation on the sparse
-    /// tangent, and in each every node's pressure raised by 2 % at the displacements of the
-    /// equilibrium, which puts both the forces and the node balances out of balance. All
+    /// mechanical equilibria, which the iterate is built from), its state restored into a
+    /// simulation on the sparse tangent, and in each every node's pressure raised by 2 %
+    /// at the displacements of the equilibrium, which puts both the forces and the node
+    /// balances out of balance. All
     /// three solve one linear system (two dense Schur complements and one sparse LU), so
     /// they agree to the round-off of those solves: δp, and the fracture widths after the
     /// full correction, within 1e-6 of their largest entries (measured: δp 6e-14 and
