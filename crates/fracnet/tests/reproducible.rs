@@ -174,3 +174,42 @@ fn the_sparse_tangent_solution_is_bit_identical_on_one_and_two_threads() {
         a.len()
     );
 }
+
+/// The condensed path's compliance of the cut springs' openings to a unit pressure on each
+/// cut interface (a pressure correction's columns: here about 150, so that the product
+/// G X runs in several blocks): the same bit for bit on one thread and on two.
+#[test]
+fn the_condensed_compliance_is_bit_identical_on_one_and_two_threads() {
+    use fracnet::mechanics::TangentStrategy;
+    let case = fracnet::scaling::case(2_000, 300, TangentStrategy::Condensed).unwrap();
+    let columns: Vec<Vec<(usize, f64)>> = case
+        .cut
+        .iter()
+        .map(|&k| vec![(2 * k, 0.5), (2 * k + 1, 0.5)])
+        .collect();
+    let probes: Vec<(usize, usize)> = case
+        .cut
+        .iter()
+        .flat_map(|&k| [(2 * k, 0), (2 * k + 1, 0)])
+        .collect();
+    assert!(columns.len() > 128, "{} columns", columns.len());
+    let run = |threads: usize| {
+        on_threads(threads, || {
+            let mut state = case.state.clone();
+            let mut solver = Solver::new(SolverKind::Implicit);
+            solver.solve(&case.model, &mut state, &case.loads).unwrap();
+            let implicit = solver.implicit_mut().unwrap();
+            let c = implicit
+                .elongation_compliance(&case.model, &state, &columns, &probes)
+                .unwrap();
+            (0..c.ncols())
+                .flat_map(|j| (0..c.nrows()).map(move |i| (i, j)))
+                .map(|(i, j)| c[(i, j)])
+                .collect::<Vec<f64>>()
+        })
+    };
+    let one = run(1);
+    let two = run(2);
+    assert!(one.iter().any(|&v| v != 0.0));
+    assert_eq!(differing_bits(&one, &two), 0, "of {} entries", one.len());
+}

@@ -1244,32 +1244,69 @@ impl ImplicitSolver {
             }
         }
         let x = self.newton_solve(&tangents, beta.as_ref());
-        // G is exactly symmetric (`add_slots`): row `row` is read as column `row`, in
-        // the same order, contiguous in memory. x is zero at the identity rows without a
-        // load (x = β there): only its nonzero rows enter the sums, in the same order.
-        let support: Vec<Vec<usize>> = (0..cols)
-            .map(|c| (0..m2).filter(|&r| x[(r, c)] != 0.0).collect())
+        // C = G X at the probes' rows, as one dense product over the rows where some column
+        // of x is nonzero (x = β = 0 at the identity rows without a load, so the others
+        // add nothing): G restricted to (probes, support) is gathered once, read down G's
+        // columns (G is exactly symmetric, `add_slots`), and multiplied by faer's GEMM.
+        // Done entry by entry, as gathered dot products, this product was about 70 % of
+        // full-size two-well design 1's run past 70 s (`perf`; about 1 000 probes, 500
+        // columns and 2 000 support rows). The columns are split into fixed blocks of
+        // `PRODUCT_BLOCK`, each a sequential product, so that every entry's sum is the
+        // same on any number of threads.
+        let support: Vec<usize> = (0..m2)
+            .filter(|&r| (0..cols).any(|c| x[(r, c)] != 0.0))
             .collect();
         let g = &self.slots.green;
         let rows: Vec<usize> = probes
             .iter()
             .map(|&(s, component)| 2 * self.slots.index[&s] + component.min(1))
             .collect();
-        let mut c_out = Mat::<f64>::zeros(probes.len(), cols);
-        c_out
+        let mut g_block = Mat::<f64>::zeros(rows.len(), support.len());
+        g_block
             .as_mut()
             .par_col_iter_mut()
             .enumerate()
-            .for_each(|(c, mut out)| {
-                let x_col = x.col(c);
+            .for_each(|(k, mut out)| {
+                let column = g.col(support[k]);
                 for (p, &row) in rows.iter().enumerate() {
-                    let g_row = g.col(row);
-                    out[p] = support[c].iter().map(|&r| g_row[r] * x_col[r]).sum();
+                    out[p] = column[row];
                 }
             });
+        let x_block = Mat::<f64>::from_fn(support.len(), cols, |k, c| x[(support[k], c)]);
+        let mut c_out = Mat::<f64>::zeros(probes.len(), cols);
+        let blocks: Vec<(usize, usize)> = (0..cols)
+            .step_by(PRODUCT_BLOCK)
+            .map(|start| (start, PRODUCT_BLOCK.min(cols - start)))
+            .collect();
+        let products: Vec<Mat<f64>> = blocks
+            .par_iter()
+            .map(|&(start, width)| {
+                let mut out = Mat::<f64>::zeros(rows.len(), width);
+                faer::linalg::matmul::matmul(
+                    out.as_mut(),
+                    faer::Accum::Replace,
+                    g_block.as_ref(),
+                    x_block.as_ref().subcols(start, width),
+                    1.0,
+                    faer::Par::Seq,
+                );
+                out
+            })
+            .collect();
+        for (&(start, width), block) in blocks.iter().zip(&products) {
+            c_out
+                .as_mut()
+                .subcols_mut(start, width)
+                .copy_from(block.as_ref());
+        }
         (c_out, x)
     }
 }
+
+/// Columns of one sequential block of the condensed compliance's product G X
+/// (`condensed_compliance`): a fixed split, so that the product is the same to the bit on
+/// any number of threads.
+const PRODUCT_BLOCK: usize = 64;
 
 /// The error of a solve whose residual `r` went non-finite after `iterations`.
 pub(crate) fn non_finite(r: &[f64], iterations: usize) -> MechError {
