@@ -531,7 +531,7 @@ pub fn execute(
                     }
                 }
                 let line = format!(
-                    "t {:8.3} s  pumped {:8.3} m³  p_w {:7.3} MPa  net {:6.3} MPa  half-length {:6.2} m  step {} (Δt {:.2e} s, {} iterations)",
+                    "t {:8.3} s  pumped {:8.3} m³  p_w {:7.3} MPa  net {:6.3} MPa  half-length {:6.2} m  step {} (Δt {:.2e} s, {} iterations)  wall {}",
                     rec.time_s,
                     rec.injected_m3,
                     rec.wellbore_pressure_pa * 1e-6,
@@ -539,7 +539,8 @@ pub fn execute(
                     rec.half_length_m,
                     r.counters.time_steps,
                     rec.dt_s,
-                    rec.coupling_iterations
+                    rec.coupling_iterations,
+                    clock_time(wall_now())
                 );
                 match &bar {
                     Some(b) => {
@@ -878,5 +879,23 @@ impl Outputs {
                 .expect("json")
                 .as_bytes(),
         )
+    }
+}
+
+/// Seconds as h:mm:ss (wall time in the progress lines).
+fn clock_time(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+#[cfg(test)]
+mod clock_tests {
+    use super::clock_time;
+
+    #[test]
+    fn wall_time_reads_as_hours_minutes_seconds() {
+        assert_eq!(clock_time(0.4), "0:00:00");
+        assert_eq!(clock_time(59.6), "0:01:00");
+        assert_eq!(clock_time(3725.0), "1:02:05");
     }
 }
