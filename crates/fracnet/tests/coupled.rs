@@ -353,12 +353,12 @@ fn failed_attempts_are_told_as_they_happen() {
 /// scenario with every step's balance kept (`step_leaves_its_balance`) and a shorter Δt
 /// as its only retry: no regime hold, no relinearising attempt, no last resort (the
 /// nested path holds springs open at 0.085 s of the same run). On the sparse tangent to
-/// 0.2 s (its breakdown and first growth: 11 steps, 8 broken interfaces), on the condensed
-/// one to its end (0.5 s: 17 steps). The run's balance ends within the contract's 1e-6
-/// (measured: 1.4e-11 and 1.7e-12 over the whole run).
+/// 0.2 s (its breakdown and first growth: 12 steps, measured 2026-12-25), on the
+/// condensed one to its end (0.5 s: 14 steps). The run's balance ends within the
+/// contract's 1e-6.
 #[test]
 fn the_monolithic_newton_needs_no_retry_but_a_shorter_step() {
-    for (tangent, until, steps) in [("sparse", 0.2, 10), ("condensed", 0.5, 15)] {
+    for (tangent, until, steps) in [("sparse", 0.2, 10), ("condensed", 0.5, 12)] {
         let text = include_str!("../../../scenarios/smoke.toml").replace(
             "[solver]\n",
             &format!("[solver]\ntangent = \"{tangent}\"\ncoupled_newton = \"monolithic\"\n"),
@@ -428,17 +428,17 @@ fn a_monolithic_attempt_out_of_iterations_takes_its_best_point_within_the_allowa
     assert!((3..=30).contains(&taken), "{taken} steps");
 }
 
-/// The monolithic Newton's line search is non-monotone (`MERIT_WINDOW`): a trial point is
-/// judged against the largest merit of the last few accepted iterates, so that a full
-/// step across a kink of the residual (faces coming into contact, a node reaching the
-/// lag floor) is taken. With a monotone search (`merit_window = 1`) the shipped
-/// `two_wells.toml` on the monolithic Newton stops at 12.3268 s, every Δt down to the
-/// smallest out of iterations (measured; `texas_two_step.toml` stopped so at 40.0017 s
-/// before the lag rule held off the floor, and now completes). With the default window
-/// the same run passes that step and goes on to 13 s with every step's balance kept.
+/// The monolithic Newton's line search judges every trial point whose forces are off
+/// their target at mechanical equilibrium (re-equilibrated at its pressures). When only
+/// points whose forces were further from their target than their flow from its own were,
+/// the shipped `two_wells.toml` with a monotone search (`merit_window = 1`) stopped at
+/// 12.3268 s, every Δt down to the smallest out of iterations (measured): the merit
+/// jumped along the search line. Now even the monotone search passes that step and goes
+/// on past 13.5 s with every step's balance kept (46 steps, measured). The non-monotone
+/// window itself is needed on full-size two-well design 1 at 31.30 s, which a monotone
+/// search does not pass (docs/convergence.md): too long a run for this suite.
 #[test]
-fn a_non_monotone_line_search_carries_the_monolithic_newton_across_kinks() {
-    const STOP: f64 = 12.326809;
+fn a_search_judged_at_equilibrium_carries_the_monolithic_newton_across_kinks() {
     let text = include_str!("../../../scenarios/two_wells.toml")
         .replace("[solver]\n", "[solver]\ncoupled_newton = \"monolithic\"\n");
     let s = fracnet::scenario::Scenario::from_str(&text, "two_wells.toml").unwrap();
@@ -446,30 +446,44 @@ fn a_non_monotone_line_search_carries_the_monolithic_newton_across_kinks() {
         s.coupled_newton,
         fracnet::coupling::CoupledNewton::Monolithic
     );
-    let (monotone, mut r) = std::thread::scope(|scope| {
-        let monotone = scope.spawn(|| {
-            let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
-            r.sim.settings.merit_window = 1;
-            while r.sim.time < STOP + 1.0 {
-                if r.step().is_err() {
-                    break;
-                }
-            }
-            r.sim.time
-        });
-        let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
-        assert!(
-            r.sim.settings.merit_window > 1,
-            "the default search is non-monotone"
-        );
-        continues_keeping_each_steps_balance(&mut r, STOP - 0.5);
-        (monotone.join().unwrap(), r)
-    });
+    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
     assert!(
-        (monotone - STOP).abs() < 1e-5,
-        "the monotone search stops at the step it stopped at: t = {monotone} s"
+        r.sim.settings.merit_window > 1,
+        "the default is non-monotone"
     );
-    continues_keeping_each_steps_balance(&mut r, STOP + 0.7);
+    r.sim.settings.merit_window = 1;
+    continues_keeping_each_steps_balance(&mut r, 13.5);
+    let steps = r.counters.time_steps;
+    assert!(steps < 100, "{steps} steps to 13.5 s");
+}
+
+/// Multicluster's 0.3 Pa s case (section 4.3: the built-in Table 3 case at 100 times its
+/// viscosity) on the monolithic Newton, two kinks of its search. At 5.80 s a node at
+/// (44.75, 36.39) m went from the lag floor to 34.4 MPa and back on alternate iterations,
+/// each full step accepted against the non-monotone window, at every Δt, and the run
+/// stopped there: the watchdog returns to the best iterate and backtracks from it. Past
+/// that, at 28.49 s, trial points were re-equilibrated only where their forces were
+/// further from their target than their flow: the merit jumped along the search line, no
+/// fraction of a correction descended, and the run crept on at steps of a few µs, each
+/// out of iterations, until the balance guard stopped it at 28.51 s after 3 605 steps.
+/// With both it reaches 29 s in 61 steps (measured), every step's balance kept.
+#[test]
+fn the_viscous_multicluster_case_passes_its_kinks_on_the_monolithic_newton() {
+    let text = include_str!("../../../scenarios/default.toml")
+        .replace("viscosity = \"3 cP\"", "viscosity = \"0.3 Pa s\"");
+    assert!(
+        text.contains("viscosity = \"0.3 Pa s\""),
+        "the viscosity is set"
+    );
+    let s = fracnet::scenario::Scenario::from_str(&text, "default.toml").unwrap();
+    assert_eq!(
+        s.coupled_newton,
+        fracnet::coupling::CoupledNewton::Monolithic
+    );
+    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+    continues_keeping_each_steps_balance(&mut r, 29.0);
+    let steps = r.counters.time_steps;
+    assert!(steps < 200, "{steps} steps to 29 s: the run crept on");
 }
 
 /// A monolithic step whose opening mechanics solve (at the step's first pressures, where

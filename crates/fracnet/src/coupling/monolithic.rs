@@ -18,20 +18,26 @@
 //! dense solve of the slots' block per iteration, no back-substitution over the mesh until
 //! the step ends); with the contact and friction laws evaluated at every iterate: no
 //! regime is held, and a failed attempt has one remedy, a shorter Δt. The iteration is
-//! globalised by a non-monotone backtracking line search (`MERIT_WINDOW`) on the merit
-//! ‖(r_u / t_u, R / t_R)‖₂, each residual scaled by the value it must reach (t_u the
-//! mechanics' target force, t_R the balance tolerance times the step's volume scale), so
-//! that the merit is below one only near a solution of both.
+//! globalised by a non-monotone backtracking line search (`MERIT_WINDOW`) with a
+//! watchdog on the merit ‖(r_u / t_u, R / t_R)‖₂, each residual scaled by the value it
+//! must reach (t_u the mechanics' target force, t_R the balance tolerance times the
+//! step's volume scale), so that the merit is below one only near a solution of both.
+//! A non-monotone search with a watchdog is the globalisation of PATH (Dirkse & Ferris,
+//! Optim. Methods Softw. 5, 1995) for complementarity problems such as the lag floor's.
 //!
-//! A trial point whose forces are further from their target than its flow is from its
-//! own (relative to each tolerance) is first re-equilibrated at its pressures by the
-//! mechanics' Newton, started from the trial displacements. Without it the merit search
-//! stalled after every step that broke interfaces: along u + α δu the contact response is
-//! far from linear, and the forces stayed 1e8–4e11 times their target (the smoke case
-//! with the sparse tangent stopped at 0.32 s; with the correction only at full steps, at
-//! 0.38 s; with it at every trial point it completes, docs/convergence.md). Where the
-//! mechanics is nearly linear the correction is skipped, and an iteration costs one
-//! bordered factorisation.
+//! A trial point whose forces are off their target is first re-equilibrated at its
+//! pressures by the mechanics' Newton, started from the trial displacements, so that the
+//! line search judges the flow at mechanical equilibrium. Without it the search stalled
+//! after every step that broke interfaces: along u + α δu the contact response is far
+//! from linear, and the forces stayed 1e8–4e11 times their target (the smoke case with
+//! the sparse tangent stopped at 0.32 s; with the correction only at full steps, at
+//! 0.38 s, docs/convergence.md). It once applied only to points whose forces were
+//! further from their target than their flow from its own. The merit along the search
+//! line then jumped between points judged at equilibrium and points judged off it, and
+//! no fraction of a correction descended (measured: multicluster's 0.3 Pa s case, with
+//! the watchdog, crept from 28.49 s at steps of a few µs, each out of iterations, until
+//! the balance guard stopped it at 28.51 s; with every off-target point re-equilibrated
+//! it completes its 60 s in 134 steps).
 
 use super::{
     along, displace, exact_step, CouplingError, FlowState, Simulation, NEWTON_MAX_ITERATIONS,
@@ -51,6 +57,7 @@ enum Mechanics {
 
 /// The mechanics' part of an iterate the line search returns to, with its correction:
 /// (u, δu) on the mesh, (ψ, δψ) in the slots' space.
+#[derive(Clone)]
 enum Origin {
     Mesh { u: Vec<f64>, du: Vec<f64> },
     Slots { it: SlotIterate, dpsi: Vec<f64> },
@@ -58,6 +65,7 @@ enum Origin {
 
 /// An iterate the line search returns to: its mechanics and p, its merit, and the
 /// correction from it.
+#[derive(Clone)]
 struct Iterate {
     origin: Origin,
     p: Vec<f64>,
@@ -183,13 +191,16 @@ impl Simulation {
         let mut best: Option<Best> = None;
         // The merits of the last accepted iterates (the line search's reference).
         let mut merits = std::collections::VecDeque::with_capacity(self.settings.merit_window);
+        // The watchdog: the accepted iterate of lowest merit, the fraction of its
+        // correction last tried from it, and the iteration that last improved on it.
+        let mut watch: Option<(Iterate, f64, usize)> = None;
         for it in 1..=max_iterations {
             let (mut force, mut target, mut fs) = self.evaluate(&mut mech, &frame, &p, &mut r_u)?;
-            // A trial point (after the first) whose forces are further from balance
-            // than its flow: the mechanics is re-equilibrated at its pressures from
-            // there (the correction as the predictor), and the point judged from that.
+            // A trial point (after the first) whose forces are off their target: the
+            // mechanics is re-equilibrated at its pressures from there (the correction
+            // as the predictor), and the point judged from that.
             let btol = self.settings.balance_tolerance;
-            if it > 1 && force > target && force / target > fs.balance / btol {
+            if it > 1 && force > target {
                 let origin = &accepted
                     .as_ref()
                     .expect("a trial point has an origin")
@@ -260,6 +271,33 @@ impl Simulation {
                 last = Some(fs);
                 break;
             }
+            // The watchdog (Chamberlain, Powell, Lemarechal & Pedersen, Math. Prog.
+            // Study 16, 1982): the non-monotone search may take the iteration into a
+            // cycle, full steps alternating between the two sides of a kink (measured:
+            // multicluster's 0.3 Pa s case at 5.80 s, a node at (44.75, 36.39) m going
+            // from the lag floor to 34.4 MPa and back on alternate iterations, each
+            // accepted against the window's earlier merits, at every Δt). Once
+            // `merit_window` points in a row have not improved on the best iterate, the
+            // iteration returns to it and backtracks from it (half the fraction last
+            // tried from it) with its window emptied: monotone until it improves. With
+            // the default window the search is non-monotone for at most five points.
+            let window = self.settings.merit_window.max(1);
+            if let Some((w, tried, at)) = watch.as_mut() {
+                if merit < (1.0 - 1e-4) * w.merit {
+                    *at = it;
+                } else if it - *at > window && window > 1 {
+                    *tried *= 0.5;
+                    *at = it;
+                    alpha = *tried;
+                    p = along(&w.p, &w.dp, alpha, floor);
+                    merits.clear();
+                    accepted = Some(w.clone());
+                    let origin = w.origin.clone();
+                    self.place(&mut mech, &origin, alpha);
+                    last = Some(fs);
+                    continue;
+                }
+            }
             let clock = Instant::now();
             let flow = fs.lubrication(&frame, self.input.viscosity);
             let slopes = (&fs.leak_slope[..], &fs.node_slope[..]);
@@ -325,12 +363,16 @@ impl Simulation {
                 merits.pop_front();
             }
             merits.push_back(merit);
-            accepted = Some(Iterate {
+            let iterate = Iterate {
                 origin,
                 p: p0,
                 merit,
                 dp,
-            });
+            };
+            if watch.as_ref().is_none_or(|(w, _, _)| merit < w.merit) {
+                watch = Some((iterate.clone(), alpha, it));
+            }
+            accepted = Some(iterate);
             last = Some(fs);
         }
         // Out of iterations: the best point within the mechanics' target and the step's
