@@ -428,6 +428,25 @@ fn a_monolithic_attempt_out_of_iterations_takes_its_best_point_within_the_allowa
     assert!((3..=30).contains(&taken), "{taken} steps");
 }
 
+/// The run of the scenario `text` (named `name` in errors), which must be on the
+/// monolithic Newton.
+fn monolithic_run(text: &str, name: &str) -> fracnet::driver::ScenarioRun {
+    let s = fracnet::scenario::Scenario::from_str(text, name).unwrap();
+    assert_eq!(
+        s.coupled_newton,
+        fracnet::coupling::CoupledNewton::Monolithic
+    );
+    fracnet::driver::ScenarioRun::new(&s).unwrap()
+}
+
+/// [`continues_keeping_each_steps_balance`] to `until`, in fewer than `steps` steps of
+/// the whole run (more: it crept on at short steps).
+fn reaches_within(r: &mut fracnet::driver::ScenarioRun, until: f64, steps: usize) {
+    continues_keeping_each_steps_balance(r, until);
+    let taken = r.counters.time_steps;
+    assert!(taken < steps, "{taken} steps to {until} s");
+}
+
 /// The monolithic Newton's line search judges every trial point whose forces are off
 /// their target at mechanical equilibrium (re-equilibrated at its pressures). When only
 /// points whose forces were further from their target than their flow from its own were,
@@ -441,20 +460,13 @@ fn a_monolithic_attempt_out_of_iterations_takes_its_best_point_within_the_allowa
 fn a_search_judged_at_equilibrium_carries_the_monolithic_newton_across_kinks() {
     let text = include_str!("../../../scenarios/two_wells.toml")
         .replace("[solver]\n", "[solver]\ncoupled_newton = \"monolithic\"\n");
-    let s = fracnet::scenario::Scenario::from_str(&text, "two_wells.toml").unwrap();
-    assert_eq!(
-        s.coupled_newton,
-        fracnet::coupling::CoupledNewton::Monolithic
-    );
-    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
+    let mut r = monolithic_run(&text, "two_wells.toml");
     assert!(
         r.sim.settings.merit_window > 1,
         "the default is non-monotone"
     );
     r.sim.settings.merit_window = 1;
-    continues_keeping_each_steps_balance(&mut r, 13.5);
-    let steps = r.counters.time_steps;
-    assert!(steps < 100, "{steps} steps to 13.5 s");
+    reaches_within(&mut r, 13.5, 100);
 }
 
 /// Multicluster's 0.3 Pa s case (section 4.3: the built-in Table 3 case at 100 times its
@@ -475,15 +487,8 @@ fn the_viscous_multicluster_case_passes_its_kinks_on_the_monolithic_newton() {
         text.contains("viscosity = \"0.3 Pa s\""),
         "the viscosity is set"
     );
-    let s = fracnet::scenario::Scenario::from_str(&text, "default.toml").unwrap();
-    assert_eq!(
-        s.coupled_newton,
-        fracnet::coupling::CoupledNewton::Monolithic
-    );
-    let mut r = fracnet::driver::ScenarioRun::new(&s).unwrap();
-    continues_keeping_each_steps_balance(&mut r, 29.0);
-    let steps = r.counters.time_steps;
-    assert!(steps < 200, "{steps} steps to 29 s: the run crept on");
+    let mut r = monolithic_run(&text, "default.toml");
+    reaches_within(&mut r, 29.0, 200);
 }
 
 /// A monolithic step whose opening mechanics solve (at the step's first pressures, where
