@@ -291,9 +291,8 @@ impl Simulation {
                     alpha = *tried;
                     p = along(&w.p, &w.dp, alpha, floor);
                     merits.clear();
-                    accepted = Some(w.clone());
-                    let origin = w.origin.clone();
-                    self.place(&mut mech, &origin, alpha);
+                    let back = accepted.insert(w.clone());
+                    self.place(&mut mech, &back.origin, alpha);
                     last = Some(fs);
                     continue;
                 }
