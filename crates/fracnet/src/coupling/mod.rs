@@ -396,11 +396,14 @@ pub struct SimState {
     pub drawn: f64,
     pub times: StageTimes,
     /// The implicit solver's slot batches (`ImplicitSolver::slot_batches`) and its work
-    /// counts (factorisations, back-substitutions); empty and zero with dynamic relaxation.
+    /// counts (factorisations, back-substitutions, GMRES iterations); empty and zero with
+    /// dynamic relaxation.
     #[serde(default)]
     pub slot_batches: Vec<Vec<usize>>,
     #[serde(default)]
     pub solver_counts: (usize, usize),
+    #[serde(default)]
+    pub krylov_iterations: usize,
     /// The implicit solver's anchor (`ImplicitSolver::anchor`); none in checkpoints of
     /// earlier versions.
     #[serde(default)]
@@ -634,6 +637,10 @@ impl Simulation {
                 .solver
                 .implicit()
                 .map_or((0, 0), |i| (i.total_factorizations, i.total_solves)),
+            krylov_iterations: self
+                .solver
+                .implicit()
+                .map_or(0, |i| i.total_krylov_iterations),
             anchor: self.solver.implicit().and_then(|i| i.anchor()),
             kept_steps: self.kept_steps,
         }
@@ -648,6 +655,7 @@ impl Simulation {
         if let Some(i) = self.solver.implicit_mut() {
             i.replay_slots(&self.model, &self.state, &saved.slot_batches)?;
             (i.total_factorizations, i.total_solves) = saved.solver_counts;
+            i.total_krylov_iterations = saved.krylov_iterations;
             i.set_anchor(saved.anchor);
         }
         self.time = saved.time;

@@ -32,6 +32,7 @@
 
 pub mod dynamic_relaxation;
 pub mod implicit;
+mod krylov;
 pub mod model;
 mod sparse_tangent;
 

@@ -80,17 +80,6 @@ struct Factor {
     within_step: bool,
 }
 
-/// GMRES iterations a Newton correction may take with the step's last factor as its
-/// preconditioner before the tangent is factorised anew. Each costs a back-substitution
-/// and a product with the tangent, a few per cent of a factorisation.
-const KRYLOV_ITERATIONS: usize = 20;
-
-/// Relative residual ‖b − J x‖ / ‖b‖ at which a preconditioned correction is taken:
-/// the Newton iteration then gains at least eight decades per step until the force
-/// residual reaches its aim (1e-13 of the load), so the inexact corrections do not add
-/// iterations where the exact ones converge quadratically to round-off.
-const KRYLOV_TOLERANCE: f64 = 1e-8;
-
 /// Degrees of freedom [2a, 2a+1, 2b, 2b+1] of spring `s` and the coefficients of its
 /// normal and shear directions on them (elongation = direction · u).
 pub(crate) fn directions(model: &MechModel, s: usize) -> ([usize; 4], [[f64; 4]; 2]) {
@@ -246,84 +235,6 @@ impl SparseTangent {
         }
     }
 
-    /// x with J x = b (free degrees of freedom) by GMRES preconditioned on the right by
-    /// the factor `m` of a nearby tangent, from x = 0, until ‖b − J x‖ ≤
-    /// `KRYLOV_TOLERANCE` ‖b‖; `None` after `KRYLOV_ITERATIONS` without (or on a
-    /// breakdown). Returns x and the iterations taken.
-    fn gmres(
-        j: faer::sparse::SparseColMatRef<'_, usize, f64>,
-        m: &Lu<usize, f64>,
-        b: &[f64],
-    ) -> Option<(Vec<f64>, usize)> {
-        let n = b.len();
-        let beta = b.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if beta == 0.0 {
-            return Some((vec![0.0; n], 0));
-        }
-        let k = KRYLOV_ITERATIONS;
-        let mut basis: Vec<Vec<f64>> = vec![b.iter().map(|x| x / beta).collect()];
-        let mut h = vec![vec![0.0; k]; k + 1];
-        let (mut cs, mut sn) = (vec![0.0; k], vec![0.0; k]);
-        let mut g = vec![0.0; k + 1];
-        g[0] = beta;
-        let mut w = faer::Mat::<f64>::zeros(n, 1);
-        for it in 0..k {
-            let z = m.solve(faer::ColRef::from_slice(&basis[it]).as_mat());
-            faer::sparse::linalg::matmul::sparse_dense_matmul(
-                w.as_mut(),
-                faer::Accum::Replace,
-                j,
-                z.as_ref(),
-                1.0,
-                faer::Par::Seq,
-            );
-            let mut v: Vec<f64> = (0..n).map(|i| w[(i, 0)]).collect();
-            for (i, q) in basis.iter().enumerate() {
-                let d: f64 = v.iter().zip(q).map(|(a, b)| a * b).sum();
-                h[i][it] = d;
-                v.iter_mut().zip(q).for_each(|(a, b)| *a -= d * b);
-            }
-            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-            h[it + 1][it] = norm;
-            for i in 0..it {
-                let t = cs[i] * h[i][it] + sn[i] * h[i + 1][it];
-                h[i + 1][it] = -sn[i] * h[i][it] + cs[i] * h[i + 1][it];
-                h[i][it] = t;
-            }
-            let r = h[it][it].hypot(h[it + 1][it]);
-            if r == 0.0 || !r.is_finite() {
-                return None;
-            }
-            cs[it] = h[it][it] / r;
-            sn[it] = h[it + 1][it] / r;
-            h[it][it] = r;
-            h[it + 1][it] = 0.0;
-            g[it + 1] = -sn[it] * g[it];
-            g[it] *= cs[it];
-            let done = g[it + 1].abs() <= KRYLOV_TOLERANCE * beta;
-            if done || norm == 0.0 {
-                // y from the triangular system, x = M⁻¹ (Q y).
-                let steps = it + 1;
-                let mut y = vec![0.0; steps];
-                for i in (0..steps).rev() {
-                    let s: f64 = (i + 1..steps).map(|c| h[i][c] * y[c]).sum();
-                    y[i] = (g[i] - s) / h[i][i];
-                }
-                let mut qy = faer::Mat::<f64>::zeros(n, 1);
-                for (c, q) in basis.iter().enumerate().take(steps) {
-                    for (i, x) in q.iter().enumerate() {
-                        qy[(i, 0)] += y[c] * x;
-                    }
-                }
-                let x = m.solve(&qy);
-                let x: Vec<f64> = (0..n).map(|i| x[(i, 0)]).collect();
-                return x.iter().all(|v| v.is_finite()).then_some((x, steps));
-            }
-            basis.push(v.iter().map(|x| x / norm).collect());
-        }
-        None
-    }
-
     /// J⁻¹ B for the columns of B over all degrees of freedom (rows of fixed ones are
     /// ignored), the result over all of them (zero at fixed ones), in blocks of
     /// `RHS_BLOCK` columns.
@@ -447,7 +358,7 @@ impl SparseTangent {
     }
 
     /// J⁻¹ r by GMRES with the step's last factor as preconditioner, when it was made
-    /// for the same departing springs with other tangents (`gmres`); `None` when there is
+    /// for the same departing springs with other tangents ([`super::krylov::gmres`]); `None` when there is
     /// none or GMRES does not converge.
     fn preconditioned(
         &self,
@@ -470,7 +381,24 @@ impl SparseTangent {
             .map(|i| r[i])
             .collect();
         faer::set_global_parallelism(faer::Par::rayon(FACTOR_TASKS));
-        let Some((x, iterations)) = Self::gmres(j.as_ref(), &f.lu, &b) else {
+        // J z, and M⁻¹ v with the held factor M, on the free degrees of freedom.
+        let apply = |z: &[f64]| {
+            let mut w = faer::Mat::<f64>::zeros(z.len(), 1);
+            faer::sparse::linalg::matmul::sparse_dense_matmul(
+                w.as_mut(),
+                faer::Accum::Replace,
+                j.as_ref(),
+                faer::ColRef::from_slice(z).as_mat(),
+                1.0,
+                faer::Par::Seq,
+            );
+            (0..z.len()).map(|i| w[(i, 0)]).collect::<Vec<f64>>()
+        };
+        let precondition = |v: &[f64]| {
+            let x = f.lu.solve(faer::ColRef::from_slice(v).as_mat());
+            (0..v.len()).map(|i| x[(i, 0)]).collect::<Vec<f64>>()
+        };
+        let Some((x, iterations)) = super::krylov::gmres(apply, precondition, &b) else {
             return Ok(None);
         };
         work.krylov_iterations += iterations;

@@ -138,7 +138,8 @@ pub struct ImplicitSolver {
     pub total_factorizations: usize,
     /// Sparse back-substitutions (columns) over all solves.
     pub total_solves: usize,
-    /// GMRES iterations of the sparse tangent's preconditioned corrections.
+    /// GMRES iterations of the preconditioned corrections: the sparse tangent's, and on the
+    /// condensed one the monolithic re-equilibration's (`slot_equilibrate`).
     pub total_krylov_iterations: usize,
     /// The springs made slots, batch by batch, in order: the Green's matrix's round-off
     /// depends on how its columns were added, so a restored run replays them
@@ -151,6 +152,12 @@ pub struct ImplicitSolver {
     /// The sparse tangent's pattern, once the sparse strategy is in use
     /// (`MechanicsSettings::tangent`); the condensed slots are then dropped.
     sparse: Option<SparseTangent>,
+    /// The active block's factor of the monolithic Newton's last correction, or of the
+    /// re-equilibration's last factorised step: the preconditioner of the
+    /// re-equilibration's Newton corrections (`slot_equilibrate`). Dropped with the
+    /// slots it was made on and at the start of every coupled attempt, so that an
+    /// attempt depends on its start state alone (a resumed run repeats it to the bit).
+    held_factor: Option<ActiveFactor>,
 }
 
 /// Initial-stiffness iterations one stalled Newton correction may be followed by, and
@@ -209,31 +216,76 @@ const FACTOR_TASKS: usize = 2;
 /// it, which can turn a run that sits at the edge of a stop). The thread count is passed
 /// to faer here, not through its process-wide setting, which the cases of a study running
 /// at the same time would otherwise change under each other's solves.
-pub(crate) fn dense_lu_solve(mut a: Mat<f64>, b: faer::MatRef<'_, f64>) -> Mat<f64> {
-    use faer::dyn_stack::{MemBuffer, MemStack};
-    use faer::linalg::lu::partial_pivoting::{factor, solve};
-    let n = a.nrows();
-    assert_eq!(n, a.ncols(), "dense_lu_solve: square matrices only");
-    let par = faer::Par::Seq;
-    let mut fwd = vec![0usize; n];
-    let mut bwd = vec![0usize; n];
-    let scratch = factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default()).or(
-        solve::solve_in_place_scratch::<usize, f64>(n, b.ncols(), par),
-    );
-    let mut buffer = MemBuffer::new(scratch);
-    let stack = MemStack::new(&mut buffer);
-    let (_, perm) = factor::lu_in_place(
-        a.as_mut(),
-        &mut fwd,
-        &mut bwd,
-        par,
-        stack,
-        Default::default(),
-    );
-    let mut x = b.to_owned();
-    // L (unit lower) and U share the factored storage; each solve reads its own triangle.
-    solve::solve_in_place(a.as_ref(), a.as_ref(), perm, x.as_mut(), par, stack);
-    x
+pub(crate) fn dense_lu_solve(a: Mat<f64>, b: faer::MatRef<'_, f64>) -> Mat<f64> {
+    DenseLu::new(a).solve(b)
+}
+
+/// A dense LU factor with partial pivoting, on one thread ([`dense_lu_solve`]), kept to
+/// solve further right-hand sides.
+pub(crate) struct DenseLu {
+    /// L (unit lower) and U in one matrix; each solve reads its own triangle.
+    lu: Mat<f64>,
+    fwd: Vec<usize>,
+    bwd: Vec<usize>,
+}
+
+impl DenseLu {
+    pub(crate) fn new(mut a: Mat<f64>) -> DenseLu {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::lu::partial_pivoting::factor;
+        let n = a.nrows();
+        assert_eq!(n, a.ncols(), "dense_lu_solve: square matrices only");
+        let par = faer::Par::Seq;
+        let mut fwd = vec![0usize; n];
+        let mut bwd = vec![0usize; n];
+        let scratch = factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default());
+        let mut buffer = MemBuffer::new(scratch);
+        factor::lu_in_place(
+            a.as_mut(),
+            &mut fwd,
+            &mut bwd,
+            par,
+            MemStack::new(&mut buffer),
+            Default::default(),
+        );
+        DenseLu { lu: a, fwd, bwd }
+    }
+
+    pub(crate) fn solve(&self, b: faer::MatRef<'_, f64>) -> Mat<f64> {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::lu::partial_pivoting::solve;
+        let n = self.lu.nrows();
+        let par = faer::Par::Seq;
+        let perm = faer::perm::PermRef::new_checked(&self.fwd, &self.bwd, n);
+        let scratch = solve::solve_in_place_scratch::<usize, f64>(n, b.ncols(), par);
+        let mut buffer = MemBuffer::new(scratch);
+        let mut x = b.to_owned();
+        let lu = self.lu.as_ref();
+        solve::solve_in_place(lu, lu, perm, x.as_mut(), par, MemStack::new(&mut buffer));
+        x
+    }
+}
+
+/// The factorised active block of I + Φ' G ([`ImplicitSolver::factor_active`]): the
+/// rows whose departure tangent is nonzero, of `rows` in all, and their block's LU.
+pub(crate) struct ActiveFactor {
+    rows: usize,
+    active: Vec<usize>,
+    lu: DenseLu,
+}
+
+impl ActiveFactor {
+    /// Whether a correction at `tangents` may be preconditioned with this factor: it was
+    /// made on the same slots (rows may have started or stopped departing since).
+    fn serves(&self, tangents: &[[[f64; 2]; 2]]) -> bool {
+        self.rows == 2 * tangents.len()
+    }
+}
+
+/// Whether row `r` of I + Φ' G departs from the identity's (its slot's departure
+/// tangent in that direction is nonzero).
+fn departs_row(tangents: &[[[f64; 2]; 2]], r: usize) -> bool {
+    tangents[r / 2][r % 2] != [0.0, 0.0]
 }
 
 /// The face pressures of `loads` as weights on their springs' normal directions: spring
@@ -339,6 +391,7 @@ impl ImplicitSolver {
             self.base = None;
             self.slots = Slots::default();
             self.slot_batches.clear();
+            self.held_factor = None;
             self.anchor = None;
             self.pending = None;
         }
@@ -383,6 +436,7 @@ impl ImplicitSolver {
         if self.base.as_ref().is_none_or(|b| b.key != key) {
             self.slots = Slots::default();
             self.slot_batches.clear();
+            self.held_factor = None;
             self.base = Some(factor_bonded(model)?);
             self.total_factorizations += 1;
         }
@@ -480,6 +534,7 @@ impl ImplicitSolver {
             return Ok(());
         }
         self.slot_batches.push(new.clone());
+        self.held_factor = None;
         let old = self.slots.springs.len();
         let total = old + new.len();
         let mut green = Mat::<f64>::zeros(2 * total, 2 * total);
@@ -631,12 +686,16 @@ impl ImplicitSolver {
     /// departs from the bonded one, not all the broken springs (non-finite entries when
     /// the block is singular).
     fn newton_solve(&self, tangents: &[[[f64; 2]; 2]], b: faer::MatRef<'_, f64>) -> Mat<f64> {
+        self.solve_factored(self.factor_active(tangents).as_ref(), tangents, b)
+    }
+
+    /// The LU of the active block of I + Φ'(q) G for the departure `tangents`
+    /// ([`Self::newton_solve`]); `None` when no slot's law departs.
+    fn factor_active(&self, tangents: &[[[f64; 2]; 2]]) -> Option<ActiveFactor> {
         let m2 = 2 * tangents.len();
-        let departs = |r: usize| tangents[r / 2][r % 2] != [0.0, 0.0];
-        let (active, fixed): (Vec<usize>, Vec<usize>) = (0..m2).partition(|&r| departs(r));
-        let mut x = b.to_owned();
+        let active: Vec<usize> = (0..m2).filter(|&r| departs_row(tangents, r)).collect();
         if active.is_empty() {
-            return x;
+            return None;
         }
         // Φ' G's entry (r, c) is d₀ G(c, 2i) + d₁ G(c, 2i + 1) for the slot i = r / 2 of
         // row r. Each block below is filled by columns over the pool, every entry by the
@@ -661,6 +720,32 @@ impl ImplicitSolver {
                         + f64::from(u8::from(ra == ca));
                 }
             });
+        Some(ActiveFactor {
+            rows: m2,
+            lu: DenseLu::new(a),
+            active,
+        })
+    }
+
+    /// (I + Φ' G)⁻¹ B with the active block's factor `factor` ([`Self::factor_active`],
+    /// at these `tangents`) and the identity rows' coupling at `tangents`.
+    fn solve_factored(
+        &self,
+        factor: Option<&ActiveFactor>,
+        tangents: &[[[f64; 2]; 2]],
+        b: faer::MatRef<'_, f64>,
+    ) -> Mat<f64> {
+        let mut x = b.to_owned();
+        let Some(factor) = factor else {
+            return x;
+        };
+        let m2 = 2 * tangents.len();
+        let active = &factor.active;
+        let n = active.len();
+        let g = &self.slots.green;
+        let mut is_active = vec![false; m2];
+        active.iter().for_each(|&r| is_active[r] = true);
+        let fixed: Vec<usize> = (0..m2).filter(|&r| !is_active[r]).collect();
         // The rows' coupling to the identity rows, once for all columns of B (column ra:
         // row active[ra] of Φ' G at the identity rows), and B at those rows. Identity
         // rows where B is zero in every column add exact zeros: they are left out, which
@@ -701,13 +786,66 @@ impl ImplicitSolver {
                 rhs[(ra, j)] = b[(active[ra], j)] - k;
             }
         }
-        let xa = dense_lu_solve(a, rhs.as_ref());
+        let xa = factor.lu.solve(rhs.as_ref());
         for (ra, &r) in active.iter().enumerate() {
             for j in 0..b.ncols() {
                 x[(r, j)] = xa[(ra, j)];
             }
         }
         x
+    }
+
+    /// (I + Φ' G)⁻¹ b for one column `b` by GMRES, preconditioned with `factor` (made
+    /// for the same slots at other tangents, [`ActiveFactor::serves`]), on the rows
+    /// where either departs: the factor's rows solved with it, the others (rows that
+    /// departed since) taken as they are. Rows that depart at neither are the
+    /// identity's, b's. `None` when GMRES does not converge ([`krylov::gmres`]). Returns
+    /// the solution and the GMRES iterations.
+    fn preconditioned(
+        &self,
+        factor: &ActiveFactor,
+        tangents: &[[[f64; 2]; 2]],
+        b: &Mat<f64>,
+    ) -> Option<(Vec<f64>, usize)> {
+        let m2 = factor.rows;
+        // The factor's rows, then those departing since.
+        let mut held = vec![false; m2];
+        factor.active.iter().for_each(|&r| held[r] = true);
+        let rows: Vec<usize> = factor
+            .active
+            .iter()
+            .copied()
+            .chain((0..m2).filter(|&r| !held[r] && departs_row(tangents, r)))
+            .collect();
+        let k = factor.active.len();
+        // Row r of Φ' G y, for y given over all slot rows.
+        let row = |r: usize, gy: &[f64]| {
+            let (d, i) = (tangents[r / 2][r % 2], r / 2);
+            d[0] * gy[2 * i] + d[1] * gy[2 * i + 1]
+        };
+        let mut x: Vec<f64> = (0..m2).map(|r| b[(r, 0)]).collect();
+        let mut known = x.clone();
+        rows.iter().for_each(|&r| known[r] = 0.0);
+        let g_known = self.green_times(&known);
+        let rhs: Vec<f64> = rows.iter().map(|&r| x[r] - row(r, &g_known)).collect();
+        let apply = |xs: &[f64]| {
+            let mut z = vec![0.0; m2];
+            rows.iter().zip(xs).for_each(|(&r, v)| z[r] = *v);
+            let gz = self.green_times(&z);
+            rows.iter()
+                .zip(xs)
+                .map(|(&r, v)| v + row(r, &gz))
+                .collect::<Vec<f64>>()
+        };
+        let precondition = |v: &[f64]| {
+            let y = factor.lu.solve(faer::ColRef::from_slice(&v[..k]).as_mat());
+            (0..v.len())
+                .map(|i| if i < k { y[(i, 0)] } else { v[i] })
+                .collect::<Vec<f64>>()
+        };
+        let (xs, iterations) = super::krylov::gmres(apply, precondition, &rhs)?;
+        rows.iter().zip(&xs).for_each(|(&r, v)| x[r] = *v);
+        Some((x, iterations))
     }
 
     /// For departure forces ψ (the mesh at u(ψ) = u_lin − K₀⁻¹ V ψ, its slots at
@@ -742,6 +880,7 @@ impl ImplicitSolver {
         q_lin: &[f64],
         target: f64,
         max_iterations: usize,
+        mut held: Option<&mut Option<ActiveFactor>>,
     ) -> (Vec<f64>, usize, f64) {
         let (mut rn, mut f, mut q) = self.condensed_residual(model, state, &psi, q_lin);
         let mut budget = RELAX_BUDGET;
@@ -749,16 +888,36 @@ impl ImplicitSolver {
             if rn <= target || psi.is_empty() {
                 return (psi, it, rn);
             }
-            let Some(dpsi) = [false, true]
-                .into_iter()
-                .map(|stiff| {
-                    let tangents = self.departure_tangents(model, state, &q, stiff);
-                    let rhs = Mat::<f64>::from_fn(f.len(), 1, |i, _| -f[i]);
-                    let x = self.newton_solve(&tangents, rhs.as_ref());
-                    (0..f.len()).map(|i| x[(i, 0)]).collect::<Vec<f64>>()
-                })
-                .find(|d| d.iter().all(|x| x.is_finite()))
-            else {
+            let rhs = Mat::<f64>::from_fn(f.len(), 1, |i, _| -f[i]);
+            let column = |x: Mat<f64>| (0..f.len()).map(|i| x[(i, 0)]).collect::<Vec<f64>>();
+            let finite = |d: &Vec<f64>| d.iter().all(|x| x.is_finite());
+            let tangents = self.departure_tangents(model, state, &q, false);
+            // The Newton correction by GMRES preconditioned with the held factor where
+            // it was made on the same slots, else (or where GMRES does not converge) by
+            // a factorisation of its own, held from then on.
+            let newton = match held.as_deref_mut() {
+                Some(factor) => {
+                    let krylov = factor
+                        .as_ref()
+                        .filter(|f| f.serves(&tangents))
+                        .and_then(|f| self.preconditioned(f, &tangents, &rhs));
+                    match krylov {
+                        Some((dpsi, iterations)) => {
+                            self.total_krylov_iterations += iterations;
+                            dpsi
+                        }
+                        None => {
+                            *factor = self.factor_active(&tangents);
+                            column(self.solve_factored(factor.as_ref(), &tangents, rhs.as_ref()))
+                        }
+                    }
+                }
+                None => column(self.newton_solve(&tangents, rhs.as_ref())),
+            };
+            let Some(dpsi) = Some(newton).filter(finite).or_else(|| {
+                let tangents = self.departure_tangents(model, state, &q, true);
+                Some(column(self.newton_solve(&tangents, rhs.as_ref()))).filter(finite)
+            }) else {
                 return (psi, it, rn);
             };
             let dq: Vec<f64> = self.green_times(&dpsi).iter().map(|x| -x).collect();
@@ -941,6 +1100,7 @@ impl ImplicitSolver {
                 &q_lin,
                 0.5 * aim,
                 model.settings.implicit_max_iterations - iterations,
+                None,
             );
             iterations += its.max(1);
             let back = self.base_solve_vec(&self.spread(model, &psi));
@@ -1060,6 +1220,7 @@ impl ImplicitSolver {
             &q_lin,
             0.5 * aim,
             model.settings.implicit_max_iterations,
+            None,
         );
         let x: Vec<f64> = dbeta.iter().zip(&psi).map(|(d, p)| d - p).collect();
         let gpsi = self.green_times(&psi);
@@ -1227,7 +1388,7 @@ impl ImplicitSolver {
         loads: &[Vec<(usize, f64)>],
         probes: &[(usize, usize)],
         f: Option<&[f64]>,
-    ) -> (Mat<f64>, Mat<f64>) {
+    ) -> (Mat<f64>, Mat<f64>, Option<ActiveFactor>) {
         let m2 = 2 * self.slots.springs.len();
         let cols = loads.len() + usize::from(f.is_some());
         let q = self.current_coordinates(model, state);
@@ -1243,7 +1404,8 @@ impl ImplicitSolver {
                 beta[(r, loads.len())] = v;
             }
         }
-        let x = self.newton_solve(&tangents, beta.as_ref());
+        let factor = self.factor_active(&tangents);
+        let x = self.solve_factored(factor.as_ref(), &tangents, beta.as_ref());
         // C = G X at the probes' rows, as one dense product over the rows where some column
         // of x is nonzero (x = β = 0 at the identity rows without a load, so the others
         // add nothing): G restricted to (probes, support) is gathered once, read down G's
@@ -1299,7 +1461,7 @@ impl ImplicitSolver {
                 .subcols_mut(start, width)
                 .copy_from(block.as_ref());
         }
-        (c_out, x)
+        (c_out, x, factor)
     }
 }
 

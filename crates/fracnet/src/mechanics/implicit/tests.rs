@@ -529,6 +529,37 @@ fn condensed_tangent_matches_a_dense_solve() {
         off <= 1e-10 * scale,
         "reduced solve off by {off:e} of {scale:e}"
     );
+    // The same solve by GMRES preconditioned with the factor of other tangents on the
+    // same departing rows (`preconditioned`, as in the trial points' re-equilibration):
+    // every departing row's tangent a third stiffer. GMRES stops at 1e-8 of ‖b‖ on the
+    // active rows' residual; with I + Φ' G's conditioning here that is 1e-6 of the
+    // solution's size at most (measured: 1.2e-14, in 8 iterations); a factor of the exact
+    // tangents would take one iteration.
+    let stiffer: Vec<[[f64; 2]; 2]> = t
+        .iter()
+        .map(|d| d.map(|row| row.map(|v| 1.3 * v)))
+        .collect();
+    // The same with the first departing slot bonded in the factor: its rows started
+    // departing since and are solved unpreconditioned (measured: 9e-15 in 8 iterations).
+    let first = t
+        .iter()
+        .position(|d| *d != [[0.0; 2]; 2])
+        .expect("a departing slot");
+    let mut started = stiffer.clone();
+    started[first] = [[0.0; 2]; 2];
+    let column = Mat::<f64>::from_fn(m2, 1, |r, _| loads[(r, 0)]);
+    for (name, tangents) in [("stiffer", &stiffer), ("started", &started)] {
+        let factor = solver.factor_active(tangents).expect("departing rows");
+        assert!(factor.serves(&t) && !factor.serves(&t[1..]));
+        let (x_k, its) = solver
+            .preconditioned(&factor, &t, &column)
+            .expect("GMRES converges");
+        let off = (0..m2).fold(0.0f64, |m, r| m.max((x_k[r] - whole[(r, 0)]).abs()));
+        assert!(
+            off <= 1e-6 * scale && its > 1,
+            "{name}: preconditioned solve off by {off:e} of {scale:e} after {its} iterations"
+        );
+    }
     let k = dense_tangent_for_check(&model, &state, false);
     let free: Vec<usize> = (0..n).filter(|i| !model.fixed.contains(i)).collect();
     let kd = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| k[free[i]][free[j]]);
