@@ -26,6 +26,17 @@ pub(crate) fn gmres(
     precondition: impl Fn(&[f64]) -> Vec<f64>,
     b: &[f64],
 ) -> Option<(Vec<f64>, usize)> {
+    gmres_applied(|v| apply(&precondition(v)), &precondition, b)
+}
+
+/// [`gmres`] given the preconditioned operator A M⁻¹ itself (`apply_preconditioned`),
+/// for a caller that applies it more cheaply than A after M⁻¹; `precondition` (M⁻¹)
+/// is applied once, to the solution.
+pub(crate) fn gmres_applied(
+    apply_preconditioned: impl Fn(&[f64]) -> Vec<f64>,
+    precondition: impl Fn(&[f64]) -> Vec<f64>,
+    b: &[f64],
+) -> Option<(Vec<f64>, usize)> {
     let n = b.len();
     let beta = b.iter().map(|x| x * x).sum::<f64>().sqrt();
     if beta == 0.0 {
@@ -38,7 +49,7 @@ pub(crate) fn gmres(
     let mut g = vec![0.0; k + 1];
     g[0] = beta;
     for it in 0..k {
-        let mut v = apply(&precondition(&basis[it]));
+        let mut v = apply_preconditioned(&basis[it]);
         for (i, q) in basis.iter().enumerate() {
             let d: f64 = v.iter().zip(q).map(|(a, b)| a * b).sum();
             h[i][it] = d;

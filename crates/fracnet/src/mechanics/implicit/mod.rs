@@ -205,23 +205,52 @@ const SLIP_STIFFNESS_FRACTION: f64 = 1e-3;
 /// dense solves pass their own (`dense_lu_solve`).
 const FACTOR_TASKS: usize = 2;
 
-/// A X = B by dense LU with partial pivoting, on one thread: the dense solves (the
-/// condensed Newton, the compliance, the coupled Jacobian) run hundreds of times a time
-/// step on blocks of a few hundred rows, where splitting them over the pool cost more in
-/// waking its threads than it saved (on the built-in Table 3 case, the same time series
-/// to the byte either way). On the blocks of thousands of rows of a full-size two-well
-/// case the split is faster but not the same: split over two tasks from 512 rows, design
-/// 1 resumed at 71.90 s took 0.74 of the time per coupled iteration and its first step's
-/// stored volume moved by 2e-12 of itself (the round-off of every later step moves with
-/// it, which can turn a run that sits at the edge of a stop). The thread count is passed
-/// to faer here, not through its process-wide setting, which the cases of a study running
+/// Rows from which a dense LU, and its solves of at least [`DENSE_SPLIT_COLUMNS`]
+/// right-hand sides, are split over [`FACTOR_TASKS`] tasks.
+///
+/// The dense solves (the condensed Newton, the compliance, the coupled Jacobian) run
+/// hundreds of times a time step. On the blocks of a few hundred rows of the built-in
+/// Table 3 case, splitting them over the pool cost more in waking its threads than it
+/// saved, so below this size they run on one thread (the built-in default's blocks stay
+/// below it: its results are the same to the bit as before the split). On 1 400 rows, the
+/// active block of full-size two-well design 1 at 60 s, the split factorisation took
+/// 0.77–0.93 of the time of the unsplit one and a solve of 375 right-hand sides (the
+/// compliance's) 0.60–0.69, while a solve of one (a GMRES iteration's) took 0.87–1.85 of
+/// it (a timing test on a matrix of that size, not kept; four runs on the 2-core
+/// workplace machine, 2026-12-25). The split is fixed, not one task per thread of the
+/// pool, so a factor is the same to the bit on pools of one and two threads
+/// (`a_split_dense_lu_is_the_same_on_one_and_two_threads`). It also gave the
+/// unsplit one's results to the bit: full-size two-well design 2 wrote the same
+/// timeseries.csv to the byte split and unsplit, in 0.95 of the wall time.
+pub(crate) const DENSE_SPLIT_ROWS: usize = 512;
+
+/// Right-hand sides from which a solve with a dense factor of [`DENSE_SPLIT_ROWS`] rows
+/// or more is split.
+pub(crate) const DENSE_SPLIT_COLUMNS: usize = 32;
+
+/// Rows of G (2 per slot) from which its products with a vector are split over the pool
+/// ([`ImplicitSolver::green_times`]), in blocks of this many.
+const GREEN_SPLIT_ROWS: usize = 512;
+
+/// The parallelism of a dense LU (`columns` = its rows) or of a solve of `columns`
+/// right-hand sides with it, on `rows` rows ([`DENSE_SPLIT_ROWS`]). It is passed to faer
+/// call by call, not through its process-wide setting, which the cases of a study running
 /// at the same time would otherwise change under each other's solves.
+fn dense_par(rows: usize, columns: usize) -> faer::Par {
+    if rows >= DENSE_SPLIT_ROWS && columns >= DENSE_SPLIT_COLUMNS {
+        faer::Par::rayon(FACTOR_TASKS)
+    } else {
+        faer::Par::Seq
+    }
+}
+
+/// A X = B by dense LU with partial pivoting ([`DENSE_SPLIT_ROWS`]).
 pub(crate) fn dense_lu_solve(a: Mat<f64>, b: faer::MatRef<'_, f64>) -> Mat<f64> {
     DenseLu::new(a).solve(b)
 }
 
-/// A dense LU factor with partial pivoting, on one thread ([`dense_lu_solve`]), kept to
-/// solve further right-hand sides.
+/// A dense LU factor with partial pivoting ([`dense_lu_solve`]), kept to solve further
+/// right-hand sides.
 pub(crate) struct DenseLu {
     /// L (unit lower) and U in one matrix; each solve reads its own triangle.
     lu: Mat<f64>,
@@ -235,7 +264,7 @@ impl DenseLu {
         use faer::linalg::lu::partial_pivoting::factor;
         let n = a.nrows();
         assert_eq!(n, a.ncols(), "dense_lu_solve: square matrices only");
-        let par = faer::Par::Seq;
+        let par = dense_par(n, n);
         let mut fwd = vec![0usize; n];
         let mut bwd = vec![0usize; n];
         let scratch = factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default());
@@ -255,7 +284,7 @@ impl DenseLu {
         use faer::dyn_stack::{MemBuffer, MemStack};
         use faer::linalg::lu::partial_pivoting::solve;
         let n = self.lu.nrows();
-        let par = faer::Par::Seq;
+        let par = dense_par(n, b.ncols());
         let perm = faer::perm::PermRef::new_checked(&self.fwd, &self.bwd, n);
         let scratch = solve::solve_in_place_scratch::<usize, f64>(n, b.ncols(), par);
         let mut buffer = MemBuffer::new(scratch);
@@ -267,9 +296,11 @@ impl DenseLu {
 }
 
 /// The factorised active block of I + Φ' G ([`ImplicitSolver::factor_active`]): the
-/// rows whose departure tangent is nonzero, of `rows` in all, and their block's LU.
+/// departure tangents it was made at, the rows whose tangent is nonzero, of `rows` in
+/// all, and their block's LU.
 pub(crate) struct ActiveFactor {
     rows: usize,
+    tangents: Vec<[[f64; 2]; 2]>,
     active: Vec<usize>,
     lu: DenseLu,
 }
@@ -641,17 +672,30 @@ impl ImplicitSolver {
         out
     }
 
-    /// G x.
+    /// G x. Each entry sums G's columns at x's nonzeros in their order, so the result is
+    /// the same to the bit however the rows are split; from [`GREEN_SPLIT_ROWS`] rows
+    /// they are split over the pool in blocks of that many (G is read from memory once a
+    /// product: at full-size two-well design 1's 1 500 rows, 18 MB).
     fn green_times(&self, x: &[f64]) -> Vec<f64> {
         let g = &self.slots.green;
+        let nonzero: Vec<usize> = (0..x.len()).filter(|&j| x[j] != 0.0).collect();
         let mut out = vec![0.0; x.len()];
-        for (j, &xj) in x.iter().enumerate() {
-            if xj != 0.0 {
-                let col = g.col(j);
-                for (o, gij) in out.iter_mut().zip(col.iter()) {
-                    *o += gij * xj;
+        let block = |(b, out): (usize, &mut [f64])| {
+            let first = b * GREEN_SPLIT_ROWS;
+            for &j in &nonzero {
+                let col = &g.col(j).try_as_col_major().expect("G is stored by columns");
+                let col = &col.as_slice()[first..first + out.len()];
+                for (o, gij) in out.iter_mut().zip(col) {
+                    *o += gij * x[j];
                 }
             }
+        };
+        if x.len() >= GREEN_SPLIT_ROWS {
+            out.par_chunks_mut(GREEN_SPLIT_ROWS)
+                .enumerate()
+                .for_each(block);
+        } else {
+            block((0, &mut out));
         }
         out
     }
@@ -722,6 +766,7 @@ impl ImplicitSolver {
             });
         Some(ActiveFactor {
             rows: m2,
+            tangents: tangents.to_vec(),
             lu: DenseLu::new(a),
             active,
         })
@@ -801,6 +846,12 @@ impl ImplicitSolver {
     /// departed since) taken as they are. Rows that depart at neither are the
     /// identity's, b's. `None` when GMRES does not converge ([`krylov::gmres`]). Returns
     /// the solution and the GMRES iterations.
+    ///
+    /// GMRES applies A M⁻¹ (A the block at `tangents`, M the factor's) as v + (A − M) w
+    /// with w = M⁻¹ v, since M w = v: A − M is nonzero only in the rows whose tangent
+    /// changed since the factor was made and in the columns of the rows that departed
+    /// since, so a product reads those rows and columns of G, not all of it. At full-size
+    /// two-well design 1 that is a few tens of about 1 400 rows.
     fn preconditioned(
         &self,
         factor: &ActiveFactor,
@@ -808,19 +859,29 @@ impl ImplicitSolver {
         b: &Mat<f64>,
     ) -> Option<(Vec<f64>, usize)> {
         let m2 = factor.rows;
+        let g = &self.slots.green;
         // The factor's rows, then those departing since.
         let mut held = vec![false; m2];
         factor.active.iter().for_each(|&r| held[r] = true);
+        let k = factor.active.len();
         let rows: Vec<usize> = factor
             .active
             .iter()
             .copied()
             .chain((0..m2).filter(|&r| !held[r] && departs_row(tangents, r)))
             .collect();
-        let k = factor.active.len();
+        let tangent = |t: &[[[f64; 2]; 2]], r: usize| t[r / 2][r % 2];
+        // Of the factor's rows, those whose tangent changed, with the change.
+        let changed: Vec<(usize, [f64; 2])> = (0..k)
+            .filter_map(|ra| {
+                let r = rows[ra];
+                let (now, then) = (tangent(tangents, r), tangent(&factor.tangents, r));
+                (now != then).then(|| (ra, [now[0] - then[0], now[1] - then[1]]))
+            })
+            .collect();
         // Row r of Φ' G y, for y given over all slot rows.
         let row = |r: usize, gy: &[f64]| {
-            let (d, i) = (tangents[r / 2][r % 2], r / 2);
+            let (d, i) = (tangent(tangents, r), r / 2);
             d[0] * gy[2 * i] + d[1] * gy[2 * i + 1]
         };
         let mut x: Vec<f64> = (0..m2).map(|r| b[(r, 0)]).collect();
@@ -828,14 +889,38 @@ impl ImplicitSolver {
         rows.iter().for_each(|&r| known[r] = 0.0);
         let g_known = self.green_times(&known);
         let rhs: Vec<f64> = rows.iter().map(|&r| x[r] - row(r, &g_known)).collect();
-        let apply = |xs: &[f64]| {
-            let mut z = vec![0.0; m2];
-            rows.iter().zip(xs).for_each(|(&r, v)| z[r] = *v);
-            let gz = self.green_times(&z);
-            rows.iter()
-                .zip(xs)
-                .map(|(&r, v)| v + row(r, &gz))
-                .collect::<Vec<f64>>()
+        // (G w)'s entries 2i, 2i + 1 over the factor's rows' part of w (`wk`, over all
+        // slot rows): G's columns 2i, 2i + 1 read as its rows (G is symmetric to the bit).
+        let g_pair = |i: usize, wk: &[f64]| -> [f64; 2] {
+            [2 * i, 2 * i + 1].map(|c| rows[..k].iter().map(|&j| g[(j, c)] * wk[j]).sum())
+        };
+        let apply_preconditioned = |v: &[f64]| {
+            let wk = factor.lu.solve(faer::ColRef::from_slice(&v[..k]).as_mat());
+            let mut full_k = vec![0.0; m2];
+            rows[..k]
+                .iter()
+                .enumerate()
+                .for_each(|(ra, &r)| full_k[r] = wk[(ra, 0)]);
+            // The new rows' part of w is v's; its product with G, over all rows.
+            let mut full_n = vec![0.0; m2];
+            rows[k..]
+                .iter()
+                .zip(&v[k..])
+                .for_each(|(&r, vr)| full_n[r] = *vr);
+            let gn = self.green_times(&full_n);
+            let mut out: Vec<f64> = (0..rows.len())
+                .map(|ra| v[ra] + if ra < k { row(rows[ra], &gn) } else { 0.0 })
+                .collect();
+            for &(ra, d) in &changed {
+                let gk = g_pair(rows[ra] / 2, &full_k);
+                out[ra] += d[0] * gk[0] + d[1] * gk[1];
+            }
+            for (ra, &r) in rows.iter().enumerate().skip(k) {
+                let gk = g_pair(r / 2, &full_k);
+                let d = tangent(tangents, r);
+                out[ra] += d[0] * (gk[0] + gn[2 * (r / 2)]) + d[1] * (gk[1] + gn[2 * (r / 2) + 1]);
+            }
+            out
         };
         let precondition = |v: &[f64]| {
             let y = factor.lu.solve(faer::ColRef::from_slice(&v[..k]).as_mat());
@@ -843,7 +928,8 @@ impl ImplicitSolver {
                 .map(|i| if i < k { y[(i, 0)] } else { v[i] })
                 .collect::<Vec<f64>>()
         };
-        let (xs, iterations) = super::krylov::gmres(apply, precondition, &rhs)?;
+        let (xs, iterations) =
+            super::krylov::gmres_applied(apply_preconditioned, precondition, &rhs)?;
         rows.iter().zip(&xs).for_each(|(&r, v)| x[r] = *v);
         Some((x, iterations))
     }

@@ -547,8 +547,27 @@ fn condensed_tangent_matches_a_dense_solve() {
         .expect("a departing slot");
     let mut started = stiffer.clone();
     started[first] = [[0.0; 2]; 2];
+    // And a factor that differs from the exact tangents in a few rows, as in the
+    // re-equilibration: the first departing slot bonded, the last a third stiffer. The
+    // preconditioned operator is then the identity but for a rank of at most 2 per
+    // changed row and 1 per other, so GMRES takes at most that many iterations plus one
+    // (the product reads only those rows of G: a wrong one would miss the solution).
+    let last = t
+        .iter()
+        .rposition(|d| *d != [[0.0; 2]; 2])
+        .expect("a departing slot");
+    assert!(last != first, "two departing slots");
+    let mut few = t.clone();
+    few[first] = [[0.0; 2]; 2];
+    few[last] = stiffer[last];
+    let departing = |d: &[[f64; 2]; 2]| d.iter().filter(|r| **r != [0.0, 0.0]).count();
+    let few_rank = 2 * departing(&t[first]) + departing(&t[last]);
     let column = Mat::<f64>::from_fn(m2, 1, |r, _| loads[(r, 0)]);
-    for (name, tangents) in [("stiffer", &stiffer), ("started", &started)] {
+    for (name, tangents, most) in [
+        ("stiffer", &stiffer, 20),
+        ("started", &started, 20),
+        ("few", &few, few_rank + 1),
+    ] {
         let factor = solver.factor_active(tangents).expect("departing rows");
         assert!(factor.serves(&t) && !factor.serves(&t[1..]));
         let (x_k, its) = solver
@@ -556,7 +575,7 @@ fn condensed_tangent_matches_a_dense_solve() {
             .expect("GMRES converges");
         let off = (0..m2).fold(0.0f64, |m, r| m.max((x_k[r] - whole[(r, 0)]).abs()));
         assert!(
-            off <= 1e-6 * scale && its > 1,
+            off <= 1e-6 * scale && its > 1 && its <= most,
             "{name}: preconditioned solve off by {off:e} of {scale:e} after {its} iterations"
         );
     }
@@ -602,5 +621,58 @@ fn condensed_tangent_matches_a_dense_solve() {
             "compliance {p}: {} vs {expect}",
             c[(p, 0)]
         );
+    }
+}
+
+/// A dense LU and a solve of many right-hand sides split over tasks ([`DENSE_SPLIT_ROWS`])
+/// give the same factor and the same solutions, bit for bit, whether the pool they run on
+/// has one thread or two: a run's results must not depend on the machine's core count
+/// (tolerance: none). The matrix is nonsymmetric and needs pivoting, and above the split
+/// size, so the split path is the one compared; its solution is checked against the matrix (backward error within 1e-10
+/// of |A| |x| + |b|: round-off 1e-16 times a pivot growth and a sum over 700 terms).
+#[test]
+fn a_split_dense_lu_is_the_same_on_one_and_two_threads() {
+    let n = DENSE_SPLIT_ROWS + 188;
+    let a = Mat::<f64>::from_fn(n, n, |i, j| {
+        let x = ((i * 7919 + j * 104_729) % 1_000_003) as f64 / 1_000_003.0 - 0.5;
+        x + if i == j && i % 5 != 0 { 3.0 } else { 0.0 }
+    });
+    let b = Mat::<f64>::from_fn(n, DENSE_SPLIT_COLUMNS + 8, |i, j| {
+        ((i * 13 + j * 29) % 17) as f64 - 8.0
+    });
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let lu = DenseLu::new(a.clone());
+            let one = lu.solve(b.col(0).as_mat());
+            (lu.solve(b.as_ref()), one, lu.lu.clone())
+        })
+    };
+    let (x1, y1, lu1) = on(1);
+    let (x2, y2, lu2) = on(2);
+    let bits = |m: &Mat<f64>| -> Vec<u64> {
+        (0..m.ncols())
+            .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)].to_bits()))
+            .collect()
+    };
+    assert!(bits(&lu1) == bits(&lu2), "the factors differ");
+    assert!(bits(&x1) == bits(&x2), "the solutions differ");
+    assert!(bits(&y1) == bits(&y2), "the one-column solutions differ");
+    for j in 0..b.ncols() {
+        for i in 0..n {
+            let (mut ax, mut size) = (0.0, b[(i, j)].abs());
+            for k in 0..n {
+                ax += a[(i, k)] * x1[(k, j)];
+                size += (a[(i, k)] * x1[(k, j)]).abs();
+            }
+            let r = (ax - b[(i, j)]).abs();
+            assert!(
+                r <= 1e-10 * size,
+                "row {i}, column {j}: residual {r:e} of {size:e}"
+            );
+        }
     }
 }
