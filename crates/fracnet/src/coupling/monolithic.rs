@@ -38,9 +38,9 @@
 //! the watchdog, crept from 28.49 s at steps of a few µs, each out of iterations, until
 //! the balance guard stopped it at 28.51 s; with every off-target point re-equilibrated
 //! it completes its 60 s in 134 steps). On the condensed tangent the re-equilibration's
-//! Newton corrections are solved by GMRES preconditioned with the factor of the coupled
-//! correction's active block (`ImplicitSolver::slot_equilibrate`), not each by a
-//! factorisation of its own.
+//! Newton corrections are solved with the factor of the coupled correction's active
+//! block, updated to their tangents by a low-rank correction
+//! (`ImplicitSolver::slot_equilibrate`), not each by a factorisation of its own.
 
 use super::{
     along, displace, exact_step, CouplingError, FlowState, Simulation, NEWTON_MAX_ITERATIONS,

@@ -1,16 +1,15 @@
 //! Restarted-free GMRES (Saad & Schultz, SIAM J. Sci. Stat. Comput. 7, 1986) with right
-//! preconditioning: the Newton corrections of both tangents solved against the factor of
-//! a nearby tangent instead of a factorisation of their own (the sparse tangent's
-//! `correction`, the condensed re-equilibration's `condensed_newton`).
+//! preconditioning: the sparse tangent's Newton corrections solved against the factor of
+//! a nearby tangent instead of a factorisation of their own (`correction`). The condensed
+//! tangent updates its held factor exactly instead (`ImplicitSolver::updated_solve`).
 
 /// GMRES iterations a Newton correction may take with a held factor as its
 /// preconditioner before the tangent is factorised anew. Each costs a solve with the
-/// factor and a product with the tangent: a few per cent of a sparse factorisation, and
-/// well under one per cent of the condensed active block's dense LU at full-size
-/// two-well design 1's 1 400 rows.
+/// factor and a product with the tangent: a few per cent of a sparse factorisation.
 pub(crate) const KRYLOV_ITERATIONS: usize = 20;
 
-/// Relative residual ‖b − A x‖ / ‖b‖ at which a preconditioned correction is taken:
+/// Relative residual ‖b − A x‖ / ‖b‖ at which a preconditioned correction, or the
+/// condensed tangent's updated one, is taken:
 /// the Newton iteration then gains at least eight decades per step until the force
 /// residual reaches its aim (1e-13 of the load), so the inexact corrections do not add
 /// iterations where the exact ones converge quadratically to round-off.
@@ -26,17 +25,6 @@ pub(crate) fn gmres(
     precondition: impl Fn(&[f64]) -> Vec<f64>,
     b: &[f64],
 ) -> Option<(Vec<f64>, usize)> {
-    gmres_applied(|v| apply(&precondition(v)), &precondition, b)
-}
-
-/// [`gmres`] given the preconditioned operator A M⁻¹ itself (`apply_preconditioned`),
-/// for a caller that applies it more cheaply than A after M⁻¹; `precondition` (M⁻¹)
-/// is applied once, to the solution.
-pub(crate) fn gmres_applied(
-    apply_preconditioned: impl Fn(&[f64]) -> Vec<f64>,
-    precondition: impl Fn(&[f64]) -> Vec<f64>,
-    b: &[f64],
-) -> Option<(Vec<f64>, usize)> {
     let n = b.len();
     let beta = b.iter().map(|x| x * x).sum::<f64>().sqrt();
     if beta == 0.0 {
@@ -49,7 +37,7 @@ pub(crate) fn gmres_applied(
     let mut g = vec![0.0; k + 1];
     g[0] = beta;
     for it in 0..k {
-        let mut v = apply_preconditioned(&basis[it]);
+        let mut v = apply(&precondition(&basis[it]));
         for (i, q) in basis.iter().enumerate() {
             let d: f64 = v.iter().zip(q).map(|(a, b)| a * b).sum();
             h[i][it] = d;

@@ -138,8 +138,7 @@ pub struct ImplicitSolver {
     pub total_factorizations: usize,
     /// Sparse back-substitutions (columns) over all solves.
     pub total_solves: usize,
-    /// GMRES iterations of the preconditioned corrections: the sparse tangent's, and on the
-    /// condensed one the monolithic re-equilibration's (`slot_equilibrate`).
+    /// GMRES iterations of the sparse tangent's preconditioned corrections.
     pub total_krylov_iterations: usize,
     /// The springs made slots, batch by batch, in order: the Green's matrix's round-off
     /// depends on how its columns were added, so a restored run replays them
@@ -153,8 +152,8 @@ pub struct ImplicitSolver {
     /// (`MechanicsSettings::tangent`); the condensed slots are then dropped.
     sparse: Option<SparseTangent>,
     /// The active block's factor of the monolithic Newton's last correction, or of the
-    /// re-equilibration's last factorised step: the preconditioner of the
-    /// re-equilibration's Newton corrections (`slot_equilibrate`). Dropped with the
+    /// re-equilibration's last factorised step, which the re-equilibration's Newton
+    /// corrections update to their tangents (`slot_equilibrate`, `updated_solve`). Dropped with the
     /// slots it was made on and at the start of every coupled attempt, so that an
     /// attempt depends on its start state alone (a resumed run repeats it to the bit).
     held_factor: Option<ActiveFactor>,
@@ -227,6 +226,21 @@ pub(crate) const DENSE_SPLIT_ROWS: usize = 512;
 /// Right-hand sides from which a solve with a dense factor of [`DENSE_SPLIT_ROWS`] rows
 /// or more is split.
 pub(crate) const DENSE_SPLIT_COLUMNS: usize = 32;
+
+/// The largest rank of a low-rank update of a held factor
+/// ([`ImplicitSolver::updated_solve`]), as a fraction of its rows; above it the tangent is
+/// factorised anew. An update of rank r costs about r solves with the factor the first
+/// time its rows change (its columns of the inverse, then kept) and 2 r² products per
+/// row of the block; a factorisation, about a third of the block's rows in solves. At an
+/// eighth the update's first use costs at most a third of a factorisation. Blocks of
+/// fewer than 128 rows (the built-in default's) may be updated up to rank 16, where
+/// either way costs little.
+const UPDATE_RANK_FRACTION: f64 = 0.125;
+
+/// The largest rank of an update of a factor of `rows` rows ([`UPDATE_RANK_FRACTION`]).
+fn update_rank_limit(rows: usize) -> f64 {
+    (UPDATE_RANK_FRACTION * rows as f64).max(16.0)
+}
 
 /// Rows of G (2 per slot) from which its products with a vector are split over the pool
 /// ([`ImplicitSolver::green_times`]), in blocks of this many.
@@ -303,6 +317,9 @@ pub(crate) struct ActiveFactor {
     tangents: Vec<[[f64; 2]; 2]>,
     active: Vec<usize>,
     lu: DenseLu,
+    /// Columns of the block's inverse, by active row, made as the low-rank updates of
+    /// [`ImplicitSolver::updated_solve`] need them.
+    inverse: Vec<Option<Vec<f64>>>,
 }
 
 impl ActiveFactor {
@@ -768,6 +785,7 @@ impl ImplicitSolver {
             rows: m2,
             tangents: tangents.to_vec(),
             lu: DenseLu::new(a),
+            inverse: vec![None; active.len()],
             active,
         })
     }
@@ -840,24 +858,30 @@ impl ImplicitSolver {
         x
     }
 
-    /// (I + Φ' G)⁻¹ b for one column `b` by GMRES, preconditioned with `factor` (made
-    /// for the same slots at other tangents, [`ActiveFactor::serves`]), on the rows
-    /// where either departs: the factor's rows solved with it, the others (rows that
-    /// departed since) taken as they are. Rows that depart at neither are the
-    /// identity's, b's. `None` when GMRES does not converge ([`krylov::gmres`]). Returns
-    /// the solution and the GMRES iterations.
+    /// (I + Φ' G)⁻¹ b for one column `b` with `factor`, made for the same slots at other
+    /// tangents ([`ActiveFactor::serves`]), updated by the Sherman–Morrison–Woodbury
+    /// formula to the rows whose tangents changed since and the rows that started
+    /// departing since, on the rows where either departs; rows that depart at neither
+    /// are the identity's, b's.
     ///
-    /// GMRES applies A M⁻¹ (A the block at `tangents`, M the factor's) as v + (A − M) w
-    /// with w = M⁻¹ v, since M w = v: A − M is nonzero only in the rows whose tangent
-    /// changed since the factor was made and in the columns of the rows that departed
-    /// since, so a product reads those rows and columns of G, not all of it. At full-size
-    /// two-well design 1 that is a few tens of about 1 400 rows.
-    fn preconditioned(
+    /// With M the factor's block (the identity on the rows departing since) and A this
+    /// one, A − M = U Vᵀ of rank r = c + 2 n for c changed rows and n new ones: the
+    /// changed rows' change of Φ' G, the new rows' Φ' G, and the new rows' columns of
+    /// the others' Φ' G. Then A⁻¹ b = y − Z (I + Vᵀ Z)⁻¹ Vᵀ y with y = M⁻¹ b and
+    /// Z = M⁻¹ U, whose columns for the changed rows are columns of M⁻¹, made once per
+    /// factor in one block solve and kept. A correction then costs a solve with the
+    /// factor and products with r rows of G, where GMRES on the same factor took one
+    /// solve per iteration (2–20). The solution is checked: `None` when r exceeds
+    /// [`update_rank_limit`], or when the residual of A x = b
+    /// exceeds [`super::krylov::KRYLOV_TOLERANCE`] of ‖b‖ (the update's capacitance
+    /// I + Vᵀ Z near singular); the caller then factorises anew. Returns x and G x,
+    /// which the check has made.
+    fn updated_solve(
         &self,
-        factor: &ActiveFactor,
+        factor: &mut ActiveFactor,
         tangents: &[[[f64; 2]; 2]],
         b: &Mat<f64>,
-    ) -> Option<(Vec<f64>, usize)> {
+    ) -> Option<(Vec<f64>, Vec<f64>)> {
         let m2 = factor.rows;
         let g = &self.slots.green;
         // The factor's rows, then those departing since.
@@ -870,6 +894,7 @@ impl ImplicitSolver {
             .copied()
             .chain((0..m2).filter(|&r| !held[r] && departs_row(tangents, r)))
             .collect();
+        let (nr, nn) = (rows.len(), rows.len() - k);
         let tangent = |t: &[[[f64; 2]; 2]], r: usize| t[r / 2][r % 2];
         // Of the factor's rows, those whose tangent changed, with the change.
         let changed: Vec<(usize, [f64; 2])> = (0..k)
@@ -879,6 +904,10 @@ impl ImplicitSolver {
                 (now != then).then(|| (ra, [now[0] - then[0], now[1] - then[1]]))
             })
             .collect();
+        let rank = changed.len() + 2 * nn;
+        if rank as f64 > update_rank_limit(k) {
+            return None;
+        }
         // Row r of Φ' G y, for y given over all slot rows.
         let row = |r: usize, gy: &[f64]| {
             let (d, i) = (tangent(tangents, r), r / 2);
@@ -889,49 +918,106 @@ impl ImplicitSolver {
         rows.iter().for_each(|&r| known[r] = 0.0);
         let g_known = self.green_times(&known);
         let rhs: Vec<f64> = rows.iter().map(|&r| x[r] - row(r, &g_known)).collect();
-        // (G w)'s entries 2i, 2i + 1 over the factor's rows' part of w (`wk`, over all
-        // slot rows): G's columns 2i, 2i + 1 read as its rows (G is symmetric to the bit).
-        let g_pair = |i: usize, wk: &[f64]| -> [f64; 2] {
-            [2 * i, 2 * i + 1].map(|c| rows[..k].iter().map(|&j| g[(j, c)] * wk[j]).sum())
-        };
-        let apply_preconditioned = |v: &[f64]| {
-            let wk = factor.lu.solve(faer::ColRef::from_slice(&v[..k]).as_mat());
-            let mut full_k = vec![0.0; m2];
-            rows[..k]
+        // A row of d · (G's rows 2i, 2i + 1) over the rows R, read as G's columns (G is
+        // symmetric to the bit); `upto` of them (the factor's, or all).
+        let g_row = |i: usize, d: [f64; 2], upto: usize| -> Vec<f64> {
+            let (c0, c1) = (g.col(2 * i), g.col(2 * i + 1));
+            rows[..upto]
                 .iter()
+                .map(|&c| d[0] * c0[c] + d[1] * c1[c])
+                .collect()
+        };
+        // The columns of M⁻¹ for the changed rows, those not yet made in one block.
+        let missing: Vec<usize> = changed
+            .iter()
+            .map(|&(ra, _)| ra)
+            .filter(|&ra| factor.inverse[ra].is_none())
+            .collect();
+        if !missing.is_empty() {
+            let units = Mat::<f64>::from_fn(k, missing.len(), |i, j| {
+                f64::from(u8::from(i == missing[j]))
+            });
+            let z = factor.lu.solve(units.as_ref());
+            for (j, &ra) in missing.iter().enumerate() {
+                factor.inverse[ra] = Some(z.col(j).iter().copied().collect());
+            }
+        }
+        // U's columns for the new rows' columns of the factor's rows: F (k × n), and
+        // M⁻¹ F with y = M⁻¹ b in one solve.
+        let mut kb = Mat::<f64>::zeros(k, nn + 1);
+        for (j, &c) in rows[k..].iter().enumerate() {
+            let col = g.col(c);
+            for ra in 0..k {
+                let (d, i) = (tangent(tangents, rows[ra]), rows[ra] / 2);
+                kb[(ra, j)] = d[0] * col[2 * i] + d[1] * col[2 * i + 1];
+            }
+        }
+        for ra in 0..k {
+            kb[(ra, nn)] = rhs[ra];
+        }
+        let solved = factor.lu.solve(kb.as_ref());
+        let y: Vec<f64> = (0..nr)
+            .map(|ra| if ra < k { solved[(ra, nn)] } else { rhs[ra] })
+            .collect();
+        // Z (nr × rank): the changed rows' columns of M⁻¹, the new rows' unit vectors,
+        // M⁻¹ F. Vᵀ (rank × nr): the changed rows' change of Φ' G on the factor's rows,
+        // the new rows' Φ' G on all rows, the new rows' unit rows.
+        let c = changed.len();
+        let mut z = Mat::<f64>::zeros(nr, rank);
+        let mut vt = Mat::<f64>::zeros(rank, nr);
+        for (j, &(ra, d)) in changed.iter().enumerate() {
+            let inv = factor.inverse[ra].as_ref().expect("made above");
+            for (i, v) in inv.iter().enumerate() {
+                z[(i, j)] = *v;
+            }
+            for (ca, v) in g_row(rows[ra] / 2, d, k).into_iter().enumerate() {
+                vt[(j, ca)] = v;
+            }
+        }
+        for j in 0..nn {
+            let r = rows[k + j];
+            z[(k + j, c + j)] = 1.0;
+            for (ca, v) in g_row(r / 2, tangent(tangents, r), nr)
+                .into_iter()
                 .enumerate()
-                .for_each(|(ra, &r)| full_k[r] = wk[(ra, 0)]);
-            // The new rows' part of w is v's; its product with G, over all rows.
-            let mut full_n = vec![0.0; m2];
-            rows[k..]
-                .iter()
-                .zip(&v[k..])
-                .for_each(|(&r, vr)| full_n[r] = *vr);
-            let gn = self.green_times(&full_n);
-            let mut out: Vec<f64> = (0..rows.len())
-                .map(|ra| v[ra] + if ra < k { row(rows[ra], &gn) } else { 0.0 })
-                .collect();
-            for &(ra, d) in &changed {
-                let gk = g_pair(rows[ra] / 2, &full_k);
-                out[ra] += d[0] * gk[0] + d[1] * gk[1];
+            {
+                vt[(c + j, ca)] = v;
             }
-            for (ra, &r) in rows.iter().enumerate().skip(k) {
-                let gk = g_pair(r / 2, &full_k);
-                let d = tangent(tangents, r);
-                out[ra] += d[0] * (gk[0] + gn[2 * (r / 2)]) + d[1] * (gk[1] + gn[2 * (r / 2) + 1]);
+            for ra in 0..k {
+                z[(ra, c + nn + j)] = solved[(ra, j)];
             }
-            out
-        };
-        let precondition = |v: &[f64]| {
-            let y = factor.lu.solve(faer::ColRef::from_slice(&v[..k]).as_mat());
-            (0..v.len())
-                .map(|i| if i < k { y[(i, 0)] } else { v[i] })
-                .collect::<Vec<f64>>()
-        };
-        let (xs, iterations) =
-            super::krylov::gmres_applied(apply_preconditioned, precondition, &rhs)?;
+            vt[(c + nn + j, k + j)] = 1.0;
+        }
+        let yv = faer::ColRef::from_slice(&y);
+        let mut capacitance = &vt * &z;
+        for j in 0..rank {
+            capacitance[(j, j)] += 1.0;
+        }
+        let vy = &vt * yv;
+        let s = dense_lu_solve(capacitance, vy.as_mat());
+        let zs = &z * s.col(0);
+        let xs: Vec<f64> = (0..nr).map(|ra| y[ra] - zs[ra]).collect();
+        // The residual of A x = rhs on the rows R.
+        let mut full = vec![0.0; m2];
+        rows.iter().zip(&xs).for_each(|(&r, v)| full[r] = *v);
+        let gx = self.green_times(&full);
+        let (residual, size) =
+            rows.iter()
+                .zip(&xs)
+                .zip(&rhs)
+                .fold((0.0, 0.0), |(res, size), ((&r, v), q)| {
+                    let e = v + row(r, &gx) - q;
+                    (res + e * e, size + q * q)
+                });
+        let tolerance = super::krylov::KRYLOV_TOLERANCE;
+        // A non-finite residual fails the check too.
+        let within = residual.sqrt() <= tolerance * size.sqrt();
+        if !within {
+            return None;
+        }
         rows.iter().zip(&xs).for_each(|(&r, v)| x[r] = *v);
-        Some((x, iterations))
+        let gx_all = gx.iter().zip(&g_known).map(|(a, b)| a + b).collect();
+        Some((x, gx_all))
     }
 
     /// For departure forces ψ (the mesh at u(ψ) = u_lin − K₀⁻¹ V ψ, its slots at
@@ -946,6 +1032,17 @@ impl ImplicitSolver {
     ) -> (f64, Vec<f64>, Vec<f64>) {
         let gpsi = self.green_times(psi);
         let q: Vec<f64> = q_lin.iter().zip(&gpsi).map(|(a, b)| a - b).collect();
+        self.condensed_residual_at(model, state, psi, q)
+    }
+
+    /// [`Self::condensed_residual`] with the elongations q(ψ) given.
+    fn condensed_residual_at(
+        &self,
+        model: &MechModel,
+        state: &MechState,
+        psi: &[f64],
+        q: Vec<f64>,
+    ) -> (f64, Vec<f64>, Vec<f64>) {
         let phi = self.departure(model, state, &q);
         let f: Vec<f64> = psi.iter().zip(&phi).map(|(a, b)| a - b).collect();
         (super::norm2(&self.spread(model, &f)), f, q)
@@ -978,40 +1075,43 @@ impl ImplicitSolver {
             let column = |x: Mat<f64>| (0..f.len()).map(|i| x[(i, 0)]).collect::<Vec<f64>>();
             let finite = |d: &Vec<f64>| d.iter().all(|x| x.is_finite());
             let tangents = self.departure_tangents(model, state, &q, false);
-            // The Newton correction by GMRES preconditioned with the held factor where
-            // it was made on the same slots, else (or where GMRES does not converge) by
-            // a factorisation of its own, held from then on.
+            // The Newton correction by the held factor updated to these tangents where it
+            // was made on the same slots, else (or where the update is too large or
+            // inexact) by a factorisation of its own, held from then on.
             let newton = match held.as_deref_mut() {
                 Some(factor) => {
-                    let krylov = factor
-                        .as_ref()
+                    let updated = factor
+                        .as_mut()
                         .filter(|f| f.serves(&tangents))
-                        .and_then(|f| self.preconditioned(f, &tangents, &rhs));
-                    match krylov {
-                        Some((dpsi, iterations)) => {
-                            self.total_krylov_iterations += iterations;
-                            dpsi
-                        }
+                        .and_then(|f| self.updated_solve(f, &tangents, &rhs));
+                    match updated {
+                        Some((dpsi, gdpsi)) => (dpsi, Some(gdpsi)),
                         None => {
                             *factor = self.factor_active(&tangents);
-                            column(self.solve_factored(factor.as_ref(), &tangents, rhs.as_ref()))
+                            let x = self.solve_factored(factor.as_ref(), &tangents, rhs.as_ref());
+                            (column(x), None)
                         }
                     }
                 }
-                None => column(self.newton_solve(&tangents, rhs.as_ref())),
+                None => (column(self.newton_solve(&tangents, rhs.as_ref())), None),
             };
-            let Some(dpsi) = Some(newton).filter(finite).or_else(|| {
+            let Some((dpsi, gdpsi)) = Some(newton).filter(|n| finite(&n.0)).or_else(|| {
                 let tangents = self.departure_tangents(model, state, &q, true);
-                Some(column(self.newton_solve(&tangents, rhs.as_ref()))).filter(finite)
+                let dpsi = column(self.newton_solve(&tangents, rhs.as_ref()));
+                finite(&dpsi).then_some((dpsi, None))
             }) else {
                 return (psi, it, rn);
             };
-            let dq: Vec<f64> = self.green_times(&dpsi).iter().map(|x| -x).collect();
+            // The elongations move by −G Δψ along the correction: each trial point's are
+            // q + α dq, not a product with G of its own.
+            let gdpsi = gdpsi.unwrap_or_else(|| self.green_times(&dpsi));
+            let dq: Vec<f64> = gdpsi.iter().map(|x| -x).collect();
             let mut alpha = self.slip_reversal_step(model, state, &q, &dq);
             let base = psi.clone();
             for attempt in 0..7 {
                 psi = base.iter().zip(&dpsi).map(|(b, d)| b + alpha * d).collect();
-                let trial = self.condensed_residual(model, state, &psi, q_lin);
+                let q_trial = q.iter().zip(&dq).map(|(a, d)| a + alpha * d).collect();
+                let trial = self.condensed_residual_at(model, state, &psi, q_trial);
                 if trial.0 < (1.0 - 1e-4 * alpha) * rn || trial.0 <= target {
                     (rn, f, q) = trial;
                     break;

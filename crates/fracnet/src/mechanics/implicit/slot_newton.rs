@@ -102,16 +102,14 @@ impl ImplicitSolver {
     /// Re-equilibrates `it` at `loads` by the condensed Newton from its ψ (F to be
     /// evaluated again); returns the iterations taken.
     ///
-    /// Its corrections are solved by GMRES preconditioned with the held factor (of the
-    /// coupled correction's active block, or of this iteration's last factorised step)
-    /// and factorised anew only where GMRES does not converge: a trial point lies along
-    /// a correction from the iterate that factor was made at, and its tangents differ
-    /// from it in a few dozen of the active block's rows. Measured on full-size
-    /// two-well design 1 from its 60 s checkpoint: 1 253 corrections, 28 % of them
-    /// where rows had started or stopped departing since the factor (then refactorised,
-    /// before those rows were taken unpreconditioned), the others in 2–11 GMRES
-    /// iterations, each a solve with the factor and a product with the Green's matrix
-    /// against the active block's dense LU (1 400 rows) of a factorised step.
+    /// Its corrections are solved with the held factor (of the coupled correction's
+    /// active block, or of this iteration's last factorised step) updated exactly to
+    /// their tangents by a low-rank correction (`updated_solve`), and factorised anew
+    /// only where that update is too large or inexact: a trial point lies along a
+    /// correction from the iterate that factor was made at, and its tangents differ from
+    /// it in a few dozen of the active block's rows (full-size two-well design 1 from its
+    /// 60 s checkpoint, about 1 400 rows). Before, GMRES preconditioned with the same
+    /// factor took 2–11 iterations a correction, each a solve with the factor.
     pub fn slot_equilibrate(
         &mut self,
         model: &MechModel,

@@ -472,6 +472,7 @@ fn dense_lu_solve_solves_a_system_that_needs_pivoting() {
 /// and the penalty springs make K ill-conditioned (≈ 1e6).
 #[test]
 fn condensed_tangent_matches_a_dense_solve() {
+    let departing_rows = |d: &[[f64; 2]; 2]| d.iter().filter(|r| **r != [0.0, 0.0]).count();
     let model = crate::mechanics::test_model(4.0, 4.0, 5, 10e6, 5e6);
     let mut state = MechState::initial(&model);
     let cut = state.precut_where(&model, |k| k % 7 == 0);
@@ -529,55 +530,70 @@ fn condensed_tangent_matches_a_dense_solve() {
         off <= 1e-10 * scale,
         "reduced solve off by {off:e} of {scale:e}"
     );
-    // The same solve by GMRES preconditioned with the factor of other tangents on the
-    // same departing rows (`preconditioned`, as in the trial points' re-equilibration):
-    // every departing row's tangent a third stiffer. GMRES stops at 1e-8 of ‖b‖ on the
-    // active rows' residual; with I + Φ' G's conditioning here that is 1e-6 of the
-    // solution's size at most (measured: 1.2e-14, in 8 iterations); a factor of the exact
-    // tangents would take one iteration.
-    let stiffer: Vec<[[f64; 2]; 2]> = t
-        .iter()
-        .map(|d| d.map(|row| row.map(|v| 1.3 * v)))
-        .collect();
-    // The same with the first departing slot bonded in the factor: its rows started
-    // departing since and are solved unpreconditioned (measured: 9e-15 in 8 iterations).
+    // The same solve with the factor of other tangents on the same slots, updated to
+    // these (`updated_solve`, as in the trial points' re-equilibration). The update is
+    // exact: the solution to 1e-10 of its size, as the direct solve (its residual is
+    // checked at 1e-8 of ‖b‖ inside). A factor of the first departing slot bonded (its
+    // rows departing since) and the last a third stiffer (its rows changed) needs a
+    // rank-2-per-new-row and 1-per-changed-row update, within the rank limit; a factor
+    // of every departing row a third stiffer needs one of the block's full rank, exact
+    // too where the limit allows it.
     let first = t
         .iter()
         .position(|d| *d != [[0.0; 2]; 2])
         .expect("a departing slot");
-    let mut started = stiffer.clone();
-    started[first] = [[0.0; 2]; 2];
-    // And a factor that differs from the exact tangents in a few rows, as in the
-    // re-equilibration: the first departing slot bonded, the last a third stiffer. The
-    // preconditioned operator is then the identity but for a rank of at most 2 per
-    // changed row and 1 per other, so GMRES takes at most that many iterations plus one
-    // (the product reads only those rows of G: a wrong one would miss the solution).
     let last = t
         .iter()
         .rposition(|d| *d != [[0.0; 2]; 2])
         .expect("a departing slot");
     assert!(last != first, "two departing slots");
+    let stiffer: Vec<[[f64; 2]; 2]> = t
+        .iter()
+        .map(|d| d.map(|row| row.map(|v| 1.3 * v)))
+        .collect();
+    let column = Mat::<f64>::from_fn(m2, 1, |r, _| loads[(r, 0)]);
     let mut few = t.clone();
     few[first] = [[0.0; 2]; 2];
     few[last] = stiffer[last];
-    let departing = |d: &[[f64; 2]; 2]| d.iter().filter(|r| **r != [0.0, 0.0]).count();
-    let few_rank = 2 * departing(&t[first]) + departing(&t[last]);
-    let column = Mat::<f64>::from_fn(m2, 1, |r, _| loads[(r, 0)]);
-    for (name, tangents, most) in [
-        ("stiffer", &stiffer, 20),
-        ("started", &started, 20),
-        ("few", &few, few_rank + 1),
-    ] {
-        let factor = solver.factor_active(tangents).expect("departing rows");
-        assert!(factor.serves(&t) && !factor.serves(&t[1..]));
-        let (x_k, its) = solver
-            .preconditioned(&factor, &t, &column)
-            .expect("GMRES converges");
-        let off = (0..m2).fold(0.0f64, |m, r| m.max((x_k[r] - whole[(r, 0)]).abs()));
+    let mut factor = solver.factor_active(&few).expect("departing rows");
+    assert!(factor.serves(&t) && !factor.serves(&t[1..]));
+    let rank = 2 * departing_rows(&t[first]) + departing_rows(&t[last]);
+    assert!(rank as f64 <= update_rank_limit(factor.active.len()));
+    for pass in 0..2 {
+        // The second pass reuses the first's columns of the inverse.
+        let (x_u, gx) = solver
+            .updated_solve(&mut factor, &t, &column)
+            .expect("a small update");
+        let off = (0..m2).fold(0.0f64, |m, r| m.max((x_u[r] - whole[(r, 0)]).abs()));
         assert!(
-            off <= 1e-6 * scale && its > 1 && its <= most,
-            "{name}: preconditioned solve off by {off:e} of {scale:e} after {its} iterations"
+            off <= 1e-10 * scale,
+            "pass {pass}: updated solve off by {off:e} of {scale:e}"
         );
+        let g_off = solver
+            .green_times(&x_u)
+            .iter()
+            .zip(&gx)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let g_scale = gx.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(
+            g_off <= 1e-12 * g_scale,
+            "G x off by {g_off:e} of {g_scale:e}"
+        );
+    }
+    let mut factor = solver.factor_active(&stiffer).expect("departing rows");
+    let k = factor.active.len();
+    match solver.updated_solve(&mut factor, &t, &column) {
+        None => assert!(
+            k as f64 > update_rank_limit(k),
+            "a full-rank update refused"
+        ),
+        Some((x_u, _)) => {
+            let off = (0..m2).fold(0.0f64, |m, r| m.max((x_u[r] - whole[(r, 0)]).abs()));
+            assert!(
+                off <= 1e-10 * scale,
+                "full update off by {off:e} of {scale:e}"
+            );
+        }
     }
     let k = dense_tangent_for_check(&model, &state, false);
     let free: Vec<usize> = (0..n).filter(|i| !model.fixed.contains(i)).collect();
