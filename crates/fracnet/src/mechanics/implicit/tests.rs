@@ -452,20 +452,7 @@ fn dense_lu_solve_solves_a_system_that_needs_pivoting() {
     });
     let b = Mat::<f64>::from_fn(n, 3, |i, j| (i as f64 + 1.0) * (j as f64 - 1.5));
     let x = dense_lu_solve(a.clone(), b.as_ref());
-    for j in 0..3 {
-        for i in 0..n {
-            let (mut ax, mut size) = (0.0, b[(i, j)].abs());
-            for k in 0..n {
-                ax += a[(i, k)] * x[(k, j)];
-                size += (a[(i, k)] * x[(k, j)]).abs();
-            }
-            let r = (ax - b[(i, j)]).abs();
-            assert!(
-                r <= 1e-12 * size,
-                "row {i}, column {j}: residual {r:e} of {size:e}"
-            );
-        }
-    }
+    assert_solves(&a, &x, &b, 1e-12);
 }
 
 /// Tolerance 1e-8 relative: the dense LU and the sparse Cholesky round differently,
@@ -677,16 +664,22 @@ fn a_split_dense_lu_is_the_same_on_one_and_two_threads() {
     assert!(bits(&lu1) == bits(&lu2), "the factors differ");
     assert!(bits(&x1) == bits(&x2), "the solutions differ");
     assert!(bits(&y1) == bits(&y2), "the one-column solutions differ");
+    assert_solves(&a, &x1, &b, 1e-10);
+}
+
+/// Every entry of A X − B within `tol` of the sum of its terms' sizes.
+fn assert_solves(a: &Mat<f64>, x: &Mat<f64>, b: &Mat<f64>, tol: f64) {
+    let n = a.nrows();
     for j in 0..b.ncols() {
         for i in 0..n {
             let (mut ax, mut size) = (0.0, b[(i, j)].abs());
             for k in 0..n {
-                ax += a[(i, k)] * x1[(k, j)];
-                size += (a[(i, k)] * x1[(k, j)]).abs();
+                ax += a[(i, k)] * x[(k, j)];
+                size += (a[(i, k)] * x[(k, j)]).abs();
             }
             let r = (ax - b[(i, j)]).abs();
             assert!(
-                r <= 1e-10 * size,
+                r <= tol * size,
                 "row {i}, column {j}: residual {r:e} of {size:e}"
             );
         }
