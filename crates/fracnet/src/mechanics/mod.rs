@@ -830,19 +830,51 @@ pub fn internal_forces_with(
     spring_force: &mut [[f64; 2]],
 ) {
     sweep(model, u, true, f, spring_force, |s, d| {
-        let sp = &model.springs[s];
-        let st = &state.springs[s];
-        let (n, t) = (sp.normal, [-sp.normal[1], sp.normal[0]]);
-        let g = d[0] * n[0] + d[1] * n[1] + st.g_offset;
-        let sh = d[0] * t[0] + d[1] * t[1] + st.s_offset;
-        let (fnn, fs) = if st.broken || st.cohesive.is_some() {
-            let (fnn, fs, _) = spring_law(model, state, s, g, sh);
-            (fnn, fs)
-        } else {
-            (sp.kn * g, sp.ks * sh)
-        };
-        [fnn * n[0] + fs * t[0], fnn * n[1] + fs * t[1]]
+        spring_force_vector(model, state, s, d)
     });
+}
+
+/// The force of spring `s` on its node b (in x, y) at the relative displacement `d` of
+/// its nodes.
+fn spring_force_vector(model: &MechModel, state: &MechState, s: usize, d: [f64; 2]) -> [f64; 2] {
+    let sp = &model.springs[s];
+    let st = &state.springs[s];
+    let (n, t) = (sp.normal, [-sp.normal[1], sp.normal[0]]);
+    let g = d[0] * n[0] + d[1] * n[1] + st.g_offset;
+    let sh = d[0] * t[0] + d[1] * t[1] + st.s_offset;
+    let (fnn, fs) = if st.broken || st.cohesive.is_some() {
+        let (fnn, fs, _) = spring_law(model, state, s, g, sh);
+        (fnn, fs)
+    } else {
+        (sp.kn * g, sp.ks * sh)
+    };
+    [fnn * n[0] + fs * t[0], fnn * n[1] + fs * t[1]]
+}
+
+/// The residual at u = 0, ‖f_ext − f_int(0)‖ as [`residual`] gives it, to the bit: the
+/// elements' part of f_int(0) (their initial stress) is the model's and is swept once
+/// (`MechModel::rest_element_forces`); only the springs, whose offsets and laws are the
+/// state's, are swept each time. Every solve and every coupled evaluation measures its
+/// tolerance against this reference.
+fn rest_residual(model: &MechModel, state: &MechState, f_ext: &[f64], r: &mut [f64]) -> f64 {
+    let zero = vec![0.0; model.dof_count()];
+    let rest = model.rest_element_forces.get_or_init(|| {
+        let mut e = vec![0.0; model.dof_count()];
+        element_sweep(model, &zero, true, &mut e);
+        e
+    });
+    r.copy_from_slice(rest);
+    let mut spring_force = vec![[0.0f64; 2]; model.springs.len()];
+    spring_sweep(model, &zero, r, &mut spring_force, |s, d| {
+        spring_force_vector(model, state, s, d)
+    });
+    for (ri, fe) in r.iter_mut().zip(f_ext) {
+        *ri = fe - *ri;
+    }
+    for &d in &model.fixed {
+        r[d] = 0.0;
+    }
+    r.iter().map(|v| v * v).sum::<f64>().sqrt()
 }
 
 /// The tangent stiffness at u applied to v, J v = ∂f_int/∂u · v, exact for every regime
@@ -937,8 +969,18 @@ fn sweep(
     spring_force: &mut [[f64; 2]],
     spring: impl Fn(usize, [f64; 2]) -> [f64; 2] + Sync,
 ) {
+    element_sweep(model, x, with_initial_stress, f);
+    spring_sweep(model, x, f, spring_force, spring);
+}
+
+/// Chunk of elements, springs and nodes a sweep hands to one task.
+const SWEEP_CHUNK: usize = 1024;
+
+/// The elements' part of [`sweep`]: each element's forces on its three nodes, written
+/// (not added) into `f`.
+fn element_sweep(model: &MechModel, x: &[f64], with_initial_stress: bool, f: &mut [f64]) {
     use rayon::prelude::*;
-    const CHUNK: usize = 1024;
+    const CHUNK: usize = SWEEP_CHUNK;
     let zero = Stress::default();
     let single = model.materials.len() == 1;
     // Below this size the threads' wake-up costs more than the sweep.
@@ -977,6 +1019,25 @@ fn sweep(
             }
         }
     };
+    if parallel {
+        f.par_chunks_mut(6 * CHUNK).enumerate().for_each(elements);
+    } else {
+        f.chunks_mut(6 * CHUNK).enumerate().for_each(elements);
+    }
+}
+
+/// The springs' part of [`sweep`]: each spring's force from the relative displacement of
+/// x across it, added onto the elements' forces in `f` node by node.
+fn spring_sweep(
+    model: &MechModel,
+    x: &[f64],
+    f: &mut [f64],
+    spring_force: &mut [[f64; 2]],
+    spring: impl Fn(usize, [f64; 2]) -> [f64; 2] + Sync,
+) {
+    use rayon::prelude::*;
+    const CHUNK: usize = SWEEP_CHUNK;
+    let parallel = model.mesh.triangles.len() >= PARALLEL_MIN_TRIANGLES;
     let springs = |(c, sc): (usize, &mut [[f64; 2]])| {
         for (j, out) in sc.iter_mut().enumerate() {
             let s = c * CHUNK + j;
@@ -985,13 +1046,11 @@ fn sweep(
         }
     };
     if parallel {
-        f.par_chunks_mut(6 * CHUNK).enumerate().for_each(elements);
         spring_force
             .par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(springs);
     } else {
-        f.chunks_mut(6 * CHUNK).enumerate().for_each(elements);
         spring_force.chunks_mut(CHUNK).enumerate().for_each(springs);
     }
     let sf = &*spring_force;
@@ -1074,8 +1133,7 @@ impl SolveStart {
     pub(crate) fn new(model: &MechModel, state: &MechState, loads: &Loads, tol: f64) -> Self {
         let f_ext = external_forces(model, loads);
         let mut r = vec![0.0; model.dof_count()];
-        let zero = vec![0.0; model.dof_count()];
-        let reference = residual(model, state, &zero, &f_ext, &mut r);
+        let reference = rest_residual(model, state, &f_ext, &mut r);
         let target = target_residual(reference, &f_ext, tol);
         let load_norm = norm2(&f_ext).max(f64::MIN_POSITIVE);
         Self {

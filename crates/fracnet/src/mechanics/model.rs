@@ -137,6 +137,10 @@ pub struct MechModel {
     pub fixed: [Dof; 3],
     /// Per-degree-of-freedom Gershgorin bound Σ_j |K_ij| of the bonded stiffness, N/m.
     pub row_stiffness: Vec<f64>,
+    /// The elements' forces at u = 0 (their initial stress), N/m, swept at first use
+    /// (`mechanics::rest_residual`); the builders that change the initial stress or the
+    /// materials empty it.
+    pub rest_element_forces: std::sync::OnceLock<Vec<f64>>,
 }
 
 /// A zone (layer) of the rock with its own stiffness, far-field stress and matrix
@@ -236,6 +240,7 @@ impl MechModel {
             node_springs,
             fixed,
             row_stiffness: Vec::new(),
+            rest_element_forces: std::sync::OnceLock::new(),
         };
         model.row_stiffness = model.gershgorin_rows();
         model
@@ -354,6 +359,7 @@ impl MechModel {
         self.tri_material = tri_zone;
         self.row_stiffness = self.gershgorin_rows();
         self.tri_stress = self.centroid_stresses();
+        self.rest_element_forces = std::sync::OnceLock::new();
         self
     }
 
@@ -367,6 +373,7 @@ impl MechModel {
         self.datum = datum;
         self.body_force = body_force;
         self.tri_stress = self.centroid_stresses();
+        self.rest_element_forces = std::sync::OnceLock::new();
         self
     }
 
