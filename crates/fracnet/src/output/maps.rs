@@ -76,16 +76,18 @@ const INITIAL: RGBColor = RGBColor(30, 30, 30);
 pub fn write_maps(dir: &Path, names: &[String], data: &MapData) -> Result<(), PlotError> {
     register_font();
     std::fs::create_dir_all(dir).map_err(|e| PlotError::Io(dir.display().to_string(), e))?;
-    for (name, file) in MAPS {
-        if !names.iter().any(|n| n == name) {
-            continue;
-        }
-        let path = dir.join(file);
-        let tmp = dir.join(format!(".{name}.tmp{}.png", std::process::id()));
-        draw_map(&tmp, name, data).map_err(|e| PlotError::Draw(path.display().to_string(), e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| PlotError::Io(path.display().to_string(), e))?;
-    }
-    Ok(())
+    // The maps are independent images: drawn side by side on the pool, while the
+    // stepping waits for them.
+    use rayon::prelude::*;
+    MAPS.par_iter()
+        .filter(|(name, _)| names.iter().any(|n| n == name))
+        .try_for_each(|(name, file)| {
+            let path = dir.join(file);
+            let tmp = dir.join(format!(".{name}.tmp{}.png", std::process::id()));
+            draw_map(&tmp, name, data)
+                .map_err(|e| PlotError::Draw(path.display().to_string(), e))?;
+            std::fs::rename(&tmp, &path).map_err(|e| PlotError::Io(path.display().to_string(), e))
+        })
 }
 
 /// Puts the PNG images `inputs` side by side, `columns` to a row, into one PNG at `out`

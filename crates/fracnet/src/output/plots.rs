@@ -692,9 +692,11 @@ pub fn write_histories(
         .into_iter()
         .chain(profile_charts(s, profile, time))
         .collect();
-    for (file, chart) in &charts {
-        write_chart(&dir.join(file), chart, (800, 520))?;
-    }
+    // Independent images, drawn side by side on the pool.
+    use rayon::prelude::*;
+    charts
+        .par_iter()
+        .try_for_each(|(file, chart)| write_chart(&dir.join(file), chart, (800, 520)))?;
     Ok(charts.len())
 }
 
