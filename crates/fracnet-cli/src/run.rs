@@ -691,21 +691,34 @@ impl Outputs {
 
     /// A VTK frame at the current time (when the scenario asks for VTK).
     fn frame(&self, r: &ScenarioRun, times: &mut Vec<f64>) -> Result<(), String> {
-        self.maps(r)?;
         if !self.vtk {
-            return Ok(());
+            return self.maps(r);
         }
         times.push(r.sim.time);
         let dir = self.dir.join("vtk");
-        fracnet::output::vtk::write_frame(
-            &dir,
-            times.len() - 1,
-            times,
-            &r.sim.model,
-            &r.sim.state,
-            &r.interface_pressures(),
-        )
-        .map_err(|e| format!("cannot write {}: {e}", dir.display()))
+        let data = (!r.scenario.maps.is_empty()).then(|| r.map_data());
+        let pressures = r.interface_pressures();
+        let (model, state, names) = (&r.sim.model, &r.sim.state, &r.scenario.maps);
+        let times = &*times;
+        // The VTK frame is written while the maps are drawn.
+        let (maps, vtk) = rayon::join(
+            || match &data {
+                Some(data) => self.write_maps(names, data),
+                None => Ok(()),
+            },
+            || {
+                fracnet::output::vtk::write_frame(
+                    &dir,
+                    times.len() - 1,
+                    times,
+                    model,
+                    state,
+                    &pressures,
+                )
+                .map_err(|e| format!("cannot write {}: {e}", dir.display()))
+            },
+        );
+        maps.and(vtk)
     }
 
     /// The `[output] maps` of the current state, in `DIR/maps/`.
@@ -713,10 +726,18 @@ impl Outputs {
         if r.scenario.maps.is_empty() {
             return Ok(());
         }
-        let data = r.map_data();
-        let json = serde_json::to_vec(&data).map_err(|e| format!("map_data.json: {e}"))?;
+        self.write_maps(&r.scenario.maps, &r.map_data())
+    }
+
+    /// The maps `names` of `data` and their data as JSON, in `DIR/maps/`.
+    fn write_maps(
+        &self,
+        names: &[String],
+        data: &fracnet::output::maps::MapData,
+    ) -> Result<(), String> {
+        let json = serde_json::to_vec(data).map_err(|e| format!("map_data.json: {e}"))?;
         self.write("maps/map_data.json", &json)?;
-        fracnet::output::maps::write_maps(&self.dir.join("maps"), &r.scenario.maps, &data)
+        fracnet::output::maps::write_maps(&self.dir.join("maps"), names, data)
             .map_err(|e| e.to_string())
     }
 
