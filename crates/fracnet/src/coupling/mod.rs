@@ -1047,6 +1047,7 @@ impl Simulation {
         let Some(implicit) = self.solver.implicit_mut() else {
             return result;
         };
+        implicit.release_rest_forces();
         match result {
             // Newton's iterate was solved in full before it was accepted (`iterate`).
             Ok(a) if self.settings.scheme == CouplingScheme::Newton => Ok(a),

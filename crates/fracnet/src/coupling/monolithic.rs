@@ -184,6 +184,12 @@ impl Simulation {
                 None => implicit.materialise(&self.model, &mut self.state),
             }
         }
+        // From here on only the displacements and pressures change, not the springs'
+        // state: their forces at u = 0 are held for the evaluations' targets (released
+        // by `attempt`).
+        if let Some(implicit) = self.solver.implicit_mut() {
+            implicit.hold_rest_forces(&self.model, &self.state);
+        }
         self.times.mechanics += clock.elapsed().as_secs_f64();
         let max_iterations = self.settings.max_iterations.min(NEWTON_MAX_ITERATIONS);
         let mut r_u = vec![0.0; self.model.dof_count()];

@@ -851,30 +851,24 @@ fn spring_force_vector(model: &MechModel, state: &MechState, s: usize, d: [f64; 
     [fnn * n[0] + fs * t[0], fnn * n[1] + fs * t[1]]
 }
 
-/// The residual at u = 0, ‖f_ext − f_int(0)‖ as [`residual`] gives it, to the bit: the
-/// elements' part of f_int(0) (their initial stress) is the model's and is swept once
+/// The internal forces at u = 0, f_int(0), as [`internal_forces`] gives them, to the bit:
+/// the elements' part (their initial stress) is the model's and is swept once
 /// (`MechModel::rest_element_forces`); only the springs, whose offsets and laws are the
 /// state's, are swept each time. Every solve and every coupled evaluation measures its
-/// tolerance against this reference.
-fn rest_residual(model: &MechModel, state: &MechState, f_ext: &[f64], r: &mut [f64]) -> f64 {
+/// tolerance against ‖f_ext − f_int(0)‖ ([`SolveStart`]).
+pub(crate) fn rest_forces(model: &MechModel, state: &MechState) -> Vec<f64> {
     let zero = vec![0.0; model.dof_count()];
     let rest = model.rest_element_forces.get_or_init(|| {
         let mut e = vec![0.0; model.dof_count()];
         element_sweep(model, &zero, true, &mut e);
         e
     });
-    r.copy_from_slice(rest);
+    let mut f = rest.clone();
     let mut spring_force = vec![[0.0f64; 2]; model.springs.len()];
-    spring_sweep(model, &zero, r, &mut spring_force, |s, d| {
+    spring_sweep(model, &zero, &mut f, &mut spring_force, |s, d| {
         spring_force_vector(model, state, s, d)
     });
-    for (ri, fe) in r.iter_mut().zip(f_ext) {
-        *ri = fe - *ri;
-    }
-    for &d in &model.fixed {
-        r[d] = 0.0;
-    }
-    r.iter().map(|v| v * v).sum::<f64>().sqrt()
+    f
 }
 
 /// The tangent stiffness at u applied to v, J v = ∂f_int/∂u · v, exact for every regime
@@ -1131,9 +1125,17 @@ pub(crate) struct SolveStart {
 
 impl SolveStart {
     pub(crate) fn new(model: &MechModel, state: &MechState, loads: &Loads, tol: f64) -> Self {
+        Self::from_rest(model, loads, tol, &rest_forces(model, state))
+    }
+
+    /// [`Self::new`] with the state's f_int(0) given ([`rest_forces`]).
+    pub(crate) fn from_rest(model: &MechModel, loads: &Loads, tol: f64, rest: &[f64]) -> Self {
         let f_ext = external_forces(model, loads);
-        let mut r = vec![0.0; model.dof_count()];
-        let reference = rest_residual(model, state, &f_ext, &mut r);
+        let mut r: Vec<f64> = f_ext.iter().zip(rest).map(|(fe, f0)| fe - f0).collect();
+        for &d in &model.fixed {
+            r[d] = 0.0;
+        }
+        let reference = r.iter().map(|v| v * v).sum::<f64>().sqrt();
         let target = target_residual(reference, &f_ext, tol);
         let load_norm = norm2(&f_ext).max(f64::MIN_POSITIVE);
         Self {

@@ -138,7 +138,7 @@ pub struct MechModel {
     /// Per-degree-of-freedom Gershgorin bound Σ_j |K_ij| of the bonded stiffness, N/m.
     pub row_stiffness: Vec<f64>,
     /// The elements' forces at u = 0 (their initial stress), N/m, swept at first use
-    /// (`mechanics::rest_residual`); the builders that change the initial stress or the
+    /// (`mechanics::rest_forces`); the builders that change the initial stress or the
     /// materials empty it.
     pub rest_element_forces: std::sync::OnceLock<Vec<f64>>,
 }

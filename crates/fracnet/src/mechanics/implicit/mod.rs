@@ -157,6 +157,11 @@ pub struct ImplicitSolver {
     /// slots it was made on and at the start of every coupled attempt, so that an
     /// attempt depends on its start state alone (a resumed run repeats it to the bit).
     held_factor: Option<ActiveFactor>,
+    /// f_int(0) of the state of a coupled attempt (`hold_rest_forces`): every evaluation
+    /// of the attempt measures its residual's target against ‖f_ext − f_int(0)‖, and the
+    /// state's springs do not change within it, so the springs need not be swept for it
+    /// at each one.
+    rest: Option<Vec<f64>>,
 }
 
 /// Initial-stiffness iterations one stalled Newton correction may be followed by, and
@@ -395,6 +400,28 @@ pub fn crossover_springs(dofs: usize) -> usize {
 }
 
 impl ImplicitSolver {
+    /// Holds f_int(0) of `state` for the solves that follow, until
+    /// [`Self::release_rest_forces`]: for a coupled attempt, within which the state's
+    /// springs (offsets, slips, regimes held) do not change, only its displacements and
+    /// the pending slots' iterate.
+    pub fn hold_rest_forces(&mut self, model: &MechModel, state: &MechState) {
+        self.rest = Some(crate::mechanics::rest_forces(model, state));
+    }
+
+    /// Ends [`Self::hold_rest_forces`].
+    pub fn release_rest_forces(&mut self) {
+        self.rest = None;
+    }
+
+    /// The start of a solve at `loads` from `state`, with the held f_int(0) if any.
+    fn start(&self, model: &MechModel, state: &MechState, loads: &Loads) -> SolveStart {
+        let tol = model.settings.implicit_tolerance;
+        match &self.rest {
+            Some(rest) => SolveStart::from_rest(model, loads, tol, rest),
+            None => SolveStart::new(model, state, loads, tol),
+        }
+    }
+
     /// Whether the solves go through the sparse tangent, switching to it first when
     /// `TangentStrategy::Auto` finds the departing springs at the crossover (only here
     /// and in `replay_slots`, where no condensed solution is pending).
@@ -1388,7 +1415,7 @@ impl ImplicitSolver {
             return self.solve(model, state, loads);
         }
         self.ensure_slots(model, state, &[])?;
-        let start = SolveStart::new(model, state, loads, model.settings.implicit_tolerance);
+        let start = self.start(model, state, loads);
         let aim = super::target_residual(
             start.reference,
             &start.f_ext,

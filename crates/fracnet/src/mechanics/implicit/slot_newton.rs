@@ -19,7 +19,7 @@
 //! is K₀⁻¹ V (B δp − δψ) = K₀⁻¹ V X [δp; 1], the full-space correction J⁻¹ (r_u + S δp).
 
 use super::{ImplicitSolver, Pending, AIM};
-use crate::mechanics::{target_residual, Loads, MechError, MechModel, MechState, SolveStart};
+use crate::mechanics::{target_residual, Loads, MechError, MechModel, MechState};
 use faer::Mat;
 
 /// A monolithic iterate's mechanics in the slots' space: its departure forces ψ and, once
@@ -95,7 +95,7 @@ impl ImplicitSolver {
         let x = dbeta.iter().zip(&it.psi).map(|(d, p)| d - p).collect();
         self.pending = Some(Pending { x, q });
         it.f = f;
-        let start = SolveStart::new(model, state, loads, model.settings.implicit_tolerance);
+        let start = self.start(model, state, loads);
         Ok((rn, start.target))
     }
 
@@ -119,7 +119,7 @@ impl ImplicitSolver {
     ) -> Result<usize, MechError> {
         let (dbeta, q_lin) = self.near_linear(model, state, loads).ok_or_else(unserved)?;
         it.psi.resize(dbeta.len(), 0.0);
-        let start = SolveStart::new(model, state, loads, model.settings.implicit_tolerance);
+        let start = self.start(model, state, loads);
         let aim = target_residual(
             start.reference,
             &start.f_ext,
