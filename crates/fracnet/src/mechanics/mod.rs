@@ -1121,6 +1121,8 @@ pub(crate) struct SolveStart {
     pub target: f64,
     /// ‖f_ext‖ (at least the smallest positive f64).
     pub load_norm: f64,
+    /// ‖f_ext‖.
+    f_ext_norm: f64,
 }
 
 impl SolveStart {
@@ -1136,14 +1138,20 @@ impl SolveStart {
             r[d] = 0.0;
         }
         let reference = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let target = target_residual(reference, &f_ext, tol);
-        let load_norm = norm2(&f_ext).max(f64::MIN_POSITIVE);
+        let f_ext_norm = norm2(&f_ext);
         Self {
             f_ext,
             reference: reference.max(f64::MIN_POSITIVE),
-            target,
-            load_norm,
+            target: (tol * reference).max(1e-12 * f_ext_norm),
+            load_norm: f_ext_norm.max(f64::MIN_POSITIVE),
+            f_ext_norm,
         }
+    }
+
+    /// [`target_residual`] of this start's reference and loads at the tolerance `tol`,
+    /// with ‖f_ext‖ taken from the start instead of summed again.
+    pub(crate) fn aim(&self, tol: f64) -> f64 {
+        (tol * self.reference).max(1e-12 * self.f_ext_norm)
     }
 
     /// The report of a converged solve with final residual norm `rn`.

@@ -1281,7 +1281,7 @@ impl ImplicitSolver {
         self.ensure_slots(model, state, &[])?;
         // Aim below the tolerance (`AIM`), accept the tolerance once a round stops
         // gaining (round-off).
-        let aim = super::target_residual(reference, f_ext, AIM * model.settings.implicit_tolerance);
+        let aim = start.aim(AIM * model.settings.implicit_tolerance);
         let mut r = vec![0.0; n];
         let mut iterations = 0;
         let mut rel = f64::INFINITY;
@@ -1416,11 +1416,7 @@ impl ImplicitSolver {
         }
         self.ensure_slots(model, state, &[])?;
         let start = self.start(model, state, loads);
-        let aim = super::target_residual(
-            start.reference,
-            &start.f_ext,
-            AIM * model.settings.implicit_tolerance,
-        );
+        let aim = start.aim(AIM * model.settings.implicit_tolerance);
         let Some((dbeta, q_lin)) = self.near_linear(model, state, loads) else {
             return self.solve(model, state, loads);
         };

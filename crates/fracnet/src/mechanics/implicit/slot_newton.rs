@@ -19,7 +19,7 @@
 //! is K₀⁻¹ V (B δp − δψ) = K₀⁻¹ V X [δp; 1], the full-space correction J⁻¹ (r_u + S δp).
 
 use super::{ImplicitSolver, Pending, AIM};
-use crate::mechanics::{target_residual, Loads, MechError, MechModel, MechState};
+use crate::mechanics::{Loads, MechError, MechModel, MechState};
 use faer::Mat;
 
 /// A monolithic iterate's mechanics in the slots' space: its departure forces ψ and, once
@@ -120,11 +120,7 @@ impl ImplicitSolver {
         let (dbeta, q_lin) = self.near_linear(model, state, loads).ok_or_else(unserved)?;
         it.psi.resize(dbeta.len(), 0.0);
         let start = self.start(model, state, loads);
-        let aim = target_residual(
-            start.reference,
-            &start.f_ext,
-            AIM * model.settings.implicit_tolerance,
-        );
+        let aim = start.aim(AIM * model.settings.implicit_tolerance);
         let mut held = self.held_factor.take();
         let (psi, its, _) = self.condensed_newton(
             model,
