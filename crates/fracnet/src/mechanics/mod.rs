@@ -1142,7 +1142,7 @@ impl SolveStart {
         Self {
             f_ext,
             reference: reference.max(f64::MIN_POSITIVE),
-            target: (tol * reference).max(1e-12 * f_ext_norm),
+            target: target_from_norms(reference, f_ext_norm, tol),
             load_norm: f_ext_norm.max(f64::MIN_POSITIVE),
             f_ext_norm,
         }
@@ -1151,7 +1151,7 @@ impl SolveStart {
     /// [`target_residual`] of this start's reference and loads at the tolerance `tol`,
     /// with ‖f_ext‖ taken from the start instead of summed again.
     pub(crate) fn aim(&self, tol: f64) -> f64 {
-        (tol * self.reference).max(1e-12 * self.f_ext_norm)
+        target_from_norms(self.reference, self.f_ext_norm, tol)
     }
 
     /// The report of a converged solve with final residual norm `rn`.
@@ -1169,7 +1169,12 @@ impl SolveStart {
 /// round-off of the far-field forces (1e-12 · ‖f_ext‖), which a pre-stressed
 /// equilibrium with nothing applied already sits at.
 pub fn target_residual(reference: f64, f_ext: &[f64], tol: f64) -> f64 {
-    (tol * reference).max(1e-12 * norm2(f_ext))
+    target_from_norms(reference, norm2(f_ext), tol)
+}
+
+/// [`target_residual`] with ‖f_ext‖ already summed.
+fn target_from_norms(reference: f64, f_ext_norm: f64, tol: f64) -> f64 {
+    (tol * reference).max(1e-12 * f_ext_norm)
 }
 
 /// Euclidean norm.

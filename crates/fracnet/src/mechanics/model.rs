@@ -140,7 +140,7 @@ pub struct MechModel {
     /// The elements' forces at u = 0 (their initial stress), N/m, swept at first use
     /// (`mechanics::rest_forces`); the builders that change the initial stress or the
     /// materials empty it.
-    pub rest_element_forces: std::sync::OnceLock<Vec<f64>>,
+    pub(crate) rest_element_forces: std::sync::OnceLock<Vec<f64>>,
 }
 
 /// A zone (layer) of the rock with its own stiffness, far-field stress and matrix
